@@ -1,0 +1,3 @@
+find_package(benchmark REQUIRED)
+add_executable(castforge_bench_primitives primitives_bench.cpp)
+target_link_libraries(castforge_bench_primitives PRIVATE castforge_gpu benchmark::benchmark)

@@ -1,0 +1,17 @@
+#pragma once
+// @brief Write an output file so that a failure never leaves it half-written.
+//
+//   castforge::writeFileAtomically("out/cast.ply", [&](std::ostream& os) { writePly(os, mesh); });
+//
+// The content goes to "<path>.tmp-<pid>" next to the target, is flushed and checked, then renamed
+// over the target. On any exception the temporary file is removed and the exception propagates.
+
+#include <filesystem>
+#include <functional>
+#include <ostream>
+
+namespace castforge {
+
+void writeFileAtomically(const std::filesystem::path& path, const std::function<void(std::ostream&)>& write);
+
+}  // namespace castforge

@@ -1,0 +1,13 @@
+#include "core/error.h"
+
+#include <sstream>
+
+namespace castforge::detail {
+
+void assertionFailed(const char* expr, const std::string& msg, const char* file, int line) {
+  std::ostringstream s;
+  s << "internal error: " << msg << " (" << expr << " failed at " << file << ":" << line << ")";
+  throw Error(s.str());
+}
+
+}  // namespace castforge::detail

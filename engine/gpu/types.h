@@ -1,0 +1,20 @@
+#pragma once
+// @brief Plain types whose layout matches GLSL std430 buffers.
+
+#include <cstdint>
+
+namespace castforge::gpu {
+
+struct alignas(16) Float4 {
+  float x = 0, y = 0, z = 0, w = 0;
+  friend bool operator==(const Float4&, const Float4&) = default;
+};
+static_assert(sizeof(Float4) == 16 && alignof(Float4) == 16, "Float4 must match GLSL vec4 (std430)");
+
+struct Double4 {
+  double x = 0, y = 0, z = 0, w = 0;
+};
+
+inline constexpr uint32_t kInvalidIndex = 0xFFFFFFFFu;
+
+}  // namespace castforge::gpu

@@ -1,0 +1,19 @@
+#pragma once
+// @brief The castforge subcommands. Each add*Command registers its options and its callback on the
+// app; the callback throws castforge::InputError / castforge::Error, which main() turns into one
+// line on stderr and exit code 2 / 1.
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+namespace castforge::cli {
+
+void addDevicesCommand(CLI::App& app);
+void addInfoCommand(CLI::App& app);
+void addSampleCommand(CLI::App& app);
+void addTrimCommand(CLI::App& app);
+
+/// Prints `figures` as one JSON object when --json was given, else the human-readable `text`.
+void printResult(bool json, const nlohmann::json& figures, const std::string& text);
+
+}  // namespace castforge::cli

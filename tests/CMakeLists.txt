@@ -1,0 +1,35 @@
+# One GoogleTest executable per engine module (tests/<module>/*_test.cpp), each test registered with
+# CTest by gtest_discover_tests. Test files mirror the source file they test.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+add_library(castforge_test_support STATIC support/test_support.cpp)
+target_link_libraries(castforge_test_support PUBLIC castforge_core GTest::gtest)
+target_include_directories(castforge_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_definitions(castforge_test_support PUBLIC
+  CASTFORGE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  CASTFORGE_BINARY_DIR="${PROJECT_BINARY_DIR}")
+
+function(castforge_add_test_suite module)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*_test.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(castforge_${module}_tests ${sources})
+  target_link_libraries(castforge_${module}_tests PRIVATE castforge_test_support GTest::gtest_main ${ARGN})
+  gtest_discover_tests(castforge_${module}_tests
+    DISCOVERY_TIMEOUT 120
+    PROPERTIES ENVIRONMENT "XDG_RUNTIME_DIR=${PROJECT_BINARY_DIR}/xdg")
+endfunction()
+
+file(MAKE_DIRECTORY ${PROJECT_BINARY_DIR}/xdg)
+castforge_add_test_suite(core castforge_core)
+castforge_add_test_suite(gpu castforge_gpu castforge_shaders)
+castforge_add_test_suite(mesh castforge_mesh)
+castforge_add_test_suite(sample castforge_sample castforge_mesh)
+castforge_add_test_suite(cli castforge_mesh)
+# The command-line tests run the real castforge binary.
+if(TARGET castforge_cli_tests)
+  add_dependencies(castforge_cli_tests castforge)
+  target_compile_definitions(castforge_cli_tests PRIVATE CASTFORGE_EXE="$<TARGET_FILE:castforge>")
+endif()

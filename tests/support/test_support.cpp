@@ -1,0 +1,34 @@
+#include "support/test_support.h"
+
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+
+namespace castforge::test {
+
+std::optional<std::filesystem::path> sharedDataDir() {
+  auto dir = std::filesystem::path(CASTFORGE_SOURCE_DIR).parent_path() / "shared" / "data";
+  if (std::filesystem::is_directory(dir)) return dir;
+  return std::nullopt;
+}
+
+std::filesystem::path scratchDir(const std::string& test_name) {
+  auto dir = std::filesystem::path(CASTFORGE_BINARY_DIR) / "test-scratch" / test_name;
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+CommandResult runCommand(const std::string& command) {
+  CommandResult result{-1, {}};
+  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
+  if (!pipe) return result;
+  std::array<char, 4096> buffer;
+  while (std::size_t n = std::fread(buffer.data(), 1, buffer.size(), pipe)) result.output.append(buffer.data(), n);
+  int status = ::pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+}  // namespace castforge::test
