@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# castforge set-up, build and entry points. On a fresh Debian 12 machine each command installs the
+# packages it needs (idempotent; as root or through sudo), builds in Release, then does its job.
+#
+#   ./castforge.sh demo    # writes sample results under out/demo/
+#   ./castforge.sh test    # runs the whole CTest suite (Vulkan tests on lavapipe included)
+#   ./castforge.sh build   # only installs and builds; the binary is build/castforge
+set -euo pipefail
+cd "$(dirname "$0")"
+
+PACKAGES=(
+  build-essential cmake pkg-config
+  libvulkan-dev mesa-vulkan-drivers vulkan-tools glslang-tools
+  libeigen3-dev libcgal-dev libopenvdb-dev libtbb-dev libopencv-dev
+  libglfw3-dev libimgui-dev libgtest-dev libgmock-dev libbenchmark-dev
+  nlohmann-json3-dev libcli11-dev lib3mf-dev xvfb xauth
+)
+BUILD_DIR=${CASTFORGE_BUILD_DIR:-build}
+
+log() { printf 'castforge.sh: %s\n' "$*" >&2; }
+
+install_packages() {
+  local missing=()
+  for p in "${PACKAGES[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if ((${#missing[@]} == 0)); then return; fi
+  local sudo=()
+  if [[ $(id -u) -ne 0 ]]; then
+    command -v sudo >/dev/null || { log "need root or sudo to install: ${missing[*]}"; exit 1; }
+    sudo=(sudo)
+  fi
+  log "installing ${missing[*]}"
+  "${sudo[@]}" apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+}
+
+build() {
+  install_packages
+  cmake -S . -B "$BUILD_DIR" -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build "$BUILD_DIR" -j"$(nproc)"
+}
+
+vulkan_env() {
+  # vulkaninfo and the loader complain when XDG_RUNTIME_DIR is unset; a private folder silences it.
+  if [[ -z ${XDG_RUNTIME_DIR:-} || ! -d ${XDG_RUNTIME_DIR:-} ]]; then
+    export XDG_RUNTIME_DIR="$PWD/$BUILD_DIR/xdg"
+    mkdir -p -m 700 "$XDG_RUNTIME_DIR"
+  fi
+}
+
+run_tests() {
+  vulkan_env
+  "$BUILD_DIR/castforge" devices || true
+  if [[ ${CASTFORGE_ALLOW_NO_VULKAN:-0} != 1 ]] && ! "$BUILD_DIR/castforge" devices --json | grep -q '"usable": true'; then
+    log "no usable Vulkan device: the Vulkan conformance tests cannot run (CASTFORGE_ALLOW_NO_VULKAN=1 skips them deliberately)"
+    exit 1
+  fi
+  ctest --test-dir "$BUILD_DIR" --output-on-failure -j"$(nproc)" --timeout 600
+}
+
+run_demo() {
+  vulkan_env
+  local out=out/demo
+  mkdir -p "$out"
+  local cf="$BUILD_DIR/castforge"
+  "$cf" devices --json >"$out/devices.json"
+  "$cf" sample forearm -o "$out/forearm.ply"
+  "$cf" info "$out/forearm.ply" --json >"$out/forearm-info.json"
+  "$cf" trim "$out/forearm.ply" --plane 0,0,20,0,0,1 --plane 0,0,230,0,0,-1 -o "$out/forearm-cast-region.ply"
+  "$cf" info "$out/forearm-cast-region.ply"
+  for part in lower-leg neck; do "$cf" sample "$part" -o "$out/$part.ply"; done
+  log "demo results are in $PWD/$out"
+}
+
+case "${1:-}" in
+  build) build ;;
+  test) build && run_tests ;;
+  demo) build && run_demo ;;
+  *)
+    echo "usage: $0 demo|test|build" >&2
+    exit 2
+    ;;
+esac
