@@ -2,6 +2,7 @@
 #include <sstream>
 
 #include "commands.h"
+#include "core/error.h"
 #include "gpu/backend.h"
 #include "gpu/device.h"
 

@@ -1,4 +1,5 @@
 // castforge: designs personalized 3D-printed orthopedic casts. See README.md.
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 
@@ -26,6 +27,13 @@ int main(int argc, char** argv) {
   castforge::cli::addSampleCommand(app);
   castforge::cli::addTrimCommand(app);
   try {
+    std::vector<std::string> names;
+    for (const auto* sub : app.get_subcommands({})) names.push_back(sub->get_name());
+    if (argc > 1 && argv[1][0] != '-' && std::find(names.begin(), names.end(), argv[1]) == names.end()) {
+      std::string list;
+      for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+      throw castforge::InputError(std::string("unknown command '") + argv[1] + "' (expected " + list + "; see castforge --help)");
+    }
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     if (e.get_exit_code() == 0) return app.exit(e);

@@ -1,0 +1,45 @@
+#pragma once
+// @brief Internal to castforge_mesh: the only door to CGAL. Every use of CGAL in the mesh module goes
+// through cgal_bridge.cpp, the one translation unit that includes CGAL headers, so the 2-core build
+// compiles CGAL's templates once and no other file pays for them.
+//
+//   std::vector<std::array<uint32_t, 2>> pairs = detail::cgalSelfIntersections(mesh.positions, mesh.triangles, skip);
+
+#include <Eigen/Core>
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace castforge::mesh::detail {
+
+/// A polygon soup as CGAL's readers return it: points (file units) and polygons of point indices.
+struct CgalSoup {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<std::vector<std::size_t>> polygons;
+};
+
+enum class CgalFormat { kAsciiStl, kObj, kOff };
+
+/// Parses `content` with CGAL::IO::read_STL / read_OBJ / read_OFF. Returns false where CGAL rejects
+/// the text (its readers say no more than that); a CGAL exception is caught and its text put in
+/// `failure`. The ASCII STL reader already merges exactly equal corners.
+bool cgalReadSoup(CgalFormat format, const std::string& content, CgalSoup& soup, std::string& failure);
+
+/// CGAL::Polygon_mesh_processing::orient_polygon_soup on `triangles`, in place: faces are reversed so
+/// that every manifold edge is traversed once in each direction, and a vertex where the faces cannot
+/// be oriented consistently (non-manifold) is duplicated, the copy appended to `positions`. Returns
+/// the (original vertex, new copy) pairs in the order the copies were appended.
+std::vector<std::pair<uint32_t, uint32_t>> cgalOrientSoup(std::vector<Eigen::Vector3d>& positions,
+                                                          std::vector<std::array<uint32_t, 3>>& triangles);
+
+/// Pairs (f, g), f < g, sorted, of triangles that intersect other than in their shared vertex or edge
+/// (CGAL box intersection + exact Epick predicates, parallel with TBB). Triangles with skip[f] != 0
+/// take no part (degenerate and duplicate faces, which castforge reports separately).
+std::vector<std::array<uint32_t, 2>> cgalSelfIntersections(const std::vector<Eigen::Vector3d>& positions,
+                                                           const std::vector<std::array<uint32_t, 3>>& triangles,
+                                                           const std::vector<char>& skip);
+
+}  // namespace castforge::mesh::detail

@@ -1,0 +1,47 @@
+// castforge sample: the embedded sample body parts (docs/samples.md).
+#include <sstream>
+
+#include "commands.h"
+#include "core/error.h"
+#include "mesh/mesh_io.h"
+#include "mesh/mesh_repair.h"
+#include "sample/body_part.h"
+
+namespace castforge::cli {
+
+void addSampleCommand(CLI::App& app) {
+  auto* cmd = app.add_subcommand("sample", "Write a deterministic, anatomically proportioned sample body part (an open tube "
+                                           "along +z, mm) for demos and tests; dimensions in docs/samples.md");
+  struct Args {
+    std::string part, output;
+    std::size_t triangles = 120000;
+    uint64_t seed = 0;
+    bool json = false;
+  };
+  auto args = std::make_shared<Args>();
+  cmd->add_option("PART", args->part, "forearm, lower-leg or neck")->required();
+  cmd->add_option("-o,--output", args->output, "Output mesh (.ply, .stl or .obj)")->required();
+  cmd->add_option("--triangles", args->triangles, "Approximate number of triangles (within 3%), 500 to 20,000,000")
+      ->capture_default_str();
+  cmd->add_option("--seed", args->seed, "0 = the nominal shape; other values a deterministic individual variation")
+      ->capture_default_str();
+  cmd->add_flag("--json", args->json, "Print a JSON object of the figures");
+  cmd->callback([args] {
+    auto part = sample::parseBodyPart(args->part);
+    auto m = sample::generateSample(part, {.target_triangles = args->triangles, .seed = args->seed});
+    mesh::writeMesh(args->output, m);
+    auto report = mesh::inspectMesh(m, {.self_intersections = false});
+    Eigen::Vector3d size = report.bbox_max - report.bbox_min;
+    nlohmann::json j{{"part", args->part},     {"seed", args->seed},         {"output", args->output},
+                     {"triangles", report.faces}, {"vertices", report.vertices}, {"area_mm2", report.area},
+                     {"bbox_size_mm", {size.x(), size.y(), size.z()}},        {"boundary_loops", report.boundaryLoopCount()}};
+    std::ostringstream text;
+    text.setf(std::ios::fixed);
+    text.precision(1);
+    text << "wrote " << args->output << ": " << args->part << " (seed " << args->seed << "), " << report.faces
+         << " triangles, " << size.x() << " x " << size.y() << " x " << size.z() << " mm, area " << report.area << " mm^2\n";
+    printResult(args->json, j, text.str());
+  });
+}
+
+}  // namespace castforge::cli
