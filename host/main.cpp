@@ -1,10 +1,12 @@
 // castforge: designs personalized 3D-printed orthopedic casts. See README.md.
 #include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 
 #include "commands.h"
 #include "core/error.h"
+#include "gpu/backend.h"
 
 namespace castforge::cli {
 
@@ -22,6 +24,14 @@ int main(int argc, char** argv) {
                "Lengths are millimetres, forces newtons, stresses MPa, temperatures degrees Celsius."};
   app.require_subcommand(1);
   app.set_version_flag("--version", "castforge 0.1.0");
+  std::string backend;
+  app.add_option("--backend", backend,
+                 "Kernel backend: auto (Vulkan on a real GPU, native C++ when the only Vulkan device is a CPU driver), "
+                 "gpu or cpu; the same as CASTFORGE_BACKEND")
+      ->each([](const std::string& value) {
+        castforge::gpu::parseBackend(value);  // validates: InputError names the value
+        ::setenv("CASTFORGE_BACKEND", value.c_str(), 1);
+      });
   castforge::cli::addDevicesCommand(app);
   castforge::cli::addInfoCommand(app);
   castforge::cli::addSampleCommand(app);

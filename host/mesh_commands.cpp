@@ -102,22 +102,33 @@ void addInfoCommand(CLI::App& app) {
                                          "finding of a mesh (STL, OBJ, PLY, OFF)");
   struct Args {
     std::string path, units = "mm";
-    bool json = false, skip_self_intersections = false;
+    bool json = false, skip_self_intersections = false, repair = false;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("MESH", args->path, "Mesh file")->required();
   cmd->add_option("--units", args->units, "Units of the file's coordinates: mm, cm, m or in (scaled to mm)")->capture_default_str();
   cmd->add_flag("--no-self-intersections", args->skip_self_intersections, "Skip the self-intersection test (the costly check)");
+  cmd->add_flag("--repair", args->repair,
+                "Also repair (remove degenerate and duplicate faces, orient consistently) and report the mesh after it");
   cmd->add_flag("--json", args->json, "Print a JSON object of the figures");
   cmd->callback([args] {
     mesh::ReadReport read;
     auto m = mesh::readMesh(args->path, {.scale = unitScale(args->units)}, &read);
-    auto report = mesh::inspectMesh(m, {.self_intersections = !args->skip_self_intersections});
+    const mesh::InspectOptions inspect{.self_intersections = !args->skip_self_intersections};
+    auto report = mesh::inspectMesh(m, inspect);
     auto j = reportJson(report);
     j["file"] = args->path;
     j["format"] = read.format;
     j["read_messages"] = read.messages();
-    printResult(args->json, j, reportText(args->path + " (" + read.format + ")", report, read.messages()));
+    std::string text = reportText(args->path + " (" + read.format + ")", report, read.messages());
+    if (args->repair) {
+      auto fixed = mesh::repairMesh(m);
+      auto after = mesh::inspectMesh(m, inspect);
+      j["repair_messages"] = fixed.messages();
+      j["after_repair"] = reportJson(after);
+      text += reportText("after repair", after, fixed.messages());
+    }
+    printResult(args->json, j, text);
   });
 }
 
@@ -128,7 +139,7 @@ void addTrimCommand(CLI::App& app) {
   struct Args {
     std::string path, output, units = "mm", mask;
     std::vector<std::string> planes;
-    bool json = false;
+    bool json = false, keep_all_components = false;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("MESH", args->path, "Input mesh")->required();
@@ -140,10 +151,15 @@ void addTrimCommand(CLI::App& app) {
   plane->excludes(mask);
   mask->excludes(plane);
   cmd->add_option("--units", args->units, "Units of the input's coordinates: mm, cm, m or in")->capture_default_str();
+  cmd->add_flag("--keep-all-components", args->keep_all_components,
+                "Do not drop the scan's smaller components (loose scan fragments) before cutting");
   cmd->add_flag("--json", args->json, "Print a JSON object of the result's figures");
   cmd->callback([args] {
     if (args->planes.empty() && args->mask.empty()) throw InputError("trim: give --plane (twice, one per end) or --mask");
     auto m = mesh::readMesh(args->path, {.scale = unitScale(args->units)});
+    // Scans come with flipped faces, duplicates and loose fragments: repair before cutting so the
+    // region's orientation and components are those of the limb.
+    auto fixed = mesh::repairMesh(m, {.keep_largest_component = !args->keep_all_components});
     mesh::TriangleMesh region;
     if (!args->mask.empty()) {
       region = mesh::trimByMask(m, args->mask);
@@ -156,7 +172,8 @@ void addTrimCommand(CLI::App& app) {
     auto report = mesh::inspectMesh(region);
     auto j = reportJson(report);
     j["output"] = args->output;
-    printResult(args->json, j, reportText(args->output, report, {}));
+    j["repair_messages"] = fixed.messages();
+    printResult(args->json, j, reportText(args->output, report, fixed.messages()));
   });
 }
 

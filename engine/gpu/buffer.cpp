@@ -59,46 +59,46 @@ std::size_t Buffer::bytes() const { return impl_->bytes; }
 const std::string& Buffer::name() const { return impl_->name; }
 Context& Buffer::context() const { return *impl_->context; }
 
-void Buffer::upload(const void* data, std::size_t bytes, std::size_t offset) {
-  if (offset > impl_->bytes || bytes > impl_->bytes - offset)
-    throw Error("upload to '" + impl_->name + "': " + std::to_string(bytes) + " bytes at offset " + std::to_string(offset) +
-                " do not fit its " + std::to_string(impl_->bytes) + " bytes");
-  if (impl_->mapped) {
-    std::memcpy(static_cast<char*>(impl_->mapped) + offset, data, bytes);
+namespace {
+enum class Direction { ToDevice, ToHost };
+
+// One copy between host memory and a buffer: a memcpy when the buffer is mapped, otherwise through
+// the context's staging buffer in pieces of kStagingChunkBytes.
+void transfer(Buffer::Impl& buffer, Direction direction, char* host, std::size_t bytes, std::size_t offset) {
+  if (offset > buffer.bytes || bytes > buffer.bytes - offset)
+    throw Error(std::string(direction == Direction::ToDevice ? "upload to '" : "download from '") + buffer.name + "': " +
+                std::to_string(bytes) + " bytes at offset " + std::to_string(offset) + " do not fit its " +
+                std::to_string(buffer.bytes) + " bytes");
+  if (buffer.mapped) {
+    char* device = static_cast<char*>(buffer.mapped) + offset;
+    direction == Direction::ToDevice ? std::memcpy(device, host, bytes) : std::memcpy(host, device, bytes);
     return;
   }
-  auto& ctx = impl_->context->impl();
+  auto& ctx = buffer.context->impl();
   std::lock_guard lock(ctx.staging_mutex);
   for (std::size_t done = 0; done < bytes;) {
     std::size_t piece = std::min(kStagingChunkBytes, bytes - done);
     ctx.ensureStaging(piece);
-    std::memcpy(ctx.staging_mapped, static_cast<const char*>(data) + done, piece);
+    if (direction == Direction::ToDevice) std::memcpy(ctx.staging_mapped, host + done, piece);
     ctx.submitOnce([&](vk::raii::CommandBuffer& cmd) {
-      cmd.copyBuffer(*ctx.staging, *impl_->buffer, vk::BufferCopy(0, offset + done, piece));
+      if (direction == Direction::ToDevice)
+        cmd.copyBuffer(*ctx.staging, *buffer.buffer, vk::BufferCopy(0, offset + done, piece));
+      else
+        cmd.copyBuffer(*buffer.buffer, *ctx.staging, vk::BufferCopy(offset + done, 0, piece));
     });
+    if (direction == Direction::ToHost) std::memcpy(host + done, ctx.staging_mapped, piece);
     done += piece;
   }
 }
+}  // namespace
+
+void Buffer::upload(const void* data, std::size_t bytes, std::size_t offset) {
+  // The source is only read (ToDevice); transfer takes one pointer type for both directions.
+  transfer(*impl_, Direction::ToDevice, const_cast<char*>(static_cast<const char*>(data)), bytes, offset);
+}
 
 void Buffer::download(void* data, std::size_t bytes, std::size_t offset) const {
-  if (offset > impl_->bytes || bytes > impl_->bytes - offset)
-    throw Error("download from '" + impl_->name + "': " + std::to_string(bytes) + " bytes at offset " +
-                std::to_string(offset) + " exceed its " + std::to_string(impl_->bytes) + " bytes");
-  if (impl_->mapped) {
-    std::memcpy(data, static_cast<const char*>(impl_->mapped) + offset, bytes);
-    return;
-  }
-  auto& ctx = impl_->context->impl();
-  std::lock_guard lock(ctx.staging_mutex);
-  for (std::size_t done = 0; done < bytes;) {
-    std::size_t piece = std::min(kStagingChunkBytes, bytes - done);
-    ctx.ensureStaging(piece);
-    ctx.submitOnce([&](vk::raii::CommandBuffer& cmd) {
-      cmd.copyBuffer(*impl_->buffer, *ctx.staging, vk::BufferCopy(offset + done, 0, piece));
-    });
-    std::memcpy(static_cast<char*>(data) + done, ctx.staging_mapped, piece);
-    done += piece;
-  }
+  transfer(*impl_, Direction::ToHost, static_cast<char*>(data), bytes, offset);
 }
 
 }  // namespace castforge::gpu

@@ -13,6 +13,7 @@
 #include <unordered_map>
 
 #include "core/error.h"
+#include "mesh/detail/disjoint_sets.h"
 #include "mesh/cgal_bridge.h"
 #include "mesh/mesh_topology.h"
 
@@ -96,19 +97,7 @@ std::vector<char> degenerateFaceMask(const TriangleMesh& mesh) {
   return degenerate;
 }
 
-struct DisjointSets {
-  std::vector<uint32_t> parent;
-  explicit DisjointSets(std::size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0u); }
-  uint32_t find(uint32_t x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  }
-  void unite(uint32_t a, uint32_t b) {
-    a = find(a);
-    b = find(b);
-    if (a != b) parent[std::max(a, b)] = std::min(a, b);
-  }
-};
+using detail::DisjointSets;
 
 // Half-edges of `triangles` grouped by undirected edge: runs of equal key in the sorted array.
 struct HalfEdge {

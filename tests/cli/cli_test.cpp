@@ -111,3 +111,39 @@ TEST(Cli, help_names_units) {
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_NE(r.output.find("mm"), std::string::npos);
 }
+
+TEST(Cli, backend_option_forces_a_backend_and_rejects_unknown_names) {
+  auto j = runJson("--backend gpu devices --json");
+  EXPECT_EQ(j["backend"], "gpu");
+  j = runJson("--backend cpu devices --json");
+  EXPECT_EQ(j["backend"], "cpu");
+  auto r = runCommand(exe() + " --backend fast devices");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("fast"), std::string::npos) << r.output;
+}
+
+TEST(Cli, info_repair_fixes_the_real_skin_scans_orientation) {
+  CASTFORGE_SKIP_WITHOUT_SHARED_DATA();
+  auto path = CASTFORGE_SHARED_MESH("lower-leg-openlimb-mean-skin.stl");
+  auto j = runJson("info " + path.string() + " --repair --json");
+  EXPECT_EQ(j["triangles"], 19161);
+  EXPECT_EQ(j["inconsistent_edges"], 26);
+  EXPECT_EQ(j["after_repair"]["inconsistent_edges"], 0);
+  EXPECT_EQ(j["after_repair"]["boundary_loops"], 1);
+  EXPECT_EQ(j["after_repair"]["manifold"], true);
+}
+
+TEST(Cli, trims_the_real_ampscan_to_a_tube) {
+  CASTFORGE_SKIP_WITHOUT_SHARED_DATA();
+  auto path = CASTFORGE_SHARED_MESH("lower-leg-ampscan.stl");
+  auto dir = scratchDir("cli_trim_ampscan");
+  auto info = runJson("info " + path.string() + " --json --no-self-intersections");
+  double z0 = info["bbox_min_mm"][2], z1 = info["bbox_max_mm"][2];
+  double a = z0 + 0.2 * (z1 - z0), b = z0 + 0.8 * (z1 - z0);
+  auto out = (dir / "region.ply").string();
+  auto j = runJson("trim " + path.string() + " --plane 0,0," + std::to_string(a) + ",0,0,1 --plane 0,0," + std::to_string(b) +
+                   ",0,0,-1 -o " + out + " --json");
+  EXPECT_EQ(j["boundary_loops"], 2);
+  EXPECT_EQ(j["components"], 1);
+  EXPECT_NEAR(double(j["bbox_size_mm"][2]), b - a, 1e-3);
+}
