@@ -70,6 +70,9 @@ run_demo() {
   "$cf" trim "$out/forearm.ply" --plane 0,0,20,0,0,1 --plane 0,0,230,0,0,-1 -o "$out/forearm-cast-region.ply"
   "$cf" info "$out/forearm-cast-region.ply"
   for part in lower-leg neck; do "$cf" sample "$part" -o "$out/$part.ply"; done
+  # Thermal stage from images: a synthetic 2 x 4-view capture of the forearm, mapped back onto it.
+  "$cf" sample forearm -o "$out/forearm.ply" --thermal "$out/forearm-capture"
+  "$cf" thermal "$out/forearm-cast-region.ply" --capture "$out/forearm-capture/capture/capture.json" -o "$out/thermal"
   log "demo results are in $PWD/$out"
 }
 

@@ -1,3 +1,5 @@
 find_package(benchmark REQUIRED)
 add_executable(castforge_bench_primitives primitives_bench.cpp)
 target_link_libraries(castforge_bench_primitives PRIVATE castforge_gpu benchmark::benchmark)
+add_executable(castforge_bench_thermal thermal_bench.cpp)
+target_link_libraries(castforge_bench_thermal PRIVATE castforge_thermal castforge_sample benchmark::benchmark)

@@ -12,6 +12,7 @@ void addDevicesCommand(CLI::App& app);
 void addInfoCommand(CLI::App& app);
 void addSampleCommand(CLI::App& app);
 void addTrimCommand(CLI::App& app);
+void addThermalCommand(CLI::App& app);
 
 /// Prints `figures` as one JSON object when --json was given, else the human-readable `text`.
 void printResult(bool json, const nlohmann::json& figures, const std::string& text);

@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   castforge::cli::addInfoCommand(app);
   castforge::cli::addSampleCommand(app);
   castforge::cli::addTrimCommand(app);
+  castforge::cli::addThermalCommand(app);
   try {
     std::vector<std::string> names;
     for (const auto* sub : app.get_subcommands({})) names.push_back(sub->get_name());

@@ -1,4 +1,6 @@
 // castforge sample: the embedded sample body parts (docs/samples.md).
+#include <filesystem>
+#include <optional>
 #include <sstream>
 
 #include "commands.h"
@@ -6,6 +8,8 @@
 #include "mesh/mesh_io.h"
 #include "mesh/mesh_repair.h"
 #include "sample/body_part.h"
+#include "thermal/capture.h"
+#include "thermal/synthetic_capture.h"
 
 namespace castforge::cli {
 
@@ -17,6 +21,9 @@ void addSampleCommand(CLI::App& app) {
     std::size_t triangles = 120000;
     uint64_t seed = 0;
     bool json = false;
+    std::string thermal_dir;
+    int views = 4;
+    double noise_celsius = 0;
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("PART", args->part, "forearm, lower-leg or neck")->required();
@@ -25,11 +32,35 @@ void addSampleCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--seed", args->seed, "0 = the nominal shape; other values a deterministic individual variation")
       ->capture_default_str();
+  cmd->add_option("--thermal", args->thermal_dir,
+                  "Also write a synthetic thermal capture into this folder: <part>.ply with the true per-vertex T and tau "
+                  "(degC), and capture/ with capture.json, 16-bit radiometric PNGs (0.01 degC per unit) and camera files "
+                  "for the T and tau sets (docs/synthetic-capture.md)");
+  cmd->add_option("--views", args->views, "Cameras of the synthetic rig, 1 to 8")->capture_default_str();
+  cmd->add_option("--noise", args->noise_celsius, "Per-pixel sensor noise of the synthetic images, degC (standard deviation)")
+      ->capture_default_str();
   cmd->add_flag("--json", args->json, "Print a JSON object of the figures");
   cmd->callback([args] {
     auto part = sample::parseBodyPart(args->part);
     auto m = sample::generateSample(part, {.target_triangles = args->triangles, .seed = args->seed});
+    std::optional<thermal::Capture> capture;
+    if (!args->thermal_dir.empty()) {
+      auto fields = thermal::syntheticThermalFields(m, {.part = part, .seed = args->seed});
+      thermal::SyntheticCaptureOptions options;
+      options.rig.count = args->views;
+      options.noise_celsius = args->noise_celsius;
+      options.seed = args->seed;
+      options.body_part = std::string(sample::bodyPartName(part));
+      capture = thermal::renderSyntheticCapture(m, fields, options);
+      m.vertex_properties["T"] = fields.T;
+      m.vertex_properties["tau"] = fields.tau;
+    }
     mesh::writeMesh(args->output, m);
+    if (capture) {
+      std::filesystem::create_directories(std::filesystem::path(args->thermal_dir) / "capture");
+      mesh::writeMesh(std::filesystem::path(args->thermal_dir) / (std::string(sample::bodyPartName(part)) + ".ply"), m);
+      thermal::writeCapture(std::filesystem::path(args->thermal_dir) / "capture", *capture);
+    }
     auto report = mesh::inspectMesh(m, {.self_intersections = false});
     Eigen::Vector3d size = report.bbox_max - report.bbox_min;
     nlohmann::json j{{"part", args->part},     {"seed", args->seed},         {"output", args->output},

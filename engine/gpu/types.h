@@ -11,6 +11,12 @@ struct alignas(16) Float4 {
 };
 static_assert(sizeof(Float4) == 16 && alignof(Float4) == 16, "Float4 must match GLSL vec4 (std430)");
 
+struct alignas(8) Float2 {
+  float x = 0, y = 0;
+  friend bool operator==(const Float2&, const Float2&) = default;
+};
+static_assert(sizeof(Float2) == 8 && alignof(Float2) == 8, "Float2 must match GLSL vec2 (std430)");
+
 struct Double4 {
   double x = 0, y = 0, z = 0, w = 0;
 };

@@ -1,0 +1,91 @@
+#pragma once
+// @brief Thermal-camera model: OpenCV's pinhole camera with radial-tangential distortion, placed in
+// the mesh's millimetre frame; loading and saving OpenCV FileStorage files; and the `rig` set-up of
+// N cameras evenly spaced around the limb.
+//
+//   castforge::thermal::Camera cam = castforge::thermal::loadCamera("views/front.yml");
+//   Eigen::Vector3d pc = cam.toCamera(vertex);             // mm, camera frame (x right, y down, z forward)
+//   if (pc.z() > 0) Eigen::Vector2d px = cam.projectDistorted(pc);  // pixel; (0, 0) = centre of the top-left pixel
+//
+// Conventions are OpenCV's (cv::projectPoints): x_cam = R x_world + t, distortion (k1, k2, p1, p2, k3).
+
+#include <Eigen/Core>
+#include <array>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "mesh/triangle_mesh.h"
+
+namespace castforge::thermal {
+
+struct CameraIntrinsics {
+  double fx = 0, fy = 0;  ///< focal lengths, pixels
+  double cx = 0, cy = 0;  ///< principal point, pixels
+  std::array<double, 5> distortion{};  ///< k1, k2, p1, p2, k3 (OpenCV order); zeros = ideal pinhole
+  int width = 0, height = 0;           ///< image size the intrinsics belong to, pixels
+};
+
+struct Camera {
+  std::string name;
+  CameraIntrinsics intrinsics;
+  Eigen::Matrix3d rotation = Eigen::Matrix3d::Identity();  ///< world -> camera
+  Eigen::Vector3d translation = Eigen::Vector3d::Zero();   ///< world -> camera, mm
+
+  Eigen::Vector3d toCamera(const Eigen::Vector3d& world) const { return rotation * world + translation; }
+  /// Camera centre in the world frame, mm.
+  Eigen::Vector3d center() const { return -rotation.transpose() * translation; }
+  /// Pixel of a camera-frame point (z > 0) without distortion: the depth map's image space.
+  Eigen::Vector2d projectIdeal(const Eigen::Vector3d& camera_point) const;
+  /// Pixel of a camera-frame point (z > 0) with distortion: where the thermal image shows it.
+  Eigen::Vector2d projectDistorted(const Eigen::Vector3d& camera_point) const;
+};
+
+/// Reads an OpenCV FileStorage file (.yml, .yaml, .json, .xml) with `camera_matrix` (3x3),
+/// `distortion_coefficients` (4, 5 or more values; only k1 k2 p1 p2 k3 are used, more non-zero ones
+/// are an error), `image_width`, `image_height`, and the pose as `rotation_matrix` (3x3) or
+/// `rotation_vector` (Rodrigues, 3), plus `translation` (3, mm). Throws InputError naming the file
+/// and the missing or invalid field.
+Camera loadCamera(const std::filesystem::path& path);
+/// Writes the same fields (rotation as rotation_matrix) through writeFileAtomically.
+void saveCamera(const std::filesystem::path& path, const Camera& camera);
+/// Throws InputError (prefixed by `context`) unless the focal lengths are finite and positive, the
+/// principal point, distortion and translation finite, the image size is positive, and the rotation
+/// is orthonormal with determinant +1 (within 1e-6).
+void validateCamera(const Camera& camera, const std::string& context);
+
+/// The common capture set-up: `count` cameras evenly spaced around the limb's axis (limbAxis: the
+/// line through a trimmed region's end loops, else a PCA of its area-weighted vertex positions), all at `distance_mm` from the axis and at
+/// `height_fraction` along it, each looking at the axis point at its height (optical axis
+/// perpendicular to the limb axis), image "up" along the limb axis.
+/// Angle 0 is the reference direction: the world axis (x, y, z) least aligned with the limb axis
+/// (ties go to x, then y) made perpendicular to it, so +x for a limb along z; camera i is at
+/// start_angle_deg + i * 360 / count degrees, counter-clockwise about the axis direction. Camera +y
+/// (image down) is minus the axis direction. Cameras are named "rig_<i>". count outside 1..8, a
+/// non-positive distance, height_fraction outside [0, 1] or invalid intrinsics throw InputError.
+struct RigOptions {
+  int count = 4;                        ///< 1 to 8 views
+  double distance_mm = 500;             ///< from the axis
+  double height_fraction = 0.5;         ///< 0 = the axis' lower end (min projection), 1 = upper end
+  double start_angle_deg = 0;           ///< angle of the first camera around the axis
+  CameraIntrinsics intrinsics{.fx = 600, .fy = 600, .cx = 319.5, .cy = 239.5, .distortion = {}, .width = 640, .height = 480};
+};
+std::vector<Camera> rigCameras(const mesh::TriangleMesh& mesh, const RigOptions& options);
+
+/// Principal axis of a surface: area-weighted centroid, unit direction of largest variance (sign
+/// chosen so that its largest-magnitude component is positive, hence deterministic), and the extent
+/// [min, max] of the vertices' projections on it (mm from the centroid).
+struct PrincipalAxis {
+  Eigen::Vector3d centroid, direction;
+  double min_projection = 0, max_projection = 0;
+};
+PrincipalAxis principalAxis(const mesh::TriangleMesh& mesh);
+
+/// The limb's axis: for an open tube with exactly two boundary loops (a trimmed scan, a sample body
+/// part) the line through the centres of its two end loops (length-weighted edge midpoints);
+/// otherwise principalAxis. The largest variance is not enough: on a short, wide part such as the
+/// neck (100 mm long, 120 mm across) it lies across the tube. Same sign rule as principalAxis;
+/// centroid = midpoint of the two loop centres; projections of the vertices as in principalAxis.
+PrincipalAxis limbAxis(const mesh::TriangleMesh& mesh);
+
+}  // namespace castforge::thermal

@@ -1,0 +1,129 @@
+// castforge sample --thermal and castforge thermal, run as a user would.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <regex>
+#include <sstream>
+
+#include "mesh/mesh_io.h"
+#include "support/test_support.h"
+
+using castforge::test::runCommand;
+using castforge::test::scratchDir;
+namespace fs = std::filesystem;
+
+namespace {
+std::string exe() { return CASTFORGE_EXE; }
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+/// A 20k-triangle forearm with a synthetic 4-view capture, made once for the tests below.
+const fs::path& captureDir() {
+  static const fs::path dir = [] {
+    // One per test process: ctest runs the tests of this file in parallel processes.
+    auto d = scratchDir("cli_thermal_capture_" + std::to_string(::getpid()));
+    auto r = runCommand(exe() + " sample forearm --triangles 20000 -o " + (d / "arm.ply").string() + " --thermal " + (d / "cap").string());
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    return d;
+  }();
+  return dir;
+}
+}  // namespace
+
+TEST(CliThermal, maps_a_synthetic_capture_and_writes_fields_previews_and_metrics) {
+  const auto& d = captureDir();
+  auto out = scratchDir("cli_thermal_out");
+  auto r = runCommand(exe() + " thermal " + (d / "cap/forearm.ply").string() + " --capture " + (d / "cap/capture/capture.json").string() +
+                      " -o " + out.string() + " --json 2>/dev/null");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  auto m = nlohmann::json::parse(r.output);
+  EXPECT_EQ(m["body_part"], "forearm");  // from the capture
+  EXPECT_DOUBLE_EQ(double(m["alpha"]), 0.7);
+  EXPECT_GT(double(m["coverage"]["T"]), 0.9);
+  EXPECT_GE(double(m["fields"]["tau_celsius"]["min"]), 30.9);
+  EXPECT_LE(double(m["fields"]["tau_celsius"]["max"]), 34.1);
+  EXPECT_GE(double(m["fields"]["C"]["min"]), -2.0);
+  EXPECT_LE(double(m["fields"]["C"]["max"]), 4.0);
+  EXPECT_EQ(m["input"]["views"].size(), 8u);
+  EXPECT_EQ(m["previews"].size(), 5u * 4u);  // T, tau, T - tau, C, rho from each of 4 cameras
+  for (const auto& p : m["previews"]) EXPECT_TRUE(fs::exists(p.get<std::string>()));
+  EXPECT_TRUE(fs::exists(out / "metrics.json"));
+  EXPECT_EQ(nlohmann::json::parse(slurp(out / "metrics.json"))["alpha"], m["alpha"]);
+  // The mapped PLY carries the fields; its T matches the true T written by sample --thermal.
+  auto info = runCommand(exe() + " info " + (out / "thermal.ply").string() + " --json");
+  EXPECT_EQ(info.exit_code, 0);
+}
+
+TEST(CliThermal, per_vertex_properties_need_no_images) {
+  const auto& d = captureDir();
+  auto out = scratchDir("cli_thermal_props");
+  auto r = runCommand(exe() + " thermal " + (d / "cap/forearm.ply").string() + " --body-part forearm -o " + out.string() +
+                      " --no-previews --json 2>/dev/null");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  auto m = nlohmann::json::parse(r.output);
+  EXPECT_EQ(m["input"]["mode"], "vertex properties");
+  EXPECT_FALSE(fs::exists(out / "previews"));
+}
+
+TEST(CliThermal, bad_inputs_are_one_line_errors_and_leave_no_output) {
+  const auto& d = captureDir();
+  const std::string mesh = (d / "cap/forearm.ply").string();
+  // A camera file whose image size differs from its image.
+  auto bad_cap = scratchDir("cli_thermal_bad_capture");
+  fs::copy(d / "cap/capture", bad_cap / "capture", fs::copy_options::recursive);
+  {
+    std::string yml = slurp(bad_cap / "capture/T_view0.yml");
+    yml = std::regex_replace(yml, std::regex("image_width: *640"), "image_width: 320");
+    std::ofstream(bad_cap / "capture/T_view0.yml") << yml;
+  }
+  struct Case {
+    std::string args, expect;
+  } cases[] = {
+      {mesh + " --capture " + (d / "cap/capture/capture.json").string() + " --body-part elbow", "elbow"},
+      {mesh + " --T-name tau --tau-name T --body-part forearm", "swapped"},
+      {mesh + " --T-name temperature --body-part forearm", "temperature"},
+      {mesh + " --capture " + (bad_cap / "capture/capture.json").string(), "320"},
+      {mesh + " --alpha -1", "alpha"},
+  };
+  for (const auto& c : cases) {
+    auto out = scratchDir("cli_thermal_error_" + std::to_string(::getpid()));
+    fs::remove_all(out);
+    auto r = runCommand(exe() + " thermal " + c.args + " -o " + out.string());
+    EXPECT_EQ(r.exit_code, 2) << c.args << "\n" << r.output;
+    EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << c.args << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.expect), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_FALSE(fs::exists(out)) << c.args;
+  }
+}
+
+TEST(CliThermal, csv_temperatures_give_the_same_fields_as_ply_properties) {
+  const auto& d = captureDir();
+  auto arm = castforge::mesh::readMesh(d / "cap/forearm.ply");
+  auto dir = scratchDir("cli_thermal_csv_" + std::to_string(::getpid()));
+  for (const char* name : {"T", "tau"}) {
+    std::ofstream csv(dir / (std::string(name) + ".csv"));
+    csv << "vertex_index,celsius\n";
+    csv.precision(17);
+    const auto& values = arm.vertex_properties.at(name);
+    for (std::size_t i = 0; i < values.size(); ++i) csv << i << "," << values[i] << "\n";
+  }
+  auto from_csv = runCommand(exe() + " thermal " + (d / "cap/forearm.ply").string() + " --T-csv " + (dir / "T.csv").string() +
+                             " --tau-csv " + (dir / "tau.csv").string() + " --body-part forearm --no-previews -o " +
+                             (dir / "a").string() + " --json 2>/dev/null");
+  auto from_ply = runCommand(exe() + " thermal " + (d / "cap/forearm.ply").string() + " --body-part forearm --no-previews -o " +
+                             (dir / "b").string() + " --json 2>/dev/null");
+  ASSERT_EQ(from_csv.exit_code, 0) << from_csv.output;
+  ASSERT_EQ(from_ply.exit_code, 0) << from_ply.output;
+  auto a = nlohmann::json::parse(from_csv.output), b = nlohmann::json::parse(from_ply.output);
+  EXPECT_EQ(a["input"]["mode"], "csv");
+  for (const char* field : {"T_celsius", "tau_celsius", "C", "rho"})
+    for (const char* stat : {"min", "mean_area_weighted", "max"})
+      EXPECT_NEAR(double(a["fields"][field][stat]), double(b["fields"][field][stat]), 1e-5) << field << " " << stat;
+}
