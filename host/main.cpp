@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <iostream>
 
 #include "commands.h"
@@ -51,6 +52,10 @@ int main(int argc, char** argv) {
     std::cerr << "castforge: " << e.what() << " (see castforge --help)\n";
     return 2;
   } catch (const castforge::InputError& e) {
+    std::cerr << "castforge: " << e.what() << "\n";
+    return 2;
+  } catch (const std::filesystem::filesystem_error& e) {
+    // A path the user gave cannot be created or read (a file where a folder is expected, no permission).
     std::cerr << "castforge: " << e.what() << "\n";
     return 2;
   } catch (const std::exception& e) {

@@ -55,12 +55,16 @@ void addSampleCommand(CLI::App& app) {
       m.vertex_properties["T"] = fields.T;
       m.vertex_properties["tau"] = fields.tau;
     }
-    mesh::writeMesh(args->output, m);
+    // The capture first (it checks every image before writing any), the meshes last.
     if (capture) {
-      std::filesystem::create_directories(std::filesystem::path(args->thermal_dir) / "capture");
-      mesh::writeMesh(std::filesystem::path(args->thermal_dir) / (std::string(sample::bodyPartName(part)) + ".ply"), m);
-      thermal::writeCapture(std::filesystem::path(args->thermal_dir) / "capture", *capture);
+      const std::filesystem::path dir = args->thermal_dir;
+      if (std::filesystem::exists(dir) && !std::filesystem::is_directory(dir))
+        throw InputError("--thermal " + args->thermal_dir + ": exists and is not a folder");
+      // Offset -100 degC: 16-bit PNGs at 0.01 degC per unit then hold -100 to 555 degC, noise included.
+      thermal::writeCapture(dir / "capture", *capture, {.scale = 0.01, .offset = -100.0, .float_tiff = false});
+      mesh::writeMesh(dir / (std::string(sample::bodyPartName(part)) + ".ply"), m);
     }
+    mesh::writeMesh(args->output, m);
     auto report = mesh::inspectMesh(m, {.self_intersections = false});
     Eigen::Vector3d size = report.bbox_max - report.bbox_min;
     nlohmann::json j{{"part", args->part},     {"seed", args->seed},         {"output", args->output},

@@ -147,7 +147,19 @@ void addThermalCommand(CLI::App& app) {
       metrics["backend"] = mapped.backend;
       metrics["device"] = mapped.device;
       metrics["time_ms"] = {{"projection", mapped.projection_ms}, {"harmonic_fill", mapped.fill_ms}};
-      for (const auto& view : cap.T) preview_cameras.push_back(view.camera);
+      // Each distinct camera of both sets, named after the first view taken with it.
+      for (const auto* set : {&cap.T, &cap.tau})
+        for (const auto& view : *set) {
+          auto same = [&](const thermal::Camera& c) {
+            const auto &a = c.intrinsics, &b = view.camera.intrinsics;
+            return c.rotation == view.camera.rotation && c.translation == view.camera.translation && a.fx == b.fx && a.fy == b.fy &&
+                   a.cx == b.cx && a.cy == b.cy && a.distortion == b.distortion && a.width == b.width && a.height == b.height;
+          };
+          if (std::none_of(preview_cameras.begin(), preview_cameras.end(), same)) {
+            preview_cameras.push_back(view.camera);
+            preview_cameras.back().name = view.name;
+          }
+        }
     } else {
       std::vector<uint8_t> T_known, tau_known;
       if (!args->T_csv.empty()) {
@@ -207,12 +219,10 @@ void addThermalCommand(CLI::App& app) {
                           {"area_fraction", sensitivity.clamped_area_fraction}};
     metrics["warnings"] = warnings;
 
-    // Everything is computed: write the outputs (each atomically).
-    fs::path out = args->output;
-    fs::create_directories(out);
-    mesh::writeMesh(out / "thermal.ply", scan);
+    // Render every preview to memory first: a failure then leaves no output at all.
+    std::vector<std::pair<fs::path, std::vector<uint8_t>>> pngs;
+    const fs::path out = args->output;
     if (!args->no_previews) {
-      fs::create_directories(out / "previews");
       auto T_range = std::minmax({stats(T, areas).min, stats(tau, areas).min, stats(T, areas).max, stats(tau, areas).max});
       struct Field {
         const char* file;
@@ -231,13 +241,20 @@ void addThermalCommand(CLI::App& app) {
           std::string cam = camera.name;
           std::replace(cam.begin(), cam.end(), '/', '_');
           fs::path file = out / "previews" / (std::string(f.file) + "_" + cam + ".png");
-          thermal::writeFieldPreview(file, scan, *f.values, camera, f.options);
+          pngs.emplace_back(file, thermal::renderFieldPreview(scan, *f.values, camera, f.options));
           previews.push_back(file.string());
         }
       metrics["previews"] = previews;
     }
+    if (fs::exists(out) && !fs::is_directory(out)) throw InputError("-o " + out.string() + ": exists and is not a folder");
+    fs::create_directories(out);
+    if (!pngs.empty()) fs::create_directories(out / "previews");
+    for (const auto& [file, png] : pngs)
+      writeFileAtomically(file, [&](std::ostream& os) { os.write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size())); });
+    mesh::writeMesh(out / "thermal.ply", scan);
     metrics["time_ms"]["total"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     const std::string text = metrics.dump(2);
+    // Written last: a metrics.json on disk means every other output is complete.
     writeFileAtomically(out / "metrics.json", [&](std::ostream& os) { os << text << "\n"; });
     for (const auto& w : warnings) std::cerr << "castforge: warning: " << w << "\n";
     std::ostringstream summary;

@@ -448,7 +448,7 @@ std::vector<Camera> rigCameras(const mesh::TriangleMesh& mesh, const RigOptions&
   // then y), made perpendicular to it. For a limb along z this is +x, and angle 90 is +y.
   int least = 0;
   for (int i = 1; i < 3; ++i)
-    if (std::abs(d[i]) < std::abs(d[least])) least = i;
+    if (std::abs(d[i]) < std::abs(d[least]) - 1e-6) least = i;  // near-equal counts as a tie: rounding must not pick
   const Eigen::Vector3d world_axis = Eigen::Vector3d::Unit(least);
   const Eigen::Vector3d e0 = (world_axis - world_axis.dot(d) * d).normalized();
   const Eigen::Vector3d e1 = d.cross(e0);

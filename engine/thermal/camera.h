@@ -59,6 +59,7 @@ void validateCamera(const Camera& camera, const std::string& context);
 /// `height_fraction` along it, each looking at the axis point at its height (optical axis
 /// perpendicular to the limb axis), image "up" along the limb axis.
 /// Angle 0 is the reference direction: the world axis (x, y, z) least aligned with the limb axis
+/// (components within 1e-6 are a tie, resolved to x, then y)
 /// (ties go to x, then y) made perpendicular to it, so +x for a limb along z; camera i is at
 /// start_angle_deg + i * 360 / count degrees, counter-clockwise about the axis direction. Camera +y
 /// (image down) is minus the axis direction. Cameras are named "rig_<i>". count outside 1..8, a

@@ -287,6 +287,17 @@ void writeCapture(const std::filesystem::path& folder, const Capture& capture, c
   if (ec || !std::filesystem::is_directory(folder)) throw InputError(where + ": cannot create capture folder: " + ec.message());
   if (image_options.float_tiff) throw InputError(where + ": capture images are 16-bit PNG; float_tiff is not available here");
 
+  // Check every image before writing anything, so a capture that cannot be stored leaves no files.
+  for (const auto* set : {&capture.T, &capture.tau})
+    for (const ThermalView& view : *set)
+      for (std::size_t p = 0; p < view.image.celsius.size(); ++p) {
+        const double raw = std::round((double(view.image.celsius[p]) - image_options.offset) / image_options.scale);
+        if (!(raw >= 0 && raw <= 65535))
+          throw InputError(where + ": view " + view.name + ": pixel " + std::to_string(p) + " (" +
+                           std::to_string(view.image.celsius[p]) + " degC) does not fit a 16-bit PNG with scale " +
+                           std::to_string(image_options.scale) + " and offset " + std::to_string(image_options.offset));
+      }
+
   nlohmann::ordered_json root;
   root["format"] = kFormat;
   root["version"] = kVersion;

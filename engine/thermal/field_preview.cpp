@@ -24,8 +24,14 @@ std::string label(double v, const std::string& unit) {
 
 void writeFieldPreview(const std::filesystem::path& path, const mesh::TriangleMesh& mesh, const std::vector<double>& values,
                        const Camera& camera, const PreviewOptions& options) {
+  const std::vector<uint8_t> png = renderFieldPreview(mesh, values, camera, options);
+  writeFileAtomically(path, [&](std::ostream& os) { os.write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size())); });
+}
+
+std::vector<uint8_t> renderFieldPreview(const mesh::TriangleMesh& mesh, const std::vector<double>& values, const Camera& camera,
+                                        const PreviewOptions& options) {
   if (values.size() != mesh.vertexCount())
-    throw Error("preview " + path.string() + ": " + std::to_string(values.size()) + " values for " +
+    throw Error("preview " + options.title + ": " + std::to_string(values.size()) + " values for " +
                 std::to_string(mesh.vertexCount()) + " vertices");
   const DepthMap depth = rasterizeDepth(mesh, camera, /*with_faces=*/true);
   double lo = options.min.value_or(*std::min_element(values.begin(), values.end()));
@@ -87,8 +93,8 @@ void writeFieldPreview(const std::filesystem::path& path, const mesh::TriangleMe
   cv::putText(canvas, camera.name, {8, H - 10}, cv::FONT_HERSHEY_SIMPLEX, font, text_color, 1, cv::LINE_AA);
 
   std::vector<uchar> png;
-  if (!cv::imencode(".png", canvas, png)) throw Error("preview " + path.string() + ": PNG encoding failed");
-  writeFileAtomically(path, [&](std::ostream& os) { os.write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size())); });
+  if (!cv::imencode(".png", canvas, png)) throw Error("preview " + options.title + ": PNG encoding failed");
+  return png;
 }
 
 }  // namespace castforge::thermal

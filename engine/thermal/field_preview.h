@@ -5,6 +5,7 @@
 //   castforge::thermal::writeFieldPreview("out/previews/C_front.png", scan, s.C, camera,
 //                                         {.title = "C (thermal-comfort sensitivity)", .unit = ""});
 
+#include <cstdint>
 #include <filesystem>
 #include <optional>
 #include <string>
@@ -30,5 +31,8 @@ struct PreviewOptions {
 /// through writeFileAtomically.
 void writeFieldPreview(const std::filesystem::path& path, const mesh::TriangleMesh& mesh, const std::vector<double>& values,
                        const Camera& camera, const PreviewOptions& options);
+/// The same picture as PNG bytes, for callers that write all their outputs only once everything is computed.
+std::vector<uint8_t> renderFieldPreview(const mesh::TriangleMesh& mesh, const std::vector<double>& values, const Camera& camera,
+                                        const PreviewOptions& options);
 
 }  // namespace castforge::thermal

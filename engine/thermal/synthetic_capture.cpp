@@ -127,7 +127,7 @@ LimbFrame limbFrame(const mesh::TriangleMesh& mesh) {
   // for a sample body part (and coincides with its cross-section parameter angle phi).
   int least = 0;
   for (int i = 1; i < 3; ++i)
-    if (std::abs(frame.axis[i]) < std::abs(frame.axis[least])) least = i;
+    if (std::abs(frame.axis[i]) < std::abs(frame.axis[least]) - 1e-6) least = i;  // as rigCameras: near-equal is a tie
   const Eigen::Vector3d w = Eigen::Vector3d::Unit(least);
   frame.e0 = (w - w.dot(frame.axis) * frame.axis).normalized();
   frame.e1 = frame.axis.cross(frame.e0);

@@ -31,8 +31,11 @@ TemperatureMap blend(const mesh::TriangleMesh& mesh, const ViewAccumulation& acc
                      const std::vector<double>& areas, const MappingOptions& options, const std::string& set,
                      std::vector<std::string>& warnings) {
   for (std::size_t v = 0; v < views.size(); ++v)
-    if (acc.vertices_seen_per_view[v] == 0)
+    if (acc.vertices_seen_per_view[v] == 0) {
+      if (views[v].image.invalidPixels() == views[v].image.celsius.size())
+        throw InputError("view " + views[v].name + ": every pixel of its image is NaN (no data)");
       throw InputError("view " + views[v].name + " sees no vertex of the mesh: is its camera looking away from it or misplaced?");
+    }
   const std::size_t V = mesh.vertexCount();
   TemperatureMap map;
   map.celsius.assign(V, 0.0);
@@ -50,6 +53,10 @@ TemperatureMap blend(const mesh::TriangleMesh& mesh, const ViewAccumulation& acc
   map.coverage = total_area > 0 ? seen_area / total_area : 0;
   if (seen_area == 0) throw InputError(set + " views: no vertex is seen well enough (summed weight >= min_weight)");
   map.filled_vertices = V - std::size_t(std::count(map.seen.begin(), map.seen.end(), uint8_t(1)));
+  // Below a few percent the fill would invent nearly the whole field: a wrong capture, not a result.
+  if (map.coverage < 0.05)
+    throw InputError(set + " views see only " + percent(map.coverage) +
+                     " of the surface: are the cameras placed for this scan (same frame, mm)?");
   if (map.coverage < 0.5)
     warnings.push_back(set + " views cover only " + percent(map.coverage) + " of the surface; the rest is interpolated");
   map.celsius = harmonicFill(mesh, std::move(map.celsius), map.seen, &warnings);
@@ -182,8 +189,23 @@ MappingResult mapCapture(const mesh::TriangleMesh& mesh, const Capture& capture,
   result.backend = gpu::backendName(backend);
   result.device = backend == gpu::Backend::Gpu ? context->device().name : "native C++ (TBB)";
 
-  const auto normals = vertexNormals(mesh);
+  auto normals = vertexNormals(mesh);
   const auto areas = vertexAreas(mesh);
+  // Scans may come wound inward (a repaired open tube keeps whichever orientation flipped fewer
+  // faces): the visibility test needs normals pointing out of the limb, away from its axis.
+  {
+    const PrincipalAxis axis = limbAxis(mesh);
+    double outward = 0;
+    for (std::size_t v = 0; v < normals.size(); ++v) {
+      Eigen::Vector3d radial = mesh.positions[v] - axis.centroid;
+      radial -= radial.dot(axis.direction) * axis.direction;
+      if (double len = radial.norm(); len > 0) outward += areas[v] * normals[v].cast<double>().dot(radial / len);
+    }
+    if (outward < 0) {
+      for (auto& n : normals) n = -n;
+      result.warnings.push_back("the scan's faces are wound inward (normals point into the limb); the mapping uses flipped normals");
+    }
+  }
   reportProgress(options.progress, "thermal mapping", 0.0);
   auto start = Clock::now();
   ViewAccumulation acc_T, acc_tau;

@@ -2,12 +2,14 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <sstream>
 
 #include "mesh/mesh_io.h"
+#include "thermal/camera.h"
 #include "support/test_support.h"
 
 using castforge::test::runCommand;
@@ -57,8 +59,20 @@ TEST(CliThermal, maps_a_synthetic_capture_and_writes_fields_previews_and_metrics
   EXPECT_TRUE(fs::exists(out / "metrics.json"));
   EXPECT_EQ(nlohmann::json::parse(slurp(out / "metrics.json"))["alpha"], m["alpha"]);
   // The mapped PLY carries the fields; its T matches the true T written by sample --thermal.
-  auto info = runCommand(exe() + " info " + (out / "thermal.ply").string() + " --json");
-  EXPECT_EQ(info.exit_code, 0);
+  auto mapped = castforge::mesh::readMesh(out / "thermal.ply");
+  auto truth = castforge::mesh::readMesh(d / "cap/forearm.ply");
+  ASSERT_EQ(mapped.vertexCount(), truth.vertexCount());
+  for (const char* name : {"T", "tau", "C", "rho", "T_seen", "tau_seen"}) ASSERT_TRUE(mapped.vertex_properties.count(name)) << name;
+  double sum = 0;
+  std::size_t seen = 0;
+  for (std::size_t i = 0; i < mapped.vertexCount(); ++i)
+    if (mapped.vertex_properties["T_seen"][i] > 0.5) {
+      const double e = mapped.vertex_properties["T"][i] - truth.vertex_properties["T"][i];
+      sum += e * e;
+      ++seen;
+    }
+  EXPECT_GT(seen, mapped.vertexCount() * 9 / 10);
+  EXPECT_LT(std::sqrt(sum / double(seen)), 0.2);
 }
 
 TEST(CliThermal, per_vertex_properties_need_no_images) {
@@ -78,10 +92,33 @@ TEST(CliThermal, bad_inputs_are_one_line_errors_and_leave_no_output) {
   // A camera file whose image size differs from its image.
   auto bad_cap = scratchDir("cli_thermal_bad_capture");
   fs::copy(d / "cap/capture", bad_cap / "capture", fs::copy_options::recursive);
+  fs::copy(d / "cap/capture", bad_cap / "other", fs::copy_options::recursive);
   {
     std::string yml = slurp(bad_cap / "capture/T_view0.yml");
     yml = std::regex_replace(yml, std::regex("image_width: *640"), "image_width: 320");
     std::ofstream(bad_cap / "capture/T_view0.yml") << yml;
+  }
+  {
+    // A tau view whose camera is turned around (rotation rows 0 and 2 negated: still a rotation).
+    auto camera = castforge::thermal::loadCamera(d / "cap/capture/tau_view1.yml");
+    const Eigen::Vector3d centre = camera.center();
+    camera.rotation = Eigen::Vector3d(-1, 1, -1).asDiagonal() * camera.rotation;
+    camera.translation = -camera.rotation * centre;
+    castforge::thermal::saveCamera(bad_cap / "other/tau_view1_away.yml", camera);
+    auto cam = nlohmann::json::parse(slurp(d / "cap/capture/capture.json"));
+    cam["tau"]["views"][1]["camera"] = "tau_view1_away.yml";
+    std::ofstream(bad_cap / "other/away.json") << cam.dump(2);
+    // A T view whose image is all NaN: a CSV matrix of "nan".
+    std::ofstream nan_csv(bad_cap / "other/nan.csv");
+    for (int y = 0; y < 480; ++y) {
+      for (int x = 0; x < 640; ++x) nan_csv << (x ? ",nan" : "nan");
+      nan_csv << "\n";
+    }
+    auto nan = nlohmann::json::parse(slurp(d / "cap/capture/capture.json"));
+    nan["T"]["views"][2]["image"] = "nan.csv";
+    nan["T"]["views"][2]["scale"] = 1.0;
+    nan["T"]["views"][2]["offset"] = 0.0;
+    std::ofstream(bad_cap / "other/nan.json") << nan.dump(2);
   }
   struct Case {
     std::string args, expect;
@@ -91,6 +128,8 @@ TEST(CliThermal, bad_inputs_are_one_line_errors_and_leave_no_output) {
       {mesh + " --T-name temperature --body-part forearm", "temperature"},
       {mesh + " --capture " + (bad_cap / "capture/capture.json").string(), "320"},
       {mesh + " --alpha -1", "alpha"},
+      {mesh + " --capture " + (bad_cap / "other/away.json").string(), "looking away"},
+      {mesh + " --capture " + (bad_cap / "other/nan.json").string(), "NaN"},
   };
   for (const auto& c : cases) {
     auto out = scratchDir("cli_thermal_error_" + std::to_string(::getpid()));
@@ -126,4 +165,14 @@ TEST(CliThermal, csv_temperatures_give_the_same_fields_as_ply_properties) {
   for (const char* field : {"T_celsius", "tau_celsius", "C", "rho"})
     for (const char* stat : {"min", "mean_area_weighted", "max"})
       EXPECT_NEAR(double(a["fields"][field][stat]), double(b["fields"][field][stat]), 1e-5) << field << " " << stat;
+}
+
+TEST(CliThermal, sample_thermal_into_a_file_path_fails_before_writing_anything) {
+  auto dir = scratchDir("cli_sample_thermal_bad_" + std::to_string(::getpid()));
+  std::ofstream(dir / "occupied") << "not a folder";
+  auto r = runCommand(exe() + " sample forearm --triangles 5000 -o " + (dir / "arm.ply").string() + " --thermal " +
+                      (dir / "occupied").string());
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("occupied"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "arm.ply"));
 }

@@ -6,6 +6,7 @@
 
 #include "../gpu/gpu_test_support.h"
 #include "core/error.h"
+#include "mesh/trim.h"
 #include "sample/body_part.h"
 #include "thermal/synthetic_capture.h"
 #include "thermal_test_support.h"
@@ -139,5 +140,39 @@ TEST(ThermalMapping, nan_pixels_are_a_warning_and_are_not_used) {
   ASSERT_FALSE(result.warnings.empty());
   EXPECT_NE(result.warnings[0].find("6400 pixels"), std::string::npos) << result.warnings[0];
   for (double t : result.T.celsius) ASSERT_TRUE(std::isfinite(t));
+  EXPECT_LT(rmsOnSeen(result.T.celsius, rt.fields.T, result.T.seen), 0.2);
+}
+
+// Harder than the plain round trip: lens distortion, sensor noise, and images rendered from the whole
+// 120k forearm but mapped onto the trimmed cast region (what the demo does).
+TEST(ThermalMappingRoundTrip, distorted_noisy_views_map_onto_the_trimmed_region) {
+  auto arm = sample::generateSample(sample::BodyPart::Forearm, {});
+  auto fields = syntheticThermalFields(arm, {.part = sample::BodyPart::Forearm, .seed = 5});
+  SyntheticCaptureOptions options;
+  options.rig.intrinsics.distortion = {-0.2, 0.05, 0.001, -0.001, 0.0};
+  options.noise_celsius = 0.1;
+  options.seed = 11;
+  options.fit_margin_fraction = 0.25;  // distortion pulls the image corners in
+  Capture capture = renderSyntheticCapture(arm, fields, options);
+  // The region between z = 20 and z = 230 mm, with the true fields carried as vertex properties.
+  mesh::TriangleMesh with_fields = arm;
+  with_fields.vertex_properties["T_true"] = fields.T;
+  auto region = mesh::trimByPlanes(with_fields, {{{0, 0, 20}, {0, 0, 1}}, {{0, 0, 230}, {0, 0, -1}}});
+  auto result = mapCapture(region, capture, on(gpu::Backend::Cpu));
+  const double rms = rmsOnSeen(result.T.celsius, region.vertex_properties.at("T_true"), result.T.seen);
+  std::printf("distorted + noisy round trip on the trimmed region: T RMS %.4f degC, coverage %.3f\n", rms, result.T.coverage);
+  EXPECT_LT(rms, 0.2);
+  EXPECT_GT(result.T.coverage, 0.9);
+}
+
+// A scan wound inward (normals into the limb) is mapped as if it were wound outward, with a warning.
+TEST(ThermalMapping, inward_wound_scan_is_detected_and_mapped_correctly) {
+  const auto& rt = forearmRoundTrip();
+  mesh::TriangleMesh flipped = rt.arm;
+  for (auto& t : flipped.triangles) std::swap(t[1], t[2]);
+  auto result = mapCapture(flipped, rt.capture, on(gpu::Backend::Cpu));
+  ASSERT_FALSE(result.warnings.empty());
+  EXPECT_NE(result.warnings.back().find("inward"), std::string::npos) << result.warnings.back();
+  EXPECT_GT(result.T.coverage, 0.9);
   EXPECT_LT(rmsOnSeen(result.T.celsius, rt.fields.T, result.T.seen), 0.2);
 }
