@@ -86,3 +86,36 @@ TEST(DepthRasterConformance, vulkan_equals_native_on_the_forearm) {
     EXPECT_EQ(far, 0u) << view;
   }
 }
+
+// Edge cases on both backends: a triangle crossing the near plane (skipped by both), zero-area
+// triangles (drawn by neither), a triangle whose vertices project exactly onto pixel centres on the
+// image border, and a triangle partly outside the image (clipped to it).
+TEST(DepthRasterConformance, edge_cases_agree) {
+  CASTFORGE_REQUIRE_VULKAN(context);
+  auto camera = test::lookAt({0, 0, 500}, {0, 0, 0}, {0, 1, 0}, 101, 81, 250);
+  mesh::TriangleMesh scene;
+  auto add = [&](Eigen::Vector3d a, Eigen::Vector3d b, Eigen::Vector3d c) {
+    const uint32_t base = uint32_t(scene.positions.size());
+    scene.positions.insert(scene.positions.end(), {a, b, c});
+    scene.triangles.push_back({base, base + 1, base + 2});
+  };
+  add({-10, -10, 0}, {10, -10, 0}, {0, 10, 600});        // one vertex behind the camera: skipped
+  add({-20, 0, 0}, {0, 0, 0}, {20, 0, 0});               // collinear: zero area
+  add({5, 5, 0}, {5, 5, 0}, {6, 7, 0});                  // repeated vertex: zero area
+  // Border pixel centres: x = 0 and x = 100 at depth 500 are (-cx) * 500 / 250 = -100 mm and +100 mm.
+  add({-100, -20, 0}, {100, -20, 0}, {0, 20, 0});
+  add({150, 40, 100}, {300, 40, 100}, {150, 120, 100});  // mostly outside the image
+  DepthRaster raster(*context, scene);
+  DepthMap native = rasterizeDepth(scene, camera), gpu = raster.run(camera);
+  std::size_t covered = 0;
+  for (std::size_t i = 0; i < native.depth.size(); ++i) {
+    ASSERT_EQ(std::isfinite(native.depth[i]), std::isfinite(gpu.depth[i])) << "pixel " << i;
+    if (std::isfinite(native.depth[i])) {
+      ++covered;
+      EXPECT_NEAR(native.depth[i], gpu.depth[i], 1e-4f * native.depth[i]);
+    }
+  }
+  EXPECT_GT(covered, 500u);
+  EXPECT_TRUE(std::isfinite(native.at(0, 50)));    // the border triangle's corners sit on border pixel centres
+  EXPECT_TRUE(std::isfinite(native.at(100, 50)));  // (world y = -20 mm is row cy + 250 * 20 / 500 = 50)
+}
