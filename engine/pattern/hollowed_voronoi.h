@@ -1,0 +1,110 @@
+#pragma once
+// @brief The Hollowed Voronoi Tessellation (HVT) of the thermal-comfort paper and its modified Lloyd
+// optimization (Eqs. 3-7): cells of triangles around generators, the band P of points closer than r
+// to a cell boundary (the cast's material), and the energies E_T (covered sensitivity), E_P (CVT)
+// and E = E_P + lambda E_T.
+//
+//   castforge::pattern::PatternOptions options;      // n = 1000, r = 1.5 mm, lambda = 75
+//   auto result = castforge::pattern::optimizePattern(region, C, rho, options);
+//   // result.tessellation.face_cell[f], result.tessellation.face_band[f], result.energies.E
+//
+// Lengths are mm, integrals mm^2. The band is evaluated per triangle: a triangle is in P when a cell
+// boundary (an edge between triangles of different cells, or an edge of the surface's own boundary,
+// so the cut ends get a continuous rim) passes within r of its centroid, measured as the Euclidean
+// distance to that edge segment (at r = 1.5 mm on a limb the geodesic and Euclidean distances differ
+// by far less than a triangle). This local definition is what lets the reassignment step evaluate
+// the exact change of E_T of a move.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/progress.h"
+#include "gpu/backend.h"
+#include "mesh/triangle_mesh.h"
+#include "pattern/geodesic_voronoi.h"
+
+namespace castforge::pattern {
+
+struct PatternOptions {
+  std::size_t initial_cells = 1000;   ///< n: generators at the start (random, area-uniform, from the seed)
+  double band_width_mm = 1.5;         ///< r (Eq. 3)
+  double lambda = 75;                 ///< contrast coefficient of Eq. 7; 0 = the classic uniform CVT
+  uint64_t seed = 0;
+  int max_iterations = 60;            ///< cap on Lloyd iterations
+  /// Converged when no generator moves more than this in an iteration (step 5), mm.
+  double move_tolerance_mm = 0.05;
+  /// Energy-driven reassignment passes per iteration (step 2); each pass visits every cell-boundary
+  /// triangle once and applies only moves that lower E.
+  int reassignment_passes = 3;
+  gpu::Backend backend = gpu::Backend::Auto;
+  Progress progress;
+};
+
+/// A tessellation: cells as sets of triangles.
+struct Tessellation {
+  std::vector<GeodesicSource> generators;  ///< one per cell
+  std::vector<uint32_t> face_cell;         ///< #F, index into generators
+  std::vector<uint8_t> face_band;          ///< #F, L (Eq. 3) at the centroid: 1 = covered (in P)
+};
+
+struct PatternEnergies {
+  double E_T = 0;            ///< integral of C L, mm^2 (Eq. 4)
+  double E_P = 0;            ///< sum over cells of the integral of rho d^2, mm^4 (Eq. 6, squared distance)
+  double E = 0;              ///< E_P + lambda E_T (Eq. 7)
+  double covered_area = 0;   ///< A(P), mm^2
+  double total_area = 0;     ///< A(M), mm^2
+  double coveredFraction() const { return total_area > 0 ? covered_area / total_area : 0; }
+};
+
+struct IterationRecord {
+  int iteration = 0;
+  std::size_t cells = 0;
+  PatternEnergies energies;
+  std::size_t reassigned_faces = 0;
+  std::size_t removed_cells = 0;
+  double max_move_mm = 0;
+};
+
+struct PatternResult {
+  Tessellation tessellation;
+  PatternEnergies energies;
+  std::vector<IterationRecord> history;  ///< one per iteration, after its step 4
+  std::size_t cells_start = 0, cells_end = 0;
+  int iterations = 0;
+  bool converged = false;
+  std::string backend;                   ///< of the geodesic kernel
+  double membership_ms = 0, reassignment_ms = 0, centroid_ms = 0;
+};
+
+/// Precomputed neighbourhoods of a mesh for the band: per face, the edges within r of its centroid.
+class HollowedVoronoi {
+ public:
+  HollowedVoronoi(const mesh::TriangleMesh& mesh, double band_width_mm);
+  ~HollowedVoronoi();
+  /// L per face for a cell assignment.
+  std::vector<uint8_t> band(const std::vector<uint32_t>& face_cell) const;
+  /// E_T, E_P and E of a tessellation. `face_distance2` is the squared distance from each face's
+  /// centroid to its own generator, mm^2; C and rho are per vertex.
+  PatternEnergies energies(const Tessellation& t, const std::vector<double>& face_distance2, const std::vector<double>& C,
+                           const std::vector<double>& rho, double lambda) const;
+
+  struct Impl;
+  const Impl& impl() const { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+/// The modified Lloyd method (steps 1-5 of the paper): step 1 (geodesic Voronoi membership) once,
+/// then steps 2-5 repeated. Throws InputError for C or rho of the wrong size, non-positive r, or
+/// fewer than 4 triangles per cell.
+/// Status: with lambda = 0 this is the uniform geodesic CVT (tested: honeycomb on a flat patch).
+/// With lambda > 0 and C < 0 (uncovered-insensitive skin, C in [-2, 0)), E_T rewards covering, and
+/// per-triangle reassignment then grows the band by roughening cell boundaries; the behaviour of the
+/// paper's Fig. 5 is not reached yet (see the pattern issue's note).
+PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
+                              const PatternOptions& options);
+
+}  // namespace castforge::pattern
