@@ -4,7 +4,7 @@
 // ratio. The solver (topology, device buffers, pipelines) is built once outside the timed loop.
 //
 //   build/bench/castforge_bench_geodesic [--benchmark_repetitions=5]
-#include <benchmark/benchmark.h>
+#include "median_reporter.h"
 
 #include <cstdio>
 #include <map>
@@ -64,36 +64,6 @@ void run(benchmark::State& state, gpu::Backend backend, const char* name) {
 void solveNative(benchmark::State& state) { run(state, gpu::Backend::Cpu, "solveNative"); }
 void solveVulkan(benchmark::State& state) { run(state, gpu::Backend::Gpu, "solveVulkan"); }
 
-class RatioReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    ConsoleReporter::ReportRuns(runs);
-    for (const auto& run : runs) {
-      if (run.error_occurred) continue;
-      const bool aggregate = run.run_type == Run::RT_Aggregate;
-      if (aggregate && run.aggregate_name != "median") continue;
-      const std::string name = run.run_name.function_name;
-      if (!aggregate && medians_.count(name)) continue;
-      if (aggregate) medians_.insert(name);
-      ms_[name] = run.GetAdjustedRealTime();
-    }
-  }
-  void Finalize() override {
-    ConsoleReporter::Finalize();
-    if (!ms_.count("solveNative") || !ms_.count("solveVulkan")) return;
-    auto ctx = gpu::sharedContext();
-    const auto& s = scene();
-    std::printf("\ngeodesic Voronoi, %zu-triangle forearm, %zu point sources:\n", s.arm.faceCount(), s.sources.size());
-    std::printf("  native C++ (TBB): %8.1f ms  (%d sweeps)\n", ms_["solveNative"], sweeps_of["solveNative"]);
-    std::printf("  Vulkan (%s): %8.1f ms  (%d sweeps)\n", ctx ? ctx->device().name.c_str() : "none", ms_["solveVulkan"],
-                sweeps_of["solveVulkan"]);
-    std::printf("  vulkan / native:  %8.1f\n", ms_["solveVulkan"] / ms_["solveNative"]);
-  }
-
- private:
-  std::map<std::string, double> ms_;
-  std::set<std::string> medians_;
-};
 
 }  // namespace
 
@@ -101,8 +71,14 @@ BENCHMARK(solveNative)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.
 BENCHMARK(solveVulkan)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  RatioReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  benchmark::Shutdown();
+  return castforge::bench::runBenchmarks(argc, argv, [](const std::map<std::string, double>& ms) {
+    if (!ms.count("solveNative") || !ms.count("solveVulkan")) return;
+    auto ctx = gpu::sharedContext();
+    const auto& s = scene();
+    std::printf("\ngeodesic Voronoi, %zu-triangle forearm, %zu point sources:\n", s.arm.faceCount(), s.sources.size());
+    std::printf("  native C++ (TBB): %8.1f ms  (%d sweeps)\n", ms.at("solveNative"), sweeps_of["solveNative"]);
+    std::printf("  Vulkan (%s): %8.1f ms  (%d sweeps)\n", ctx ? ctx->device().name.c_str() : "none", ms.at("solveVulkan"),
+                sweeps_of["solveVulkan"]);
+    std::printf("  vulkan / native:  %8.1f\n", ms.at("solveVulkan") / ms.at("solveNative"));
+  });
 }

@@ -3,7 +3,7 @@
 // After Google Benchmark's own table it prints, per primitive and size, both times and their ratio.
 //
 //   build/bench/castforge_bench_primitives [--benchmark_repetitions=5]
-#include <benchmark/benchmark.h>
+#include "median_reporter.h"
 
 #include <cstdio>
 #include <map>
@@ -91,41 +91,6 @@ void reduceVulkan(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * state.range(0));
 }
 
-// Collects each run's median (or only) real time to print the Vulkan / native ratios at the end.
-class RatioReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    ConsoleReporter::ReportRuns(runs);
-    for (const auto& run : runs) {
-      if (run.error_occurred) continue;
-      bool aggregate = run.run_type == Run::RT_Aggregate;
-      if (aggregate && run.aggregate_name != "median") continue;
-      std::string name = run.run_name.function_name + "/" + run.run_name.args;
-      if (!aggregate && seen_median_.count(name)) continue;
-      if (aggregate) seen_median_.insert(name);
-      times_ms_[name] = run.GetAdjustedRealTime() * (run.time_unit == benchmark::kMillisecond ? 1.0 : 1e-6);
-    }
-  }
-  void Finalize() override {
-    ConsoleReporter::Finalize();
-    std::printf("\n%-18s %10s %12s %12s %14s\n", "primitive", "elements", "vulkan_ms", "native_ms", "vulkan/native");
-    for (const char* primitive : {"scan", "reduce"})
-      for (const char* n : {"1000000", "10000000"}) {
-        auto v = times_ms_.find(std::string(primitive) + "Vulkan/" + n);
-        auto c = times_ms_.find(std::string(primitive) + "Native/" + n);
-        if (v == times_ms_.end() || c == times_ms_.end()) continue;
-        std::printf("%-18s %10s %12.2f %12.2f %14.1f\n",
-                    std::string(primitive) == "scan" ? "exclusive_scan" : "segmented_reduce", n, v->second, c->second,
-                    v->second / c->second);
-      }
-    auto ctx = context();
-    std::printf("vulkan device: %s\n", ctx ? ctx->device().name.c_str() : "none");
-  }
-
- private:
-  std::map<std::string, double> times_ms_;
-  std::set<std::string> seen_median_;
-};
 
 }  // namespace
 
@@ -135,8 +100,18 @@ BENCHMARK(reduceNative)->Arg(1'000'000)->Arg(10'000'000)->Unit(benchmark::kMilli
 BENCHMARK(reduceVulkan)->Arg(1'000'000)->Arg(10'000'000)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  RatioReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  benchmark::Shutdown();
+  // Every benchmark here is registered in milliseconds.
+  return castforge::bench::runBenchmarks(argc, argv, [](const std::map<std::string, double>& ms) {
+    std::printf("\n%-18s %10s %12s %12s %14s\n", "primitive", "elements", "vulkan_ms", "native_ms", "vulkan/native");
+    for (const char* primitive : {"scan", "reduce"})
+      for (const char* n : {"1000000", "10000000"}) {
+        auto v = ms.find(std::string(primitive) + "Vulkan/" + n);
+        auto c = ms.find(std::string(primitive) + "Native/" + n);
+        if (v == ms.end() || c == ms.end()) continue;
+        std::printf("%-18s %10s %12.2f %12.2f %14.1f\n", std::string(primitive) == "scan" ? "exclusive_scan" : "segmented_reduce", n,
+                    v->second, c->second, v->second / c->second);
+      }
+    auto ctx = context();
+    std::printf("vulkan device: %s\n", ctx ? ctx->device().name.c_str() : "none");
+  });
 }

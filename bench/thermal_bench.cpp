@@ -3,7 +3,7 @@
 // device is present, with their ratio. The target: under 1 s with the native backend.
 //
 //   build/bench/castforge_bench_thermal [--benchmark_repetitions=5]
-#include <benchmark/benchmark.h>
+#include "median_reporter.h"
 
 #include <cstdio>
 #include <map>
@@ -60,34 +60,6 @@ void renderSyntheticCapture(benchmark::State& state) {
 }
 void mapVulkan(benchmark::State& state) { run(state, gpu::Backend::Gpu); }
 
-class RatioReporter : public benchmark::ConsoleReporter {
- public:
-  void ReportRuns(const std::vector<Run>& runs) override {
-    ConsoleReporter::ReportRuns(runs);
-    for (const auto& run : runs) {
-      if (run.error_occurred) continue;
-      const bool aggregate = run.run_type == Run::RT_Aggregate;
-      if (aggregate && run.aggregate_name != "median") continue;
-      const std::string name = run.run_name.function_name;
-      if (!aggregate && medians_.count(name)) continue;
-      if (aggregate) medians_.insert(name);
-      ms_[name] = run.GetAdjustedRealTime();
-    }
-  }
-  void Finalize() override {
-    ConsoleReporter::Finalize();
-    if (!ms_.count("mapNative") || !ms_.count("mapVulkan")) return;
-    auto ctx = gpu::sharedContext();
-    std::printf("\nthermal mapping, 120k-triangle forearm, 2 x 4 images of 640 x 480:\n");
-    std::printf("  native C++ (TBB): %8.1f ms  (target < 1000 ms)\n", ms_["mapNative"]);
-    std::printf("  Vulkan (%s): %8.1f ms\n", ctx ? ctx->device().name.c_str() : "none", ms_["mapVulkan"]);
-    std::printf("  vulkan / native:  %8.1f\n", ms_["mapVulkan"] / ms_["mapNative"]);
-  }
-
- private:
-  std::map<std::string, double> ms_;
-  std::set<std::string> medians_;
-};
 
 }  // namespace
 
@@ -96,8 +68,12 @@ BENCHMARK(mapVulkan)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0)
 BENCHMARK(renderSyntheticCapture)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
-  benchmark::Initialize(&argc, argv);
-  RatioReporter reporter;
-  benchmark::RunSpecifiedBenchmarks(&reporter);
-  benchmark::Shutdown();
+  return castforge::bench::runBenchmarks(argc, argv, [](const std::map<std::string, double>& ms) {
+    if (!ms.count("mapNative") || !ms.count("mapVulkan")) return;
+    auto ctx = gpu::sharedContext();
+    std::printf("\nthermal mapping, 120k-triangle forearm, 2 x 4 images of 640 x 480:\n");
+    std::printf("  native C++ (TBB): %8.1f ms  (target < 1000 ms)\n", ms.at("mapNative"));
+    std::printf("  Vulkan (%s): %8.1f ms\n", ctx ? ctx->device().name.c_str() : "none", ms.at("mapVulkan"));
+    std::printf("  vulkan / native:  %8.1f\n", ms.at("mapVulkan") / ms.at("mapNative"));
+  });
 }
