@@ -14,6 +14,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/text.h"
 #include "mesh/cgal_bridge.h"
 #include "mesh/mesh_topology.h"
 #include "mesh/ply_io.h"
@@ -22,12 +23,6 @@ namespace castforge::mesh {
 namespace {
 
 using detail::RawMesh;
-
-std::string lowerExtension(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  return ext;
-}
 
 std::string readWholeFile(const std::filesystem::path& path, const std::string& name) {
   std::error_code ec;

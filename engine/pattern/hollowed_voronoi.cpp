@@ -10,6 +10,7 @@
 #include <unordered_map>
 
 #include "core/error.h"
+#include "core/random.h"
 #include "mesh/mesh_topology.h"
 
 namespace castforge::pattern {
@@ -50,8 +51,6 @@ double segmentDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const
   return (a + t * ab - p).norm();
 }
 
-// Uniform in [0, 1) from the raw 64-bit output: the same on every standard library.
-double unit(std::mt19937_64& rng) { return double(rng() >> 11) * 0x1.0p-53; }
 
 }  // namespace
 
@@ -218,7 +217,7 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
   std::vector<uint8_t> taken(F, 0);
   std::vector<GeodesicSource> generators;
   while (generators.size() < options.initial_cells) {
-    const double u = unit(rng) * total;
+    const double u = unitInterval(rng) * total;
     const uint32_t f = uint32_t(std::min<std::size_t>(std::upper_bound(cumulative.begin(), cumulative.end(), u) - cumulative.begin(), F - 1));
     if (taken[f]) continue;
     taken[f] = 1;

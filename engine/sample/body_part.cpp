@@ -1,6 +1,7 @@
 #include "sample/body_part.h"
 
 #include "core/error.h"
+#include "core/random.h"
 
 #include <algorithm>
 #include <cmath>
@@ -321,9 +322,7 @@ BodyPartShape individualShape(BodyPart part, uint64_t seed) {
   BodyPartShape s = nominalShape(part);
   if (seed == 0) return s;
   std::mt19937_64 rng(seed);
-  // The engine's raw 64-bit output is specified by the standard, the distributions are not:
-  // converting the top 53 bits ourselves keeps every platform on the same shape.
-  auto uniform = [&rng] { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
+  auto uniform = [&rng] { return unitInterval(rng); };  // the same shape on every platform
   auto factor = [&uniform](double spread) { return 1 + spread * (2 * uniform() - 1); };
   // One statement per draw: the order of the draws is part of the format.
   s.length_mm *= factor(0.06);

@@ -22,6 +22,8 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/text.h"
+#include "mesh/detail/disjoint_sets.h"
 #include "mesh/mesh_topology.h"
 
 namespace castforge::thermal {
@@ -33,19 +35,6 @@ namespace {
 Eigen::Vector2d normalizedCoordinates(const Eigen::Vector3d& p) {
   const double iz = p.z() != 0 ? 1.0 / p.z() : 1.0;
   return {p.x() * iz, p.y() * iz};
-}
-
-std::string formatNumber(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
-
-std::string lowerExtension(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-  return ext;
 }
 
 int storageFormat(const std::filesystem::path& path) {
@@ -318,21 +307,36 @@ void saveCamera(const std::filesystem::path& path, const Camera& camera) {
   writeFileAtomically(path, [&](std::ostream& os) { os << text; });
 }
 
+namespace {
+// The sign rule shared by principalAxis and limbAxis (largest-magnitude component positive), and the
+// extent of the vertices used by faces along the axis.
+void orientAndMeasure(PrincipalAxis& axis, const mesh::TriangleMesh& mesh) {
+  int largest = 0;
+  for (int i = 1; i < 3; ++i)
+    if (std::abs(axis.direction[i]) > std::abs(axis.direction[largest])) largest = i;
+  if (axis.direction[largest] < 0) axis.direction = -axis.direction;
+  axis.min_projection = std::numeric_limits<double>::infinity();
+  axis.max_projection = -std::numeric_limits<double>::infinity();
+  for (const auto& t : mesh.triangles)
+    for (uint32_t v : t) {
+      const double p = (mesh.positions[v] - axis.centroid).dot(axis.direction);
+      axis.min_projection = std::min(axis.min_projection, p);
+      axis.max_projection = std::max(axis.max_projection, p);
+    }
+}
+}  // namespace
+
 PrincipalAxis principalAxis(const mesh::TriangleMesh& mesh) {
   const std::size_t V = mesh.vertexCount();
   // Lumped vertex weights (a third of each incident face's area) make the PCA independent of how
   // densely each region happens to be tessellated.
   std::vector<double> weight(V, 0.0);
-  std::vector<char> used(V, 0);
   for (std::size_t f = 0; f < mesh.faceCount(); ++f) {
     const auto& tri = mesh.triangles[f];
     for (uint32_t v : tri)
       if (v >= V) throw InputError("principal axis: face " + std::to_string(f) + " has vertex index " + std::to_string(v) + " out of range");
     const double a = mesh::faceArea(mesh, f) / 3;
-    for (uint32_t v : tri) {
-      weight[v] += a;
-      used[v] = 1;
-    }
+    for (uint32_t v : tri) weight[v] += a;
   }
   double total = 0;
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -352,19 +356,7 @@ PrincipalAxis principalAxis(const mesh::TriangleMesh& mesh) {
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(cov);
   CASTFORGE_ASSERT(solver.info() == Eigen::Success, "principal axis: eigen decomposition failed");
   axis.direction = solver.eigenvectors().col(2).normalized();  // eigenvalues ascend
-  int largest = 0;
-  for (int i = 1; i < 3; ++i)
-    if (std::abs(axis.direction[i]) > std::abs(axis.direction[largest])) largest = i;
-  if (axis.direction[largest] < 0) axis.direction = -axis.direction;
-
-  axis.min_projection = std::numeric_limits<double>::infinity();
-  axis.max_projection = -std::numeric_limits<double>::infinity();
-  for (std::size_t v = 0; v < V; ++v) {
-    if (!used[v]) continue;
-    const double s = (mesh.positions[v] - axis.centroid).dot(axis.direction);
-    axis.min_projection = std::min(axis.min_projection, s);
-    axis.max_projection = std::max(axis.max_projection, s);
-  }
+  orientAndMeasure(axis, mesh);
   return axis;
 }
 
@@ -375,20 +367,15 @@ std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> tubeEnds(const mesh::
   const mesh::MeshTopology topo = mesh::buildTopology(mesh);
   const std::size_t B = topo.boundary_edges.size() / 2;
   if (B == 0) return std::nullopt;
-  std::vector<uint32_t> parent(mesh.vertexCount());
-  std::iota(parent.begin(), parent.end(), 0u);
-  auto find = [&](uint32_t v) {
-    while (parent[v] != v) v = parent[v] = parent[parent[v]];
-    return v;
-  };
-  for (std::size_t e = 0; e < B; ++e) parent[find(topo.boundary_edges[2 * e])] = find(topo.boundary_edges[2 * e + 1]);
+  mesh::detail::DisjointSets loops(mesh.vertexCount());
+  for (std::size_t e = 0; e < B; ++e) loops.unite(topo.boundary_edges[2 * e], topo.boundary_edges[2 * e + 1]);
   std::vector<uint32_t> roots;
   std::vector<Eigen::Vector3d> sums;
   std::vector<double> lengths;
   for (std::size_t e = 0; e < B; ++e) {
     const Eigen::Vector3d& a = mesh.positions[topo.boundary_edges[2 * e]];
     const Eigen::Vector3d& b = mesh.positions[topo.boundary_edges[2 * e + 1]];
-    const uint32_t root = find(topo.boundary_edges[2 * e]);
+    const uint32_t root = loops.find(topo.boundary_edges[2 * e]);
     std::size_t k = std::size_t(std::find(roots.begin(), roots.end(), root) - roots.begin());
     if (k == roots.size()) {
       if (roots.size() == 2) return std::nullopt;  // a third loop: not a simple tube
@@ -409,23 +396,12 @@ std::optional<std::pair<Eigen::Vector3d, Eigen::Vector3d>> tubeEnds(const mesh::
 }  // namespace
 
 PrincipalAxis limbAxis(const mesh::TriangleMesh& mesh) {
-  PrincipalAxis axis = principalAxis(mesh);
   const auto ends = tubeEnds(mesh);
-  if (!ends) return axis;
+  if (!ends) return principalAxis(mesh);
+  PrincipalAxis axis;
   axis.centroid = 0.5 * (ends->first + ends->second);
   axis.direction = (ends->second - ends->first).normalized();
-  int largest = 0;
-  for (int i = 1; i < 3; ++i)
-    if (std::abs(axis.direction[i]) > std::abs(axis.direction[largest])) largest = i;
-  if (axis.direction[largest] < 0) axis.direction = -axis.direction;
-  axis.min_projection = std::numeric_limits<double>::infinity();
-  axis.max_projection = -std::numeric_limits<double>::infinity();
-  for (const auto& t : mesh.triangles)
-    for (uint32_t v : t) {
-      const double p = (mesh.positions[v] - axis.centroid).dot(axis.direction);
-      axis.min_projection = std::min(axis.min_projection, p);
-      axis.max_projection = std::max(axis.max_projection, p);
-    }
+  orientAndMeasure(axis, mesh);
   return axis;
 }
 

@@ -17,6 +17,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/text.h"
 
 namespace castforge::thermal {
 
@@ -27,13 +28,6 @@ using nlohmann::json;
 constexpr const char* kFormat = "castforge-capture";
 constexpr int kVersion = 1;
 constexpr std::size_t kMaxViews = 8;
-
-std::string formatNumber(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
 
 // A JSON value as it appears in the file, cut so that a stray array does not flood the message.
 std::string show(const json& v) {

@@ -19,6 +19,8 @@
 #include <utility>
 
 #include "core/error.h"
+#include "core/random.h"
+#include "core/text.h"
 #include "mesh/mesh_topology.h"
 
 namespace castforge::thermal {
@@ -28,17 +30,7 @@ namespace {
 constexpr double kPi = std::numbers::pi;
 constexpr const char* kRenderStage = "synthetic capture: ray casting";
 
-std::string formatNumber(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
-
-// Raw mt19937_64 output mapped to [0, 1) with the top 53 bits: the same bits on every platform,
-// which std::uniform_real_distribution does not promise.
-double unitDouble(std::mt19937_64& rng) { return double(rng() >> 11) * 0x1.0p-53; }
-double uniform(std::mt19937_64& rng, double lo, double hi) { return lo + (hi - lo) * unitDouble(rng); }
+double uniform(std::mt19937_64& rng, double lo, double hi) { return lo + (hi - lo) * unitInterval(rng); }
 
 // C-infinity monotone ramp [0, 1] -> [0, 1] with zero slope at both ends, so the axial profile has
 // no kink at the limb's ends and its steepest slope is only pi/2 times the mean slope.
@@ -138,11 +130,11 @@ LimbFrame limbFrame(const mesh::TriangleMesh& mesh) {
 // uniform point in it. Deterministic: one binary search over the cumulative areas.
 Eigen::Vector3d randomSurfacePoint(const mesh::TriangleMesh& mesh, const std::vector<double>& cumulative_area,
                                    std::mt19937_64& rng) {
-  const double target = unitDouble(rng) * cumulative_area.back();
+  const double target = unitInterval(rng) * cumulative_area.back();
   const auto it = std::upper_bound(cumulative_area.begin(), cumulative_area.end(), target);
   const std::size_t f = std::min<std::size_t>(std::size_t(it - cumulative_area.begin()), mesh.faceCount() - 1);
   const auto& t = mesh.triangles[f];
-  const double r1 = std::sqrt(unitDouble(rng)), r2 = unitDouble(rng);
+  const double r1 = std::sqrt(unitInterval(rng)), r2 = unitInterval(rng);
   return (1 - r1) * mesh.positions[t[0]] + r1 * (1 - r2) * mesh.positions[t[1]] + r1 * r2 * mesh.positions[t[2]];
 }
 
@@ -538,7 +530,7 @@ Capture renderSyntheticCapture(const mesh::TriangleMesh& mesh, const ThermalFiel
         std::mt19937_64 rng(options.seed ^ (0x9E3779B97F4A7C15ull * (done + 1)));
         const double scale = options.noise_celsius * std::sqrt(3.0);
         for (float& value : view.image.celsius) {
-          const double u = unitDouble(rng) + unitDouble(rng) + unitDouble(rng) + unitDouble(rng) - 2;
+          const double u = unitInterval(rng) + unitInterval(rng) + unitInterval(rng) + unitInterval(rng) - 2;
           value = float(double(value) + scale * u);
         }
       }

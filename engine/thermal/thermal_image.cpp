@@ -18,25 +18,13 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/text.h"
 
 namespace castforge::thermal {
 
 namespace {
 
 constexpr double kMinCelsius = -50, kMaxCelsius = 150;
-
-std::string formatNumber(double v) {
-  std::ostringstream os;
-  os.precision(10);
-  os << v;
-  return os.str();
-}
-
-std::string lowerExtension(const std::filesystem::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return char(std::tolower(c)); });
-  return ext;
-}
 
 std::string readBytes(const std::filesystem::path& path) {
   std::error_code ec;
