@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/random.h"
 #include "mesh/mesh_topology.h"
+#include "pattern/detail/hollowed_voronoi_impl.h"
 
 namespace castforge::pattern {
 
@@ -54,25 +55,6 @@ double segmentDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const
 
 }  // namespace
 
-struct HollowedVoronoi::Impl {
-  const mesh::TriangleMesh* mesh;
-  double r;
-  mesh::MeshTopology topo;
-  std::vector<Eigen::Vector3d> centroid;
-  std::vector<double> area;
-  // CSR: per face, the edges whose segment passes within r of its centroid; and the inverse.
-  std::vector<uint32_t> face_edge_offsets, face_edges_in_range;
-  std::vector<uint32_t> edge_face_offsets, edge_faces_in_range;
-
-  bool isCut(uint32_t e, const std::vector<uint32_t>& face_cell) const {
-    const uint32_t begin = topo.edge_face_offsets[e], end = topo.edge_face_offsets[e + 1];
-    if (end - begin < 2) return true;  // the surface's own boundary is cell boundary (a rim at the cut ends)
-    const uint32_t first = face_cell[topo.edge_faces[begin]];
-    for (uint32_t k = begin + 1; k < end; ++k)
-      if (face_cell[topo.edge_faces[k]] != first) return true;
-    return false;
-  }
-};
 
 HollowedVoronoi::HollowedVoronoi(const mesh::TriangleMesh& mesh, double band_width_mm) : impl_(std::make_unique<Impl>()) {
   if (!(band_width_mm > 0)) throw InputError("band width r = " + std::to_string(band_width_mm) + " mm: must be positive");
