@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <random>
@@ -175,6 +176,246 @@ double distance2(const GeodesicField& field, const HollowedVoronoi::Impl& m, con
   return d * d;
 }
 
+
+// Moves of a group of triangles at once (a boundary layer, or a whole cell), evaluated exactly: the
+// paper's step 2 reassigns triangles to the cell that lowers E, but a single triangle can rarely
+// move alone -- it roughens the boundary, which the band penalizes -- so a boundary that should
+// shift by a triangle row, or a cell that should dissolve into its neighbours, needs the row or the
+// cell to move together. Evaluation is local: only edges of moved faces can change their cut status.
+class GroupMoves {
+ public:
+  GroupMoves(const HollowedVoronoi::Impl& m, const std::vector<double>& face_C, const std::vector<double>& face_rho,
+             double lambda, std::vector<uint32_t>& face_cell, std::vector<double>& d2, std::vector<uint8_t>& cut,
+             std::vector<uint32_t>& cut_count)
+      : m_(m), face_C_(face_C), face_rho_(face_rho), lambda_(lambda), face_cell_(face_cell), d2_(d2), cut_(cut),
+        cut_count_(cut_count), delta_(face_cell.size(), 0) {}
+
+  /// Change of E if faces[k] moved to cells[k] with squared distance dist2[k]; the state is unchanged.
+  double evaluate(const std::vector<uint32_t>& faces, const std::vector<uint32_t>& cells, const std::vector<double>& dist2) {
+    double dE = 0;
+    for (std::size_t k = 0; k < faces.size(); ++k) dE += face_rho_[faces[k]] * m_.area[faces[k]] * (dist2[k] - d2_[faces[k]]);
+    if (lambda_ == 0) return dE;
+    old_.resize(faces.size());
+    for (std::size_t k = 0; k < faces.size(); ++k) old_[k] = face_cell_[faces[k]], face_cell_[faces[k]] = cells[k];
+    collectEdges(faces);
+    touched_.clear();
+    for (uint32_t e : edges_) {
+      const int change = int(m_.isCut(e, face_cell_)) - int(cut_[e]);
+      if (!change) continue;
+      for (uint32_t q = m_.edge_face_offsets[e]; q < m_.edge_face_offsets[e + 1]; ++q) {
+        const uint32_t g = m_.edge_faces_in_range[q];
+        if (delta_[g] == 0) touched_.push_back(g);
+        delta_[g] += change;
+      }
+    }
+    double dT = 0;
+    for (uint32_t g : touched_) {
+      const bool before = cut_count_[g] > 0, after = int(cut_count_[g]) + delta_[g] > 0;
+      if (before != after) dT += (after ? 1.0 : -1.0) * face_C_[g] * m_.area[g];
+      delta_[g] = 0;
+    }
+    for (std::size_t k = 0; k < faces.size(); ++k) face_cell_[faces[k]] = old_[k];
+    return dE + lambda_ * dT;
+  }
+
+  void apply(const std::vector<uint32_t>& faces, const std::vector<uint32_t>& cells, const std::vector<double>& dist2) {
+    for (std::size_t k = 0; k < faces.size(); ++k) face_cell_[faces[k]] = cells[k], d2_[faces[k]] = dist2[k];
+    collectEdges(faces);
+    for (uint32_t e : edges_) {
+      const uint8_t now = m_.isCut(e, face_cell_);
+      if (now == cut_[e]) continue;
+      for (uint32_t q = m_.edge_face_offsets[e]; q < m_.edge_face_offsets[e + 1]; ++q)
+        cut_count_[m_.edge_faces_in_range[q]] += now ? 1 : uint32_t(-1);
+      cut_[e] = now;
+    }
+  }
+
+ private:
+  void collectEdges(const std::vector<uint32_t>& faces) {
+    edges_.clear();
+    for (uint32_t f : faces)
+      for (int k = 0; k < 3; ++k)
+        if (uint32_t e = m_.topo.face_edges[3 * f + k]; e != kInvalid) edges_.push_back(e);
+    std::sort(edges_.begin(), edges_.end());
+    edges_.erase(std::unique(edges_.begin(), edges_.end()), edges_.end());
+  }
+
+  const HollowedVoronoi::Impl& m_;
+  const std::vector<double>& face_C_;
+  const std::vector<double>& face_rho_;
+  double lambda_;
+  std::vector<uint32_t>& face_cell_;
+  std::vector<double>& d2_;
+  std::vector<uint8_t>& cut_;
+  std::vector<uint32_t>& cut_count_;
+  std::vector<int> delta_;
+  std::vector<uint32_t> touched_, old_, edges_;
+};
+
+
+// Step 2 on groups: every cell whose dissolution into its neighbours lowers E dissolves (its
+// triangles go to the nearest other generator each); then, for every pair of adjacent cells, the
+// boundary shifts by one triangle row (the faces of one cell around the pair's boundary vertices)
+// in the direction that lowers E, if either does. A cell takes part in at most one accepted move
+// per sweep, since a move makes its precomputed face lists stale. Returns the faces moved.
+std::size_t groupMoves(GroupMoves& groups, const HollowedVoronoi::Impl& m, const GeodesicField& field,
+                       const std::vector<GeodesicSource>& generators, const std::vector<uint32_t>& face_cell,
+                       const std::vector<uint8_t>& cut, const PatternOptions& options) {
+  const std::size_t F = face_cell.size(), n = generators.size();
+  std::size_t moved = 0;
+  std::vector<uint32_t> faces, cells;
+  std::vector<double> dist2;
+  const auto threshold = [&](double scale) { return -1e-9 * std::max(1.0, scale); };
+  // Dissolution.
+  std::vector<uint32_t> cell_offsets(n + 1, 0), cell_faces(F);
+  for (uint32_t k : face_cell) ++cell_offsets[k + 1];
+  for (std::size_t k = 0; k < n; ++k) cell_offsets[k + 1] += cell_offsets[k];
+  {
+    std::vector<uint32_t> fill(cell_offsets.begin(), cell_offsets.end() - 1);
+    for (uint32_t f = 0; f < F; ++f) cell_faces[fill[face_cell[f]]++] = f;
+  }
+  std::vector<uint8_t> touched(n, 0), dissolved(n, 0);
+  for (uint32_t i = 0; i < n; ++i) {
+    if (cell_offsets[i] == cell_offsets[i + 1] || touched[i]) continue;
+    faces.clear(), cells.clear(), dist2.clear();
+    bool possible = true;
+    double scale = 0;
+    for (uint32_t q = cell_offsets[i]; q < cell_offsets[i + 1] && possible; ++q) {
+      const uint32_t f = cell_faces[q];
+      uint32_t best = kInvalid;
+      double best_d2 = INFINITY;
+      for (uint32_t v : m.mesh->triangles[f])
+        for (uint32_t k : {field.label[v], field.second_label[v]}) {
+          if (k == i || k == kNoLabel || dissolved[k]) continue;
+          if (double dk = distance2(field, m, generators, f, k); dk < best_d2) best_d2 = dk, best = k;
+        }
+      if (best == kInvalid) possible = false;
+      faces.push_back(f), cells.push_back(best), dist2.push_back(best_d2);
+      scale += best_d2 * m.area[f];
+    }
+    if (!possible) continue;
+    if (groups.evaluate(faces, cells, dist2) < threshold(scale)) {
+      groups.apply(faces, cells, dist2);
+      dissolved[i] = touched[i] = 1;
+      for (uint32_t k : cells) touched[k] = 1;
+      moved += faces.size();
+    }
+  }
+  // Boundary rows between adjacent cells.
+  for (int sweep = 0; sweep < options.reassignment_passes; ++sweep) {
+    std::vector<std::pair<uint64_t, uint32_t>> pair_vertices;  // (cell pair, boundary vertex)
+    for (std::size_t e = 0; e < cut.size(); ++e) {
+      if (!cut[e]) continue;
+      const uint32_t b = m.topo.edge_face_offsets[e];
+      if (m.topo.edge_face_offsets[e + 1] - b != 2) continue;
+      uint32_t a = face_cell[m.topo.edge_faces[b]], c = face_cell[m.topo.edge_faces[b + 1]];
+      if (a == c) continue;
+      if (a > c) std::swap(a, c);
+      const uint64_t key = (uint64_t(a) << 32) | c;
+      pair_vertices.emplace_back(key, m.topo.edges[2 * e]);
+      pair_vertices.emplace_back(key, m.topo.edges[2 * e + 1]);
+    }
+    std::sort(pair_vertices.begin(), pair_vertices.end());
+    pair_vertices.erase(std::unique(pair_vertices.begin(), pair_vertices.end()), pair_vertices.end());
+    std::fill(touched.begin(), touched.end(), 0);
+    std::size_t sweep_moved = 0;
+    std::vector<uint32_t> faces_b, cells_b;
+    std::vector<double> dist2_b;
+    for (std::size_t begin = 0; begin < pair_vertices.size();) {
+      std::size_t end = begin;
+      while (end < pair_vertices.size() && pair_vertices[end].first == pair_vertices[begin].first) ++end;
+      const uint32_t a = uint32_t(pair_vertices[begin].first >> 32), c = uint32_t(pair_vertices[begin].first);
+      if (!touched[a] && !touched[c]) {
+        // Row of a's faces around the boundary moving to c, and of c's faces moving to a.
+        faces.clear(), cells.clear(), dist2.clear(), faces_b.clear(), cells_b.clear(), dist2_b.clear();
+        for (std::size_t q = begin; q < end; ++q) {
+          const uint32_t v = pair_vertices[q].second;
+          for (uint32_t o = m.topo.vertex_face_offsets[v]; o < m.topo.vertex_face_offsets[v + 1]; ++o) {
+            const uint32_t f = m.topo.vertex_faces[o];
+            if (face_cell[f] == a) faces.push_back(f);
+            else if (face_cell[f] == c) faces_b.push_back(f);
+          }
+        }
+        for (auto* list : {&faces, &faces_b}) {
+          std::sort(list->begin(), list->end());
+          list->erase(std::unique(list->begin(), list->end()), list->end());
+        }
+        double scale = 0;
+        for (uint32_t f : faces) cells.push_back(c), dist2.push_back(distance2(field, m, generators, f, c)), scale += dist2.back() * m.area[f];
+        for (uint32_t f : faces_b) cells_b.push_back(a), dist2_b.push_back(distance2(field, m, generators, f, a)), scale += dist2_b.back() * m.area[f];
+        const double d_ac = faces.empty() ? INFINITY : groups.evaluate(faces, cells, dist2);
+        const double d_ca = faces_b.empty() ? INFINITY : groups.evaluate(faces_b, cells_b, dist2_b);
+        if (std::min(d_ac, d_ca) < threshold(scale)) {
+          if (d_ac <= d_ca) groups.apply(faces, cells, dist2), sweep_moved += faces.size();
+          else groups.apply(faces_b, cells_b, dist2_b), sweep_moved += faces_b.size();
+          touched[a] = touched[c] = 1;
+        }
+      }
+      begin = end;
+    }
+    moved += sweep_moved;
+    if (!sweep_moved) break;
+  }
+  return moved;
+}
+
+
+// n random generators on distinct triangles. With candidates = 1 they are area-uniform; with k > 1
+// each is the farthest from those already placed among k area-uniform candidates (Mitchell's
+// best-candidate sampling): still random, but without the clumps of uniform sampling that start the
+// Lloyd iteration with tiny, non-hollowable cells (removed at once) and many defects to anneal.
+std::vector<GeodesicSource> initialGenerators(const HollowedVoronoi::Impl& m, std::size_t n, int candidates, uint64_t seed) {
+  const std::size_t F = m.area.size();
+  std::vector<double> cumulative(F);
+  double total = 0;
+  for (std::size_t f = 0; f < F; ++f) cumulative[f] = total += m.area[f];
+  std::mt19937_64 rng(seed);
+  const auto randomFace = [&] {
+    const double u = unitInterval(rng) * total;
+    return uint32_t(std::min<std::size_t>(std::upper_bound(cumulative.begin(), cumulative.end(), u) - cumulative.begin(), F - 1));
+  };
+  // Nearest placed generator through a hash grid of the expected spacing; farther than two grid
+  // cells counts as two cells (far enough that the candidate wins on other grounds).
+  const double spacing = std::sqrt(total / double(n));
+  const auto key = [&](const Eigen::Vector3d& p) {
+    const Eigen::Array3i c = (p / spacing).array().floor().cast<int>();
+    return std::array<int, 3>{c.x(), c.y(), c.z()};
+  };
+  struct KeyHash {
+    std::size_t operator()(const std::array<int, 3>& k) const {
+      return std::size_t(k[0]) * 73856093u ^ std::size_t(k[1]) * 19349663u ^ std::size_t(k[2]) * 83492791u;
+    }
+  };
+  std::unordered_map<std::array<int, 3>, std::vector<uint32_t>, KeyHash> grid;
+  std::vector<GeodesicSource> generators;
+  std::vector<uint8_t> taken(F, 0);
+  const auto nearest = [&](const Eigen::Vector3d& p) {
+    const auto c = key(p);
+    double best = 2 * spacing;
+    for (int dx = -2; dx <= 2; ++dx)
+      for (int dy = -2; dy <= 2; ++dy)
+        for (int dz = -2; dz <= 2; ++dz)
+          if (auto it = grid.find({c[0] + dx, c[1] + dy, c[2] + dz}); it != grid.end())
+            for (uint32_t g : it->second) best = std::min(best, (generators[g].point - p).norm());
+    return best;
+  };
+  while (generators.size() < n) {
+    uint32_t chosen = kInvalid;
+    double chosen_distance = -1;
+    for (int k = 0; k < std::max(1, candidates); ++k) {
+      const uint32_t f = randomFace();
+      if (taken[f]) continue;
+      const double d = candidates > 1 ? nearest(m.centroid[f]) : 0.0;
+      if (d > chosen_distance) chosen_distance = d, chosen = f;
+    }
+    if (chosen == kInvalid) continue;
+    taken[chosen] = 1;
+    grid[key(m.centroid[chosen])].push_back(uint32_t(generators.size()));
+    generators.push_back({chosen, m.centroid[chosen]});
+  }
+  return generators;
+}
+
 }  // namespace
 
 PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
@@ -191,20 +432,8 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
   const auto& m = hvt.impl();
   GeodesicVoronoiSolver solver(mesh, {.backend = options.backend});
 
-  // Step 0: n generators on distinct triangles, area-uniform from the seed.
-  std::vector<double> cumulative(F);
-  double total = 0;
-  for (std::size_t f = 0; f < F; ++f) cumulative[f] = total += m.area[f];
-  std::mt19937_64 rng(options.seed);
-  std::vector<uint8_t> taken(F, 0);
-  std::vector<GeodesicSource> generators;
-  while (generators.size() < options.initial_cells) {
-    const double u = unitInterval(rng) * total;
-    const uint32_t f = uint32_t(std::min<std::size_t>(std::upper_bound(cumulative.begin(), cumulative.end(), u) - cumulative.begin(), F - 1));
-    if (taken[f]) continue;
-    taken[f] = 1;
-    generators.push_back({f, m.centroid[f]});
-  }
+  // Step 0: n generators on distinct triangles, random from the seed (see initialGenerators).
+  std::vector<GeodesicSource> generators = initialGenerators(m, options.initial_cells, options.initial_candidates, options.seed);
 
   PatternResult result;
   result.cells_start = generators.size();
@@ -252,6 +481,11 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     std::vector<uint32_t> cut_count(F, 0);
     for (std::size_t f = 0; f < F; ++f)
       for (uint32_t k = m.face_edge_offsets[f]; k < m.face_edge_offsets[f + 1]; ++k) cut_count[f] += cut[m.face_edges_in_range[k]];
+    if (result.history.empty()) {  // the starting tessellation, as record 0
+      t.face_band.resize(F);
+      for (std::size_t f = 0; f < F; ++f) t.face_band[f] = cut_count[f] > 0;
+      result.history.push_back({0, generators.size(), hvt.energies(t, d2, C, rho, options.lambda), 0, 0, 0});
+    }
     std::size_t reassigned = 0;
     std::unordered_map<uint32_t, int> delta_count;
     for (int pass = 0; pass < options.reassignment_passes; ++pass) {
@@ -259,12 +493,16 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
       for (uint32_t f = 0; f < F; ++f) {
         const uint32_t own = t.face_cell[f];
         uint32_t candidates[3];
-        int nc = 0;
+        int owned_count[3], nc = 0;
         for (int k = 0; k < 3; ++k) {
           const uint32_t g = m.topo.face_neighbors[3 * f + k];
           if (g == kInvalid) continue;
           const uint32_t j = t.face_cell[g];
-          if (j != own && std::find(candidates, candidates + nc, j) == candidates + nc) candidates[nc++] = j;
+          if (j == own || std::find(candidates, candidates + nc, j) != candidates + nc) continue;
+          int owned = 0;
+          for (int q = 0; q < 3; ++q)
+            if (const uint32_t h = m.topo.face_neighbors[3 * f + q]; h != kInvalid && t.face_cell[h] == j) ++owned;
+          candidates[nc] = j, owned_count[nc++] = owned;
         }
         double best_delta = -1e-12 * std::max(1.0, d2[f]) * m.area[f];
         uint32_t best = kInvalid;
@@ -273,6 +511,10 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
           const uint32_t j = candidates[c];
           const double dj2 = distance2(field, m, generators, f, j);
           double delta = face_rho[f] * m.area[f] * (dj2 - d2[f]);
+          // A move that only the band pays for must fill a notch of j (j owns at least two of f's
+          // edge-neighbours): a tooth moved into j roughens the boundary, and a rough boundary
+          // covers more, so with C < 0 such moves would grow fingers instead of smaller cells.
+          if (delta > 0 && owned_count[c] < options.min_owned_neighbors) continue;
           if (options.lambda > 0) {
             // Edges of f whose cut status changes when f joins j, and the band faces they reach.
             t.face_cell[f] = j;
@@ -310,6 +552,10 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
       }
       reassigned += moved;
       if (!moved) break;
+    }
+    if (options.group_moves) {
+      GroupMoves groups(m, face_C, face_rho, options.lambda, t.face_cell, d2, cut, cut_count);
+      reassigned += groupMoves(groups, m, field, generators, t.face_cell, cut, options);
     }
     t.face_band.resize(F);
     for (std::size_t f = 0; f < F; ++f) t.face_band[f] = cut_count[f] > 0;
@@ -361,6 +607,14 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     result.centroid_ms += msSince(start);
     if (next.empty()) throw InputError("pattern: every cell was removed as too small to be hollowed; use fewer cells or a smaller r");
 
+    // Step 5 on a discrete mesh: moving generators to centroids and reassigning can fall into a
+    // 2-cycle in which E rises slightly every other iteration; when E rose although the previous
+    // iteration removed no cell, the previous state (lower E) is the result.
+    if (result.iterations > 0 && result.history.back().removed_cells == 0 && energies.E > result.energies.E) {
+      result.converged = true;
+      result.stop_reason = "energy stopped decreasing";
+      break;
+    }
     result.history.push_back({iteration, next.size(), energies, reassigned, removed, max_move});
     result.tessellation = t;
     result.energies = energies;
@@ -369,9 +623,11 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     generators = std::move(next);
     if (removed == 0 && max_move <= options.move_tolerance_mm) {
       result.converged = true;
+      result.stop_reason = "no generator moved";
       break;
     }
   }
+  if (result.stop_reason.empty()) result.stop_reason = "iteration cap";
   // The tessellation of the last iteration (its face_cell indexes its own generators); cells that
   // lost every triangle to their neighbours are not counted.
   std::vector<uint8_t> used(result.tessellation.generators.size(), 0);

@@ -32,12 +32,19 @@ struct PatternOptions {
   double band_width_mm = 1.5;         ///< r (Eq. 3)
   double lambda = 75;                 ///< contrast coefficient of Eq. 7; 0 = the classic uniform CVT
   uint64_t seed = 0;
+  /// Best-candidate sampling of the initial generators: each is the farthest from those already
+  /// placed among this many random candidates (1 = plain area-uniform random).
+  int initial_candidates = 8;
   int max_iterations = 60;            ///< cap on Lloyd iterations
   /// Converged when no generator moves more than this in an iteration (step 5), mm.
   double move_tolerance_mm = 0.05;
   /// Energy-driven reassignment passes per iteration (step 2); each pass visits every cell-boundary
   /// triangle once and applies only moves that lower E.
   int reassignment_passes = 3;
+  /// Also move groups of triangles (a cell dissolving into its neighbours, a boundary shifting by a
+  /// triangle row) when that lowers E; single-triangle moves alone stall (docs/pattern.md).
+  bool group_moves = true;
+  int min_owned_neighbors = 2;
   gpu::Backend backend = gpu::Backend::Auto;
   Progress progress;
 };
@@ -70,10 +77,15 @@ struct IterationRecord {
 struct PatternResult {
   Tessellation tessellation;
   PatternEnergies energies;
-  std::vector<IterationRecord> history;  ///< one per iteration, after its step 4
+  /// Record 0 is the starting geodesic Voronoi tessellation; record k > 0 is iteration k after its
+  /// reassignment (step 2), with the cells left after its removal (step 4).
+  std::vector<IterationRecord> history;
   std::size_t cells_start = 0, cells_end = 0;
   int iterations = 0;
   bool converged = false;
+  /// "no generator moved", "energy stopped decreasing" (a Lloyd 2-cycle; the lower-E state is kept)
+  /// or "iteration cap"
+  std::string stop_reason;
   std::string backend;                   ///< of the geodesic kernel
   double membership_ms = 0, reassignment_ms = 0, centroid_ms = 0;
 };

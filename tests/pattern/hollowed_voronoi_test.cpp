@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <numeric>
@@ -152,4 +153,60 @@ TEST(PatternOptimization, rejects_bad_options) {
   EXPECT_THROW(optimizePattern(m, std::vector<double>(3, 0.0), rho, options), InputError);
   options.band_width_mm = 0;
   EXPECT_THROW(optimizePattern(m, C, rho, options), InputError);
+}
+
+// Must show (Fig. 5): with non-uniform sensitivity the modified Lloyd method removes cells and
+// uncovers skin, while E never rises from one iteration to the next. C follows Eq. 2 (alpha = 0.7)
+// for skin that warms by 1.3 degC under the cover at one corner of the patch and by 8 degC at a hot
+// spot, so C runs from about 0.5 to 4 (the negative-C case rewards covering; see docs/pattern.md).
+TEST(PatternOptimization, fig5_non_uniform_sensitivity_removes_cells_and_uncovers_skin) {
+  auto m = square(120, 120);  // 28,800 triangles of 1 mm
+  std::vector<double> C(m.vertexCount()), rho(m.vertexCount(), 1.0);
+  for (std::size_t v = 0; v < C.size(); ++v) {
+    const Eigen::Vector3d d = m.positions[v] - Eigen::Vector3d(78, 66, 0);
+    const double warming = 1.3 + 6.7 * std::exp(-d.squaredNorm() / (2 * 30.0 * 30.0));  // T - tau, degC
+    C[v] = 12 / (1 + std::exp(-0.7 * warming)) - 8;
+  }
+  PatternOptions options;
+  options.initial_cells = 200;
+  options.max_iterations = 40;
+  options.backend = gpu::Backend::Cpu;
+  auto r = optimizePattern(m, C, rho, options);
+  ASSERT_GE(r.history.size(), 3u);
+  const auto& first = r.history.front();
+  const auto& last = r.history.back();
+  std::printf("fig5: cells %zu -> %zu, A(P)/A(M) %.4f -> %.4f, E %.6g -> %.6g, %d iterations (%s)\n", first.cells,
+              last.cells, first.energies.coveredFraction(), last.energies.coveredFraction(), first.energies.E,
+              last.energies.E, r.iterations, r.stop_reason.c_str());
+  EXPECT_EQ(first.cells, 200u);
+  EXPECT_LE(last.cells, 180u);
+  EXPECT_LT(last.energies.coveredFraction(), first.energies.coveredFraction() - 0.02);
+  for (std::size_t k = 1; k < r.history.size(); ++k) {
+    EXPECT_LE(r.history[k].energies.E, r.history[k - 1].energies.E) << "iteration " << r.history[k].iteration;
+    EXPECT_LE(r.history[k].cells, r.history[k - 1].cells);
+  }
+  EXPECT_TRUE(r.converged) << r.stop_reason;
+  // Holes are larger where the skin is more sensitive: mean cell area of cells whose mean C is above
+  // the patch's median C against those below.
+  const std::size_t n = r.tessellation.generators.size();
+  std::vector<double> area(n, 0.0), c_area(n, 0.0);
+  for (std::size_t f = 0; f < m.faceCount(); ++f) {
+    const auto& t = m.triangles[f];
+    const double a = mesh::faceArea(m, f), c = (C[t[0]] + C[t[1]] + C[t[2]]) / 3;
+    area[r.tessellation.face_cell[f]] += a;
+    c_area[r.tessellation.face_cell[f]] += c * a;
+  }
+  std::vector<double> sorted_C = C;
+  std::nth_element(sorted_C.begin(), sorted_C.begin() + sorted_C.size() / 2, sorted_C.end());
+  const double median = sorted_C[sorted_C.size() / 2];
+  double hot = 0, cold = 0;
+  int nh = 0, nc = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    if (area[k] <= 0) continue;
+    if (c_area[k] / area[k] > median) hot += area[k], ++nh;
+    else cold += area[k], ++nc;
+  }
+  std::printf("fig5: mean cell area %.1f mm^2 where C > median (%d cells), %.1f mm^2 elsewhere (%d cells)\n", hot / nh, nh,
+              cold / nc, nc);
+  EXPECT_GT(hot / nh, 1.2 * cold / nc);
 }
