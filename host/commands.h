@@ -13,6 +13,7 @@ void addInfoCommand(CLI::App& app);
 void addSampleCommand(CLI::App& app);
 void addTrimCommand(CLI::App& app);
 void addThermalCommand(CLI::App& app);
+void addPatternCommand(CLI::App& app);
 
 /// Prints `figures` as one JSON object when --json was given, else the human-readable `text`.
 void printResult(bool json, const nlohmann::json& figures, const std::string& text);

@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
   castforge::cli::addSampleCommand(app);
   castforge::cli::addTrimCommand(app);
   castforge::cli::addThermalCommand(app);
+  castforge::cli::addPatternCommand(app);
   try {
     std::vector<std::string> names;
     for (const auto* sub : app.get_subcommands({})) names.push_back(sub->get_name());

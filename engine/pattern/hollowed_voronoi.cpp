@@ -1,12 +1,15 @@
 #include "pattern/hollowed_voronoi.h"
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
+#include <tbb/enumerable_thread_specific.h>
 
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <numeric>
 #include <random>
 #include <unordered_map>
 
@@ -14,6 +17,7 @@
 #include "core/random.h"
 #include "mesh/mesh_topology.h"
 #include "pattern/detail/hollowed_voronoi_impl.h"
+#include "pattern/energy_reassignment.h"
 
 namespace castforge::pattern {
 
@@ -177,51 +181,65 @@ double distance2(const GeodesicField& field, const HollowedVoronoi::Impl& m, con
 }
 
 
-// Moves of a group of triangles at once (a boundary layer, or a whole cell), evaluated exactly: the
+// Moves of a group of triangles at once (a boundary row, or a whole cell), evaluated exactly: the
 // paper's step 2 reassigns triangles to the cell that lowers E, but a single triangle can rarely
 // move alone -- it roughens the boundary, which the band penalizes -- so a boundary that should
 // shift by a triangle row, or a cell that should dissolve into its neighbours, needs the row or the
 // cell to move together. Evaluation is local: only edges of moved faces can change their cut status.
+struct GroupMove {
+  std::vector<uint32_t> faces, cells;  // faces[k] moves to cells[k]
+  std::vector<double> dist2;           // its squared distance to the new generator, mm^2
+  double scale = 0;                    // sum of dist2 * area, for the acceptance threshold
+  void clear() { faces.clear(), cells.clear(), dist2.clear(), scale = 0; }
+};
+
+// Per-thread scratch of GroupMoves::evaluate: arrays of #F kept zero / kInvalid between calls.
+struct MoveScratch {
+  std::vector<int> delta;
+  std::vector<uint32_t> pending, touched, edges;
+  explicit MoveScratch(std::size_t F = 0) : delta(F, 0), pending(F, kInvalid) {}
+};
+
 class GroupMoves {
  public:
   GroupMoves(const HollowedVoronoi::Impl& m, const std::vector<double>& face_C, const std::vector<double>& face_rho,
              double lambda, std::vector<uint32_t>& face_cell, std::vector<double>& d2, std::vector<uint8_t>& cut,
              std::vector<uint32_t>& cut_count)
       : m_(m), face_C_(face_C), face_rho_(face_rho), lambda_(lambda), face_cell_(face_cell), d2_(d2), cut_(cut),
-        cut_count_(cut_count), delta_(face_cell.size(), 0) {}
+        cut_count_(cut_count) {}
 
-  /// Change of E if faces[k] moved to cells[k] with squared distance dist2[k]; the state is unchanged.
-  double evaluate(const std::vector<uint32_t>& faces, const std::vector<uint32_t>& cells, const std::vector<double>& dist2) {
+  /// Change of E if the move were applied; reads the state only (safe in parallel, one scratch each).
+  double evaluate(const GroupMove& move, MoveScratch& s) const {
     double dE = 0;
-    for (std::size_t k = 0; k < faces.size(); ++k) dE += face_rho_[faces[k]] * m_.area[faces[k]] * (dist2[k] - d2_[faces[k]]);
+    for (std::size_t k = 0; k < move.faces.size(); ++k)
+      dE += face_rho_[move.faces[k]] * m_.area[move.faces[k]] * (move.dist2[k] - d2_[move.faces[k]]);
     if (lambda_ == 0) return dE;
-    old_.resize(faces.size());
-    for (std::size_t k = 0; k < faces.size(); ++k) old_[k] = face_cell_[faces[k]], face_cell_[faces[k]] = cells[k];
-    collectEdges(faces);
-    touched_.clear();
-    for (uint32_t e : edges_) {
-      const int change = int(m_.isCut(e, face_cell_)) - int(cut_[e]);
+    for (std::size_t k = 0; k < move.faces.size(); ++k) s.pending[move.faces[k]] = move.cells[k];
+    collectEdges(move.faces, s.edges);
+    s.touched.clear();
+    for (uint32_t e : s.edges) {
+      const int change = int(isCut(e, s.pending)) - int(cut_[e]);
       if (!change) continue;
       for (uint32_t q = m_.edge_face_offsets[e]; q < m_.edge_face_offsets[e + 1]; ++q) {
         const uint32_t g = m_.edge_faces_in_range[q];
-        if (delta_[g] == 0) touched_.push_back(g);
-        delta_[g] += change;
+        if (s.delta[g] == 0) s.touched.push_back(g);
+        s.delta[g] += change;
       }
     }
     double dT = 0;
-    for (uint32_t g : touched_) {
-      const bool before = cut_count_[g] > 0, after = int(cut_count_[g]) + delta_[g] > 0;
+    for (uint32_t g : s.touched) {
+      const bool before = cut_count_[g] > 0, after = int(cut_count_[g]) + s.delta[g] > 0;
       if (before != after) dT += (after ? 1.0 : -1.0) * face_C_[g] * m_.area[g];
-      delta_[g] = 0;
+      s.delta[g] = 0;
     }
-    for (std::size_t k = 0; k < faces.size(); ++k) face_cell_[faces[k]] = old_[k];
+    for (uint32_t f : move.faces) s.pending[f] = kInvalid;
     return dE + lambda_ * dT;
   }
 
-  void apply(const std::vector<uint32_t>& faces, const std::vector<uint32_t>& cells, const std::vector<double>& dist2) {
-    for (std::size_t k = 0; k < faces.size(); ++k) face_cell_[faces[k]] = cells[k], d2_[faces[k]] = dist2[k];
-    collectEdges(faces);
-    for (uint32_t e : edges_) {
+  void apply(const GroupMove& move, MoveScratch& s) {
+    for (std::size_t k = 0; k < move.faces.size(); ++k) face_cell_[move.faces[k]] = move.cells[k], d2_[move.faces[k]] = move.dist2[k];
+    collectEdges(move.faces, s.edges);
+    for (uint32_t e : s.edges) {
       const uint8_t now = m_.isCut(e, face_cell_);
       if (now == cut_[e]) continue;
       for (uint32_t q = m_.edge_face_offsets[e]; q < m_.edge_face_offsets[e + 1]; ++q)
@@ -231,13 +249,23 @@ class GroupMoves {
   }
 
  private:
-  void collectEdges(const std::vector<uint32_t>& faces) {
-    edges_.clear();
+  // isCut with the faces of a pending move in their new cells.
+  bool isCut(uint32_t e, const std::vector<uint32_t>& pending) const {
+    const uint32_t begin = m_.topo.edge_face_offsets[e], end = m_.topo.edge_face_offsets[e + 1];
+    if (end - begin < 2) return true;
+    const auto cellOf = [&](uint32_t g) { return pending[g] != kInvalid ? pending[g] : face_cell_[g]; };
+    const uint32_t first = cellOf(m_.topo.edge_faces[begin]);
+    for (uint32_t k = begin + 1; k < end; ++k)
+      if (cellOf(m_.topo.edge_faces[k]) != first) return true;
+    return false;
+  }
+  void collectEdges(const std::vector<uint32_t>& faces, std::vector<uint32_t>& edges) const {
+    edges.clear();
     for (uint32_t f : faces)
       for (int k = 0; k < 3; ++k)
-        if (uint32_t e = m_.topo.face_edges[3 * f + k]; e != kInvalid) edges_.push_back(e);
-    std::sort(edges_.begin(), edges_.end());
-    edges_.erase(std::unique(edges_.begin(), edges_.end()), edges_.end());
+        if (uint32_t e = m_.topo.face_edges[3 * f + k]; e != kInvalid) edges.push_back(e);
+    std::sort(edges.begin(), edges.end());
+    edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
   }
 
   const HollowedVoronoi::Impl& m_;
@@ -248,24 +276,26 @@ class GroupMoves {
   std::vector<double>& d2_;
   std::vector<uint8_t>& cut_;
   std::vector<uint32_t>& cut_count_;
-  std::vector<int> delta_;
-  std::vector<uint32_t> touched_, old_, edges_;
 };
 
+double acceptanceThreshold(const GroupMove& move) { return -1e-9 * std::max(1.0, move.scale); }
 
 // Step 2 on groups: every cell whose dissolution into its neighbours lowers E dissolves (its
 // triangles go to the nearest other generator each); then, for every pair of adjacent cells, the
 // boundary shifts by one triangle row (the faces of one cell around the pair's boundary vertices)
-// in the direction that lowers E, if either does. A cell takes part in at most one accepted move
-// per sweep, since a move makes its precomputed face lists stale. Returns the faces moved.
+// in the direction that lowers E, if either does. Candidates are evaluated in parallel against the
+// state at the start of a sweep; the few that lower E are then re-evaluated and applied one by one
+// in a fixed order (so the result does not depend on threads), each cell taking part in at most one
+// move per sweep, since a move makes the face lists built for its cells stale. Returns faces moved.
 std::size_t groupMoves(GroupMoves& groups, const HollowedVoronoi::Impl& m, const GeodesicField& field,
                        const std::vector<GeodesicSource>& generators, const std::vector<uint32_t>& face_cell,
                        const std::vector<uint8_t>& cut, const PatternOptions& options) {
   const std::size_t F = face_cell.size(), n = generators.size();
   std::size_t moved = 0;
-  std::vector<uint32_t> faces, cells;
-  std::vector<double> dist2;
-  const auto threshold = [&](double scale) { return -1e-9 * std::max(1.0, scale); };
+  tbb::enumerable_thread_specific<MoveScratch> scratch([F] { return MoveScratch(F); });
+  tbb::enumerable_thread_specific<GroupMove> move_buffer;
+  std::vector<uint8_t> touched(n, 0);
+
   // Dissolution.
   std::vector<uint32_t> cell_offsets(n + 1, 0), cell_faces(F);
   for (uint32_t k : face_cell) ++cell_offsets[k + 1];
@@ -274,13 +304,10 @@ std::size_t groupMoves(GroupMoves& groups, const HollowedVoronoi::Impl& m, const
     std::vector<uint32_t> fill(cell_offsets.begin(), cell_offsets.end() - 1);
     for (uint32_t f = 0; f < F; ++f) cell_faces[fill[face_cell[f]]++] = f;
   }
-  std::vector<uint8_t> touched(n, 0), dissolved(n, 0);
-  for (uint32_t i = 0; i < n; ++i) {
-    if (cell_offsets[i] == cell_offsets[i + 1] || touched[i]) continue;
-    faces.clear(), cells.clear(), dist2.clear();
-    bool possible = true;
-    double scale = 0;
-    for (uint32_t q = cell_offsets[i]; q < cell_offsets[i + 1] && possible; ++q) {
+  std::vector<uint8_t> dissolved(n, 0);
+  const auto dissolution = [&](uint32_t i, GroupMove& move) {
+    move.clear();
+    for (uint32_t q = cell_offsets[i]; q < cell_offsets[i + 1]; ++q) {
       const uint32_t f = cell_faces[q];
       uint32_t best = kInvalid;
       double best_d2 = INFINITY;
@@ -289,18 +316,31 @@ std::size_t groupMoves(GroupMoves& groups, const HollowedVoronoi::Impl& m, const
           if (k == i || k == kNoLabel || dissolved[k]) continue;
           if (double dk = distance2(field, m, generators, f, k); dk < best_d2) best_d2 = dk, best = k;
         }
-      if (best == kInvalid) possible = false;
-      faces.push_back(f), cells.push_back(best), dist2.push_back(best_d2);
-      scale += best_d2 * m.area[f];
+      if (best == kInvalid) return false;
+      move.faces.push_back(f), move.cells.push_back(best), move.dist2.push_back(best_d2);
+      move.scale += best_d2 * m.area[f];
     }
-    if (!possible) continue;
-    if (groups.evaluate(faces, cells, dist2) < threshold(scale)) {
-      groups.apply(faces, cells, dist2);
+    return !move.faces.empty();
+  };
+  std::vector<uint8_t> promising(n, 0);
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(n), 16), [&](const auto& range) {
+    auto& move = move_buffer.local();
+    auto& s = scratch.local();
+    for (uint32_t i = range.begin(); i < range.end(); ++i)
+      promising[i] = dissolution(i, move) && groups.evaluate(move, s) < acceptanceThreshold(move);
+  });
+  {
+    auto& move = move_buffer.local();
+    auto& s = scratch.local();
+    for (uint32_t i = 0; i < n; ++i) {
+      if (!promising[i] || touched[i] || !dissolution(i, move) || groups.evaluate(move, s) >= acceptanceThreshold(move)) continue;
+      groups.apply(move, s);
       dissolved[i] = touched[i] = 1;
-      for (uint32_t k : cells) touched[k] = 1;
-      moved += faces.size();
+      for (uint32_t k : move.cells) touched[k] = 1;
+      moved += move.faces.size();
     }
   }
+
   // Boundary rows between adjacent cells.
   for (int sweep = 0; sweep < options.reassignment_passes; ++sweep) {
     std::vector<std::pair<uint64_t, uint32_t>> pair_vertices;  // (cell pair, boundary vertex)
@@ -315,50 +355,70 @@ std::size_t groupMoves(GroupMoves& groups, const HollowedVoronoi::Impl& m, const
       pair_vertices.emplace_back(key, m.topo.edges[2 * e]);
       pair_vertices.emplace_back(key, m.topo.edges[2 * e + 1]);
     }
-    std::sort(pair_vertices.begin(), pair_vertices.end());
+    tbb::parallel_sort(pair_vertices.begin(), pair_vertices.end());
     pair_vertices.erase(std::unique(pair_vertices.begin(), pair_vertices.end()), pair_vertices.end());
+    std::vector<std::size_t> pair_begin;
+    for (std::size_t q = 0; q < pair_vertices.size(); ++q)
+      if (q == 0 || pair_vertices[q].first != pair_vertices[q - 1].first) pair_begin.push_back(q);
+    pair_begin.push_back(pair_vertices.size());
+    const std::size_t pairs = pair_begin.size() - 1;
+    // The row of `from`'s faces around the pair's boundary vertices, moving to `to`.
+    const auto row = [&](std::size_t p, uint32_t from, uint32_t to, GroupMove& move) {
+      move.clear();
+      for (std::size_t q = pair_begin[p]; q < pair_begin[p + 1]; ++q) {
+        const uint32_t v = pair_vertices[q].second;
+        for (uint32_t o = m.topo.vertex_face_offsets[v]; o < m.topo.vertex_face_offsets[v + 1]; ++o)
+          if (const uint32_t f = m.topo.vertex_faces[o]; face_cell[f] == from) move.faces.push_back(f);
+      }
+      std::sort(move.faces.begin(), move.faces.end());
+      move.faces.erase(std::unique(move.faces.begin(), move.faces.end()), move.faces.end());
+      for (uint32_t f : move.faces) {
+        move.cells.push_back(to), move.dist2.push_back(distance2(field, m, generators, f, to));
+        move.scale += move.dist2.back() * m.area[f];
+      }
+      return !move.faces.empty();
+    };
+    const auto cellsOf = [&](std::size_t p) {
+      const uint64_t key = pair_vertices[pair_begin[p]].first;
+      return std::pair<uint32_t, uint32_t>{uint32_t(key >> 32), uint32_t(key)};
+    };
+    // Per pair: 0 = no move lowers E, 1 = a's row to c, 2 = c's row to a.
+    std::vector<uint8_t> direction(pairs, 0);
+    const auto bestDirection = [&](std::size_t p, GroupMove& move, MoveScratch& s) -> uint8_t {
+      const auto [a, c] = cellsOf(p);
+      double best = INFINITY;
+      uint8_t chosen = 0;
+      for (uint8_t d : {uint8_t(1), uint8_t(2)}) {
+        if (!(d == 1 ? row(p, a, c, move) : row(p, c, a, move))) continue;
+        const double dE = groups.evaluate(move, s);
+        if (dE < acceptanceThreshold(move) && dE < best) best = dE, chosen = d;
+      }
+      return chosen;
+    };
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, pairs, 16), [&](const auto& range) {
+      auto& move = move_buffer.local();
+      auto& s = scratch.local();
+      for (std::size_t p = range.begin(); p < range.end(); ++p) direction[p] = bestDirection(p, move, s);
+    });
     std::fill(touched.begin(), touched.end(), 0);
     std::size_t sweep_moved = 0;
-    std::vector<uint32_t> faces_b, cells_b;
-    std::vector<double> dist2_b;
-    for (std::size_t begin = 0; begin < pair_vertices.size();) {
-      std::size_t end = begin;
-      while (end < pair_vertices.size() && pair_vertices[end].first == pair_vertices[begin].first) ++end;
-      const uint32_t a = uint32_t(pair_vertices[begin].first >> 32), c = uint32_t(pair_vertices[begin].first);
-      if (!touched[a] && !touched[c]) {
-        // Row of a's faces around the boundary moving to c, and of c's faces moving to a.
-        faces.clear(), cells.clear(), dist2.clear(), faces_b.clear(), cells_b.clear(), dist2_b.clear();
-        for (std::size_t q = begin; q < end; ++q) {
-          const uint32_t v = pair_vertices[q].second;
-          for (uint32_t o = m.topo.vertex_face_offsets[v]; o < m.topo.vertex_face_offsets[v + 1]; ++o) {
-            const uint32_t f = m.topo.vertex_faces[o];
-            if (face_cell[f] == a) faces.push_back(f);
-            else if (face_cell[f] == c) faces_b.push_back(f);
-          }
-        }
-        for (auto* list : {&faces, &faces_b}) {
-          std::sort(list->begin(), list->end());
-          list->erase(std::unique(list->begin(), list->end()), list->end());
-        }
-        double scale = 0;
-        for (uint32_t f : faces) cells.push_back(c), dist2.push_back(distance2(field, m, generators, f, c)), scale += dist2.back() * m.area[f];
-        for (uint32_t f : faces_b) cells_b.push_back(a), dist2_b.push_back(distance2(field, m, generators, f, a)), scale += dist2_b.back() * m.area[f];
-        const double d_ac = faces.empty() ? INFINITY : groups.evaluate(faces, cells, dist2);
-        const double d_ca = faces_b.empty() ? INFINITY : groups.evaluate(faces_b, cells_b, dist2_b);
-        if (std::min(d_ac, d_ca) < threshold(scale)) {
-          if (d_ac <= d_ca) groups.apply(faces, cells, dist2), sweep_moved += faces.size();
-          else groups.apply(faces_b, cells_b, dist2_b), sweep_moved += faces_b.size();
-          touched[a] = touched[c] = 1;
-        }
-      }
-      begin = end;
+    auto& move = move_buffer.local();
+    auto& s = scratch.local();
+    for (std::size_t p = 0; p < pairs; ++p) {
+      const auto [a, c] = cellsOf(p);
+      if (!direction[p] || touched[a] || touched[c]) continue;
+      const uint8_t d = bestDirection(p, move, s);  // again: earlier moves of this sweep may have changed E nearby
+      if (!d) continue;
+      d == 1 ? row(p, a, c, move) : row(p, c, a, move);
+      groups.apply(move, s);
+      sweep_moved += move.faces.size();
+      touched[a] = touched[c] = 1;
     }
     moved += sweep_moved;
     if (!sweep_moved) break;
   }
   return moved;
 }
-
 
 // n random generators on distinct triangles. With candidates = 1 they are area-uniform; with k > 1
 // each is the farthest from those already placed among k area-uniform candidates (Mitchell's
@@ -416,6 +476,26 @@ std::vector<GeodesicSource> initialGenerators(const HollowedVoronoi::Impl& m, st
   return generators;
 }
 
+
+// Each target point projected onto the nearest point of its own cell's triangles (fallback[k] for a
+// cell without triangles).
+std::vector<GeodesicSource> projectOntoCells(const mesh::TriangleMesh& mesh, const std::vector<uint32_t>& face_cell,
+                                             const std::vector<Eigen::Vector3d>& target,
+                                             const std::vector<GeodesicSource>& fallback) {
+  std::vector<GeodesicSource> projected = fallback;
+  std::vector<double> best_distance(target.size(), INFINITY);
+  for (std::size_t f = 0; f < face_cell.size(); ++f) {
+    const uint32_t k = face_cell[f];
+    const auto& tri = mesh.triangles[f];
+    const Eigen::Vector3d q = closestPointOnTriangle(target[k], mesh.positions[tri[0]], mesh.positions[tri[1]], mesh.positions[tri[2]]);
+    if (double d = (q - target[k]).squaredNorm(); d < best_distance[k]) {
+      best_distance[k] = d;
+      projected[k] = {uint32_t(f), q};
+    }
+  }
+  return projected;
+}
+
 }  // namespace
 
 PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
@@ -443,14 +523,22 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     face_C[f] = (C[t[0]] + C[t[1]] + C[t[2]]) / 3.0;
     face_rho[f] = (rho[t[0]] + rho[t[1]] + rho[t[2]]) / 3.0;
   }
+  EnergyReassignment reassignment(hvt, face_C, face_rho, options.backend);
 
   // Step 1 runs once: the geodesic Voronoi membership of the initial generators. Later iterations
   // go back to step 2 (as in the paper): cells then change only by energy-driven reassignment and by
   // the removal of cells, whose triangles join the nearest remaining generator.
   std::vector<uint32_t> face_cell;
   std::vector<uint32_t> remap;  // old cell index -> new, kInvalid for a removed cell
-  for (int iteration = 1; iteration <= options.max_iterations; ++iteration) {
-    reportProgress(options.progress, "pattern", double(iteration - 1) / options.max_iterations);
+  int backtracks = 0;           // consecutive retries of the current iteration
+  struct {
+    int iteration = 0;
+    Tessellation tessellation;
+    PatternEnergies energies;
+  } best;
+  best.energies.E = INFINITY;
+  for (int attempt = 1; attempt <= options.max_iterations; ++attempt) {
+    reportProgress(options.progress, "pattern", double(attempt - 1) / options.max_iterations);
     // Geodesic distances from the current generators (and, for step 1 and removed cells, membership).
     auto start = Clock::now();
     GeodesicField field = solver.solvePoints(generators);
@@ -469,90 +557,26 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
         for (uint32_t k = 0; k < generators.size(); ++k)
           if (double d = (m.centroid[f] - generators[k].point).squaredNorm(); d < best) best = d, t.face_cell[f] = k;
       }
-    std::vector<double> d2(F);
-    for (std::size_t f = 0; f < F; ++f) d2[f] = distance2(field, m, generators, uint32_t(f), t.face_cell[f]);
     result.membership_ms += msSince(start);
 
     // Step 2: energy-driven reassignment of cell-boundary triangles to a neighbouring cell. The band
     // is kept as a count of cut edges within r of each face, so a move's change of E_T is exact.
+    // Single triangles move in parallel by colour classes (kernel 2), then groups (groupMoves).
     start = Clock::now();
-    std::vector<uint8_t> cut(m.topo.edgeCount());
-    for (std::size_t e = 0; e < cut.size(); ++e) cut[e] = m.isCut(uint32_t(e), t.face_cell);
-    std::vector<uint32_t> cut_count(F, 0);
-    for (std::size_t f = 0; f < F; ++f)
-      for (uint32_t k = m.face_edge_offsets[f]; k < m.face_edge_offsets[f + 1]; ++k) cut_count[f] += cut[m.face_edges_in_range[k]];
+    ReassignmentState state = reassignment.initialState(field, generators, t.face_cell);
+    std::vector<double> d2(state.d2.begin(), state.d2.end());
     if (result.history.empty()) {  // the starting tessellation, as record 0
       t.face_band.resize(F);
-      for (std::size_t f = 0; f < F; ++f) t.face_band[f] = cut_count[f] > 0;
+      for (std::size_t f = 0; f < F; ++f) t.face_band[f] = state.cut_count[f] > 0;
       result.history.push_back({0, generators.size(), hvt.energies(t, d2, C, rho, options.lambda), 0, 0, 0});
     }
-    std::size_t reassigned = 0;
-    std::unordered_map<uint32_t, int> delta_count;
-    for (int pass = 0; pass < options.reassignment_passes; ++pass) {
-      std::size_t moved = 0;
-      for (uint32_t f = 0; f < F; ++f) {
-        const uint32_t own = t.face_cell[f];
-        uint32_t candidates[3];
-        int owned_count[3], nc = 0;
-        for (int k = 0; k < 3; ++k) {
-          const uint32_t g = m.topo.face_neighbors[3 * f + k];
-          if (g == kInvalid) continue;
-          const uint32_t j = t.face_cell[g];
-          if (j == own || std::find(candidates, candidates + nc, j) != candidates + nc) continue;
-          int owned = 0;
-          for (int q = 0; q < 3; ++q)
-            if (const uint32_t h = m.topo.face_neighbors[3 * f + q]; h != kInvalid && t.face_cell[h] == j) ++owned;
-          candidates[nc] = j, owned_count[nc++] = owned;
-        }
-        double best_delta = -1e-12 * std::max(1.0, d2[f]) * m.area[f];
-        uint32_t best = kInvalid;
-        double best_d2 = 0;
-        for (int c = 0; c < nc; ++c) {
-          const uint32_t j = candidates[c];
-          const double dj2 = distance2(field, m, generators, f, j);
-          double delta = face_rho[f] * m.area[f] * (dj2 - d2[f]);
-          // A move that only the band pays for must fill a notch of j (j owns at least two of f's
-          // edge-neighbours): a tooth moved into j roughens the boundary, and a rough boundary
-          // covers more, so with C < 0 such moves would grow fingers instead of smaller cells.
-          if (delta > 0 && owned_count[c] < options.min_owned_neighbors) continue;
-          if (options.lambda > 0) {
-            // Edges of f whose cut status changes when f joins j, and the band faces they reach.
-            t.face_cell[f] = j;
-            delta_count.clear();
-            for (int k = 0; k < 3; ++k) {
-              const uint32_t e = m.topo.face_edges[3 * f + k];
-              if (e == kInvalid) continue;
-              const int change = int(m.isCut(e, t.face_cell)) - int(cut[e]);
-              if (!change) continue;
-              for (uint32_t q = m.edge_face_offsets[e]; q < m.edge_face_offsets[e + 1]; ++q) delta_count[m.edge_faces_in_range[q]] += change;
-            }
-            t.face_cell[f] = own;
-            double delta_T = 0;
-            for (const auto& [g, dc] : delta_count) {
-              const bool before = cut_count[g] > 0, after = int(cut_count[g]) + dc > 0;
-              if (before != after) delta_T += (after ? 1.0 : -1.0) * face_C[g] * m.area[g];
-            }
-            delta += options.lambda * delta_T;
-          }
-          if (delta < best_delta) best_delta = delta, best = j, best_d2 = dj2;
-        }
-        if (best == kInvalid) continue;
-        // Apply: update the cut edges and the counts they feed.
-        t.face_cell[f] = best;
-        d2[f] = best_d2;
-        for (int k = 0; k < 3; ++k) {
-          const uint32_t e = m.topo.face_edges[3 * f + k];
-          if (e == kInvalid) continue;
-          const uint8_t now = m.isCut(e, t.face_cell);
-          if (now == cut[e]) continue;
-          for (uint32_t q = m.edge_face_offsets[e]; q < m.edge_face_offsets[e + 1]; ++q) cut_count[m.edge_faces_in_range[q]] += now ? 1 : uint32_t(-1);
-          cut[e] = now;
-        }
-        ++moved;
-      }
-      reassigned += moved;
-      if (!moved) break;
-    }
+    std::size_t reassigned = reassignment.run(field, generators, options.lambda, options.reassignment_passes, state,
+                                              options.min_owned_neighbors);
+    t.face_cell = std::move(state.face_cell);
+    d2.assign(state.d2.begin(), state.d2.end());
+    std::vector<uint8_t> cut = std::move(state.cut);
+    std::vector<uint32_t> cut_count = std::move(state.cut_count);
+    result.single_moves_ms += msSince(start);
     if (options.group_moves) {
       GroupMoves groups(m, face_C, face_rho, options.lambda, t.face_cell, d2, cut, cut_count);
       reassigned += groupMoves(groups, m, field, generators, t.face_cell, cut, options);
@@ -575,19 +599,9 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
       mass[k] += face_rho[f] * m.area[f];
       if (!t.face_band[f]) hollowable[k] = 1;  // some triangle farther than r from the cell's boundary
     }
-    std::vector<GeodesicSource> moved_generators(n);
-    std::vector<double> best_distance(n, INFINITY);
     std::vector<Eigen::Vector3d> target(n);
     for (std::size_t k = 0; k < n; ++k) target[k] = mass[k] > 0 ? Eigen::Vector3d(weighted[k] / mass[k]) : generators[k].point;
-    for (std::size_t f = 0; f < F; ++f) {
-      const uint32_t k = t.face_cell[f];
-      const auto& tri = mesh.triangles[f];
-      const Eigen::Vector3d q = closestPointOnTriangle(target[k], mesh.positions[tri[0]], mesh.positions[tri[1]], mesh.positions[tri[2]]);
-      if (double d = (q - target[k]).squaredNorm(); d < best_distance[k]) {
-        best_distance[k] = d;
-        moved_generators[k] = {uint32_t(f), q};
-      }
-    }
+    const std::vector<GeodesicSource> moved_generators = projectOntoCells(mesh, t.face_cell, target, generators);
     // Step 4: cells that cannot be hollowed (every triangle within r of the boundary) or that lost all
     // their triangles are removed with their generators.
     std::vector<GeodesicSource> next;
@@ -607,27 +621,61 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     result.centroid_ms += msSince(start);
     if (next.empty()) throw InputError("pattern: every cell was removed as too small to be hollowed; use fewer cells or a smaller r");
 
-    // Step 5 on a discrete mesh: moving generators to centroids and reassigning can fall into a
-    // 2-cycle in which E rises slightly every other iteration; when E rose although the previous
-    // iteration removed no cell, the previous state (lower E) is the result.
+    // Step 5 on a discrete mesh: the centroid step minimizes the straight-line energy of a fixed
+    // partition, E is measured with geodesic distances, so a step can raise E (and Lloyd can fall
+    // into a 2-cycle). When E rose although the previous iteration removed no cell, the iteration is
+    // discarded and retried from the previous state with the generators moved half as far (up to
+    // max_backtracks times); then the previous state, the lowest E reached, is the result.
     if (result.iterations > 0 && result.history.back().removed_cells == 0 && energies.E > result.energies.E) {
-      result.converged = true;
-      result.stop_reason = "energy stopped decreasing";
-      break;
+      if (backtracks >= options.max_backtracks) {
+        result.converged = true;
+        result.stop_reason = "energy stopped decreasing";
+        break;
+      }
+      ++backtracks, ++result.backtracks;
+      const auto& previous = result.tessellation;
+      std::vector<Eigen::Vector3d> halfway(previous.generators.size());
+      for (std::size_t k = 0; k < halfway.size(); ++k) halfway[k] = 0.5 * (previous.generators[k].point + generators[k].point);
+      generators = projectOntoCells(mesh, previous.face_cell, halfway, previous.generators);
+      face_cell = previous.face_cell;
+      remap.resize(generators.size());
+      std::iota(remap.begin(), remap.end(), 0u);
+      continue;
     }
-    result.history.push_back({iteration, next.size(), energies, reassigned, removed, max_move});
+    backtracks = 0;
+    result.history.push_back({++result.iterations, next.size(), energies, reassigned, removed, max_move});
     result.tessellation = t;
     result.energies = energies;
-    result.iterations = iteration;
-    // Step 5: stop when no generator moved (and none was removed).
+    if (energies.E < best.energies.E) best = {result.iterations, t, energies};
+    // Step 5: stop when no generator moved (and none was removed), or when E stagnates: removing
+    // non-hollowable cells raises E, and with C < 0 cells shrink, are removed and regrow, so E and
+    // the generators can keep moving without getting anywhere.
     generators = std::move(next);
     if (removed == 0 && max_move <= options.move_tolerance_mm) {
       result.converged = true;
       result.stop_reason = "no generator moved";
       break;
     }
+    const int window = options.stagnation_iterations;
+    if (window > 0 && result.iterations > window) {
+      double before = INFINITY, recent = INFINITY;
+      for (std::size_t k = 0; k < result.history.size(); ++k)
+        (int(k) > result.iterations - window ? recent : before) =
+            std::min(int(k) > result.iterations - window ? recent : before, result.history[k].energies.E);
+      if (recent > before - options.energy_tolerance * std::abs(before)) {
+        result.converged = true;
+        result.stop_reason = "energy stagnated";
+        break;
+      }
+    }
   }
   if (result.stop_reason.empty()) result.stop_reason = "iteration cap";
+  // The result is the lowest-E tessellation reached (usually the last).
+  if (best.iteration > 0 && best.iteration != result.iterations) {
+    result.tessellation = std::move(best.tessellation);
+    result.energies = best.energies;
+  }
+  result.result_iteration = best.iteration;
   // The tessellation of the last iteration (its face_cell indexes its own generators); cells that
   // lost every triangle to their neighbours are not counted.
   std::vector<uint8_t> used(result.tessellation.generators.size(), 0);

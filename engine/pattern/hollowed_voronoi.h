@@ -35,9 +35,16 @@ struct PatternOptions {
   /// Best-candidate sampling of the initial generators: each is the farthest from those already
   /// placed among this many random candidates (1 = plain area-uniform random).
   int initial_candidates = 8;
-  int max_iterations = 60;            ///< cap on Lloyd iterations
+  int max_iterations = 60;            ///< cap on Lloyd iterations (retried ones included)
+  /// A Lloyd step that raised E is retried from the previous state with half the generator moves,
+  /// at most this many times in a row; then the lowest-E state is the result.
+  int max_backtracks = 2;
   /// Converged when no generator moves more than this in an iteration (step 5), mm.
   double move_tolerance_mm = 0.05;
+  /// Also converged when the lowest E of the last `stagnation_iterations` iterations is not lower
+  /// than the lowest before them by more than energy_tolerance (relative); 0 = off.
+  int stagnation_iterations = 5;
+  double energy_tolerance = 1e-4;
   /// Energy-driven reassignment passes per iteration (step 2); each pass visits every cell-boundary
   /// triangle once and applies only moves that lower E.
   int reassignment_passes = 3;
@@ -81,13 +88,16 @@ struct PatternResult {
   /// reassignment (step 2), with the cells left after its removal (step 4).
   std::vector<IterationRecord> history;
   std::size_t cells_start = 0, cells_end = 0;
-  int iterations = 0;
+  int iterations = 0;                    ///< accepted iterations (those in history)
+  int backtracks = 0;                    ///< discarded steps that raised E, retried with half the moves
+  int result_iteration = 0;              ///< the iteration whose tessellation is returned: the lowest E
   bool converged = false;
-  /// "no generator moved", "energy stopped decreasing" (a Lloyd 2-cycle; the lower-E state is kept)
-  /// or "iteration cap"
+  /// "no generator moved", "energy stagnated", "energy stopped decreasing" (a step that raised E
+  /// even with halved moves) or "iteration cap"
   std::string stop_reason;
   std::string backend;                   ///< of the geodesic kernel
   double membership_ms = 0, reassignment_ms = 0, centroid_ms = 0;
+  double single_moves_ms = 0;  ///< the part of reassignment_ms spent on single-triangle moves
 };
 
 /// Precomputed neighbourhoods of a mesh for the band: per face, the edges within r of its centroid.

@@ -1,0 +1,55 @@
+#pragma once
+// @brief The thermal-comfort paper's comparison pattern, the "uniformly-sparse cast": the classic
+// geodesic CVT (lambda = 0 in Eq. 7) whose covered area A(P) equals that of the optimized pattern, so
+// both casts expose the same skin area ("Thermal Verification"). The number of initial cells n is
+// searched until A(P) is within a relative tolerance of the target.
+//
+//   castforge::pattern::PatternOptions options;  // r, seed, iterations as for the optimized pattern
+//   auto optimized = castforge::pattern::optimizePattern(region, C, rho, options);
+//   auto uniform = castforge::pattern::uniformBaseline(region, C, rho, options, optimized.energies.covered_area);
+//   // uniform.pattern.energies.covered_area within 1 % of the target when uniform.tolerance_met
+//
+// A(P) is PatternEnergies::covered_area (the per-triangle band of Eq. 3, mm^2), the figure the
+// optimization itself reports. It grows roughly like sqrt(n) (the band's length grows like the total
+// cell perimeter), so the search runs the secant method on sqrt(n), then bracketing and bisection on
+// integer n. Every trial is a full optimizePattern run with the same seed.
+
+#include <cstddef>
+#include <vector>
+
+#include "mesh/triangle_mesh.h"
+#include "pattern/hollowed_voronoi.h"
+
+namespace castforge::pattern {
+
+struct UniformBaselineTrial {
+  std::size_t cells = 0;          ///< initial cells n of the trial
+  double covered_area_mm2 = 0;    ///< its A(P), mm^2; NaN when n cells left no hollowable cell
+};
+
+struct UniformBaselineResult {
+  PatternResult pattern;                     ///< the trial returned: lambda = 0, options.initial_cells = cells
+  std::size_t cells = 0;                     ///< its initial cells n
+  double target_covered_area_mm2 = 0;        ///< what was asked, mm^2
+  std::vector<UniformBaselineTrial> history; ///< every trial, in the order run
+  /// |A(P) - target| <= tolerance x target. False: no integer n met it (or the trial budget ran out);
+  /// `pattern` is then the trial closest to the target.
+  bool tolerance_met = false;
+  double relativeError() const {
+    return target_covered_area_mm2 > 0 ? (pattern.energies.covered_area - target_covered_area_mm2) / target_covered_area_mm2 : 0;
+  }
+};
+
+/// Searches the initial cell count n in 1..F/4, starting from options.initial_cells (clamped to that
+/// range), with options.lambda set to 0; the other options (r, seed, iterations, backend, progress)
+/// are used as given. At most 24 trials.
+/// @param C, rho                  #V per-vertex sensitivity and density, as for optimizePattern
+/// @param target_covered_area_mm2 A(P) to reach, mm^2
+/// @param tolerance               relative, > 0
+/// Throws InputError for a non-positive target or tolerance, a target not below A(M), or one outside
+/// what 1..F/4 cells reach (A(P) of one cell is above it, or that of the most cells that still leave
+/// hollowable cells is below it), and whatever optimizePattern throws for its inputs.
+UniformBaselineResult uniformBaseline(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
+                                      PatternOptions options, double target_covered_area_mm2, double tolerance = 0.01);
+
+}  // namespace castforge::pattern

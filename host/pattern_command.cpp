@@ -1,0 +1,315 @@
+// castforge pattern: the Hollowed Voronoi Tessellation of the thermal-comfort paper (modified Lloyd
+// method), its band surface P, and the uniformly-sparse comparison pattern (docs/pattern.md).
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <optional>
+#include <sstream>
+
+#include "commands.h"
+#include "core/atomic_file.h"
+#include "core/error.h"
+#include "core/text.h"
+#include "mesh/mesh_io.h"
+#include "mesh/mesh_repair.h"
+#include "mesh/mesh_topology.h"
+#include "pattern/band_surface.h"
+#include "pattern/hollowed_voronoi.h"
+#include "pattern/uniform_baseline.h"
+
+namespace castforge::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+double msSince(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+
+/// Cell ids renumbered 0..k-1 over the cells that own a triangle, in the order of the old ids.
+struct CompactCells {
+  std::vector<uint32_t> face_cell;  ///< #F
+  std::vector<uint32_t> old_id;     ///< #k
+};
+CompactCells compactCells(const pattern::Tessellation& t) {
+  std::vector<uint32_t> remap(t.generators.size(), mesh::kInvalid);
+  for (uint32_t k : t.face_cell) remap[k] = 0;
+  CompactCells c;
+  for (uint32_t k = 0; k < remap.size(); ++k)
+    if (remap[k] == 0) {
+      remap[k] = uint32_t(c.old_id.size());
+      c.old_id.push_back(k);
+    }
+  c.face_cell.resize(t.face_cell.size());
+  for (std::size_t f = 0; f < t.face_cell.size(); ++f) c.face_cell[f] = remap[t.face_cell[f]];
+  return c;
+}
+
+/// The band surface of one tessellation and what metrics.json says about it.
+struct Band {
+  CompactCells cells;
+  std::vector<float> distance;  ///< #V, mm to the cell boundary
+  mesh::TriangleMesh surface;
+  double area = 0;
+  std::size_t boundary_loops = 0;
+  double ms = 0;
+};
+Band makeBand(pattern::GeodesicVoronoiSolver& solver, const mesh::TriangleMesh& surface, const pattern::Tessellation& t, double r) {
+  const auto start = Clock::now();
+  Band b;
+  b.cells = compactCells(t);
+  b.distance = pattern::cellBoundaryDistance(solver, surface, b.cells.face_cell);
+  b.surface = pattern::cutBandSurface(surface, b.cells.face_cell, b.distance, r);
+  b.area = mesh::totalArea(b.surface);
+  mesh::InspectOptions inspect;
+  inspect.self_intersections = false;
+  b.boundary_loops = mesh::inspectMesh(b.surface, inspect).boundaryLoopCount();
+  b.ms = msSince(start);
+  return b;
+}
+
+nlohmann::json patternFigures(const pattern::PatternResult& r, const Band& band, double lambda) {
+  const auto& e = r.energies;
+  nlohmann::json history = nlohmann::json::array();
+  for (const auto& h : r.history)
+    history.push_back({{"iteration", h.iteration},
+                       {"cells", h.cells},
+                       {"covered_fraction", h.energies.coveredFraction()},
+                       {"E_T", h.energies.E_T},
+                       {"E_P", h.energies.E_P},
+                       {"E", h.energies.E},
+                       {"reassigned_faces", h.reassigned_faces},
+                       {"removed_cells", h.removed_cells},
+                       {"max_move_mm", h.max_move_mm}});
+  return {{"cells_start", r.cells_start},
+          {"cells_end", r.cells_end},
+          {"iterations", r.iterations},
+          {"converged", r.converged},
+          {"stop_reason", r.stop_reason},
+          {"covered_area_mm2", e.covered_area},
+          {"covered_fraction", e.coveredFraction()},
+          {"E_T", e.E_T},
+          {"E_P", e.E_P},
+          {"E", e.E},
+          {"E_at_lambda", e.E_P + lambda * e.E_T},
+          {"band_surface",
+           {{"area_mm2", band.area},
+            {"fraction", e.total_area > 0 ? band.area / e.total_area : 0.0},
+            {"vertices", band.surface.vertexCount()},
+            {"triangles", band.surface.faceCount()},
+            {"boundary_loops", band.boundary_loops}}},
+          {"backend", r.backend},
+          {"time_ms", {{"membership", r.membership_ms}, {"reassignment", r.reassignment_ms}, {"centroid", r.centroid_ms}, {"band_surface", band.ms}}},
+          {"history", history}};
+}
+
+/// "cell,x_mm,y_mm,z_mm,face,triangles,area_mm2,covered_area_mm2", one row per cell that owns a triangle.
+std::string generatorsCsv(const mesh::TriangleMesh& m, const pattern::Tessellation& t, const CompactCells& cells) {
+  const std::size_t k = cells.old_id.size();
+  std::vector<std::size_t> triangles(k, 0);
+  std::vector<double> area(k, 0.0), covered(k, 0.0);
+  for (std::size_t f = 0; f < m.faceCount(); ++f) {
+    const uint32_t c = cells.face_cell[f];
+    const double a = mesh::faceArea(m, f);
+    ++triangles[c];
+    area[c] += a;
+    if (t.face_band[f]) covered[c] += a;
+  }
+  std::ostringstream s;
+  s.precision(10);
+  s << "cell,x_mm,y_mm,z_mm,face,triangles,area_mm2,covered_area_mm2\n";
+  for (std::size_t c = 0; c < k; ++c) {
+    const auto& g = t.generators[cells.old_id[c]];
+    s << c << "," << g.point.x() << "," << g.point.y() << "," << g.point.z() << "," << g.face << "," << triangles[c] << "," << area[c]
+      << "," << covered[c] << "\n";
+  }
+  return s.str();
+}
+
+std::vector<double> toDouble(const std::vector<float>& v) { return {v.begin(), v.end()}; }
+std::vector<double> toDouble(const std::vector<uint32_t>& v) { return {v.begin(), v.end()}; }
+std::vector<double> toDouble(const std::vector<uint8_t>& v) { return {v.begin(), v.end()}; }
+
+}  // namespace
+
+void addPatternCommand(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "pattern",
+      "Optimize the Hollowed Voronoi Tessellation pattern of a thermal-comfort cast (paper 1, Eqs. 3-7: minimize E_P + lambda E_T "
+      "by the modified Lloyd method) on a mesh with per-vertex sensitivity C (e.g. the thermal.ply of castforge thermal), cut "
+      "its band surface P (points closer than r to a cell boundary), and compute the uniformly-sparse comparison pattern "
+      "(lambda = 0, same A(P)). Writes OUT/pattern.ply, band.ply, band.obj, generators.csv, uniform_band.ply and metrics.json "
+      "(docs/pattern.md)");
+  struct Args {
+    std::string mesh, output, C_name = "C", density = "uniform";
+    long long cells = 1000;
+    double r = 1.5, lambda = 75;
+    uint64_t seed = 0;
+    int max_iterations = 60;
+    bool no_baseline = false, json = false;
+  };
+  auto args = std::make_shared<Args>();
+  cmd->add_option("MESH", args->mesh, "The cast region (mm) with a per-vertex sensitivity property")->required();
+  cmd->add_option("-o,--out,--output", args->output, "Output folder (created if missing)")->required();
+  cmd->add_option("--cells", args->cells, "Generators at the start, n (1 to #triangles / 4)")->capture_default_str();
+  cmd->add_option("-r,--r", args->r, "Band half-width r of Eq. 3, mm: material within r of a cell boundary")->capture_default_str();
+  cmd->add_option("--lambda", args->lambda, "Contrast coefficient of Eq. 7 (0 = uniform CVT)")->capture_default_str();
+  cmd->add_option("--seed", args->seed, "Seed of the initial generators")->capture_default_str();
+  cmd->add_option("--max-iterations", args->max_iterations, "Cap on Lloyd iterations")->capture_default_str();
+  cmd->add_option("--density", args->density,
+                  "CVT density rho of Eqs. 5-6: uniform (rho = 1, paper 1) or thermal (the mesh's 'rho' vertex property, "
+                  "((4 - C) / 6)^2 from castforge thermal)")
+      ->capture_default_str();
+  cmd->add_option("--C-name", args->C_name, "Vertex property holding the sensitivity C")->capture_default_str();
+  cmd->add_flag("--no-baseline", args->no_baseline, "Skip the uniformly-sparse comparison pattern");
+  cmd->add_flag("--json", args->json, "Print metrics.json to stdout too");
+  cmd->callback([args] {
+    const auto start = Clock::now();
+    // Options first: a bad value fails before the mesh is read.
+    if (!(args->r > 0) || !std::isfinite(args->r))
+      throw InputError("--r " + formatNumber(args->r) + ": the band half-width must be a positive number of mm");
+    if (!(args->lambda >= 0) || !std::isfinite(args->lambda))
+      throw InputError("--lambda " + formatNumber(args->lambda) + ": the contrast coefficient must be >= 0");
+    if (args->max_iterations < 1)
+      throw InputError("--max-iterations " + std::to_string(args->max_iterations) + ": must be at least 1");
+    if (args->density != "uniform" && args->density != "thermal")
+      throw InputError("--density " + args->density + ": expected uniform or thermal");
+    if (args->cells < 1) throw InputError("--cells " + std::to_string(args->cells) + ": must be at least 1");
+    const fs::path out = args->output;
+    if (fs::exists(out) && !fs::is_directory(out)) throw InputError("--out " + out.string() + ": exists and is not a folder");
+
+    auto t = Clock::now();
+    mesh::TriangleMesh surface = mesh::readMesh(args->mesh);
+    const double read_ms = msSince(t);
+    const std::size_t V = surface.vertexCount(), F = surface.faceCount();
+    if (std::size_t(args->cells) * 4 > F)
+      throw InputError("--cells " + std::to_string(args->cells) + ": must be between 1 and " + std::to_string(F / 4) + " (" +
+                       std::to_string(F) + " triangles, at least 4 per cell)");
+    auto property = [&](const std::string& name, const std::string& hint) -> const std::vector<double>& {
+      auto it = surface.vertex_properties.find(name);
+      if (it == surface.vertex_properties.end()) throw InputError(args->mesh + ": no vertex property '" + name + "' (" + hint + ")");
+      for (std::size_t v = 0; v < V; ++v)
+        if (!std::isfinite(it->second[v]))
+          throw InputError(args->mesh + ": vertex property '" + name + "' is " + formatNumber(it->second[v]) + " at vertex " + std::to_string(v));
+      return it->second;
+    };
+    const std::vector<double> C = property(args->C_name, "the thermal-comfort sensitivity: run castforge thermal first, or name it with --C-name");
+    std::vector<double> rho(V, 1.0);
+    if (args->density == "thermal") {
+      rho = property("rho", "--density thermal reads the CVT density written by castforge thermal");
+      for (std::size_t v = 0; v < V; ++v)
+        if (rho[v] < 0) throw InputError(args->mesh + ": vertex property 'rho' is " + formatNumber(rho[v]) + " < 0 at vertex " + std::to_string(v));
+    }
+    surface.vertex_properties["C"] = C;
+    surface.vertex_properties["rho"] = rho;
+
+    pattern::PatternOptions options;
+    options.initial_cells = std::size_t(args->cells);
+    options.band_width_mm = args->r;
+    options.lambda = args->lambda;
+    options.seed = args->seed;
+    options.max_iterations = args->max_iterations;
+    // Backend auto: --backend / CASTFORGE_BACKEND decide inside resolveBackend.
+    t = Clock::now();
+    const pattern::PatternResult result = pattern::optimizePattern(surface, C, rho, options);
+    const double pattern_ms = msSince(t);
+    pattern::GeodesicVoronoiOptions geodesic;
+    geodesic.backend = options.backend;
+    pattern::GeodesicVoronoiSolver solver(surface, geodesic);
+    const Band band = makeBand(solver, surface, result.tessellation, args->r);
+
+    std::vector<std::string> warnings;
+    nlohmann::json uniform = nullptr;
+    std::optional<pattern::UniformBaselineResult> baseline;
+    std::optional<Band> uniform_band;
+    double baseline_ms = 0;
+    if (!args->no_baseline) {
+      t = Clock::now();
+      try {
+        baseline = pattern::uniformBaseline(surface, C, rho, options, result.energies.covered_area);
+      } catch (const InputError& e) {
+        // The optimized pattern stands on its own; say why there is nothing to compare it with.
+        warnings.push_back(std::string("no uniform baseline: ") + e.what());
+        uniform = {{"error", e.what()}};
+      }
+      const double search_ms = msSince(t);
+      if (baseline) {
+        uniform_band = makeBand(solver, surface, baseline->pattern.tessellation, args->r);
+        baseline_ms = search_ms + uniform_band->ms;
+        uniform = patternFigures(baseline->pattern, *uniform_band, args->lambda);
+        nlohmann::json search = nlohmann::json::array();
+        for (const auto& trial : baseline->history)
+          search.push_back({{"cells", trial.cells}, {"covered_area_mm2", std::isnan(trial.covered_area_mm2) ? nlohmann::json(nullptr) : nlohmann::json(trial.covered_area_mm2)}});
+        uniform["lambda"] = 0;
+        uniform["target_covered_area_mm2"] = baseline->target_covered_area_mm2;
+        uniform["relative_error"] = baseline->relativeError();
+        uniform["tolerance"] = 0.01;
+        uniform["tolerance_met"] = baseline->tolerance_met;
+        uniform["search"] = search;
+        uniform["time_ms"]["search"] = search_ms;
+        if (!baseline->tolerance_met)
+          warnings.push_back("uniform baseline: no cell count matched A(P) within 1 %; the closest (" + std::to_string(baseline->cells) +
+                             " cells) is off by " + formatNumber(100 * baseline->relativeError()) + " %");
+      }
+    }
+
+    nlohmann::json metrics = patternFigures(result, band, args->lambda);
+    metrics["mesh"] = {{"file", args->mesh}, {"vertices", V}, {"triangles", F}, {"area_mm2", result.energies.total_area}};
+    metrics["options"] = {{"cells", args->cells},       {"r_mm", args->r},      {"lambda", args->lambda},
+                          {"seed", args->seed},         {"max_iterations", args->max_iterations},
+                          {"density", args->density},   {"C_name", args->C_name}};
+    metrics["time_ms"]["read"] = read_ms;
+    metrics["time_ms"]["pattern"] = pattern_ms;
+    metrics["time_ms"]["baseline"] = baseline_ms;
+    metrics["uniform_pattern"] = uniform;
+
+    // pattern.ply: the surface with both tessellations.
+    mesh::TriangleMesh patterned = surface;
+    patterned.vertex_properties["boundary_distance"] = toDouble(band.distance);
+    patterned.face_properties["cell"] = toDouble(band.cells.face_cell);
+    patterned.face_properties["band"] = toDouble(result.tessellation.face_band);
+    if (baseline) {
+      patterned.vertex_properties["uniform_boundary_distance"] = toDouble(uniform_band->distance);
+      patterned.face_properties["uniform_cell"] = toDouble(uniform_band->cells.face_cell);
+      patterned.face_properties["uniform_band"] = toDouble(baseline->pattern.tessellation.face_band);
+    }
+    const std::string generators = generatorsCsv(surface, result.tessellation, band.cells);
+    std::vector<std::string> files{"pattern.ply", "band.ply", "band.obj", "generators.csv"};
+    if (baseline) files.push_back("uniform_band.ply");
+    files.push_back("metrics.json");
+    nlohmann::json outputs = nlohmann::json::array();
+    for (const auto& f : files) outputs.push_back((out / f).string());
+    metrics["outputs"] = outputs;
+    metrics["warnings"] = warnings;
+
+    // Everything is computed: write, metrics.json last (on disk it means every other output is complete).
+    if (fs::exists(out) && !fs::is_directory(out)) throw InputError("--out " + out.string() + ": exists and is not a folder");
+    fs::create_directories(out);
+    mesh::writeMesh(out / "pattern.ply", patterned);
+    mesh::writeMesh(out / "band.ply", band.surface);
+    mesh::writeMesh(out / "band.obj", band.surface);
+    writeFileAtomically(out / "generators.csv", [&](std::ostream& os) { os << generators; });
+    if (baseline) mesh::writeMesh(out / "uniform_band.ply", uniform_band->surface);
+    metrics["time_ms"]["total"] = msSince(start);
+    const std::string text = metrics.dump(2);
+    writeFileAtomically(out / "metrics.json", [&](std::ostream& os) { os << text << "\n"; });
+
+    for (const auto& w : warnings) std::cerr << "castforge: warning: " << w << "\n";
+    std::ostringstream summary;
+    summary.setf(std::ios::fixed);
+    summary.precision(3);
+    summary << "wrote " << out.string() << ": pattern.ply, band.ply, band.obj, generators.csv" << (baseline ? ", uniform_band.ply" : "")
+            << ", metrics.json\n"
+            << "  " << result.cells_start << " -> " << result.cells_end << " cells in " << result.iterations << " iterations ("
+            << (result.converged ? "converged" : "not converged") << "), A(P)/A(M) = " << result.energies.coveredFraction()
+            << " (band surface " << band.area / result.energies.total_area << "), E_T = " << result.energies.E_T
+            << " mm^2, E_P = " << result.energies.E_P << " mm^4, E = " << result.energies.E << "\n";
+    if (baseline)
+      summary << "  uniform baseline (lambda = 0): " << baseline->cells << " -> " << baseline->pattern.cells_end
+              << " cells, A(P)/A(M) = " << baseline->pattern.energies.coveredFraction() << " (" << std::showpos
+              << 100 * baseline->relativeError() << std::noshowpos << " % from the target, " << baseline->history.size()
+              << " trials), E_T = " << baseline->pattern.energies.E_T << " mm^2\n";
+    printResult(args->json, metrics, summary.str());
+  });
+}
+
+}  // namespace castforge::cli
