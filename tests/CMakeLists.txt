@@ -31,7 +31,7 @@ castforge_add_test_suite(thermal castforge_thermal castforge_sample castforge_sh
 if(TARGET castforge_thermal_tests)
   target_include_directories(castforge_thermal_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 endif()
-castforge_add_test_suite(pattern castforge_pattern castforge_sample castforge_shaders)
+castforge_add_test_suite(pattern castforge_pattern castforge_sample castforge_thermal castforge_shaders)
 castforge_add_test_suite(cli castforge_mesh castforge_thermal)
 # The command-line tests run the real castforge binary.
 if(TARGET castforge_cli_tests)

@@ -16,6 +16,7 @@
 #include "core/error.h"
 #include "core/random.h"
 #include "mesh/mesh_topology.h"
+#include "pattern/band_surface.h"
 #include "pattern/detail/hollowed_voronoi_impl.h"
 #include "pattern/energy_reassignment.h"
 
@@ -592,25 +593,36 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     const std::size_t n = generators.size();
     std::vector<Eigen::Vector3d> weighted(n, Eigen::Vector3d::Zero());
     std::vector<double> mass(n, 0.0);
-    std::vector<uint8_t> hollowable(n, 0);
     for (std::size_t f = 0; f < F; ++f) {
       const uint32_t k = t.face_cell[f];
       weighted[k] += face_rho[f] * m.area[f] * m.centroid[f];
       mass[k] += face_rho[f] * m.area[f];
-      if (!t.face_band[f]) hollowable[k] = 1;  // some triangle farther than r from the cell's boundary
     }
     std::vector<Eigen::Vector3d> target(n);
     for (std::size_t k = 0; k < n; ++k) target[k] = mass[k] > 0 ? Eigen::Vector3d(weighted[k] / mass[k]) : generators[k].point;
     const std::vector<GeodesicSource> moved_generators = projectOntoCells(mesh, t.face_cell, target, generators);
-    // Step 4: cells that cannot be hollowed (every triangle within r of the boundary) or that lost all
-    // their triangles are removed with their generators.
+    result.centroid_ms += msSince(start);
+
+    // Step 4: cells that cannot be hollowed or that lost all their triangles are removed with their
+    // generators. A cell can be hollowed when some point of it is at least r from its boundary, judged
+    // on the vertices' geodesic distance to the cell boundary -- the field the band surface P is cut
+    // from, so every cell that stays has a hole in P.
+    start = Clock::now();
+    const std::vector<float> boundary_distance = cellBoundaryDistance(solver, mesh, t.face_cell);
+    std::vector<uint8_t> hollowable(n, 0);
+    for (std::size_t f = 0; f < F; ++f) {
+      const auto& tri = mesh.triangles[f];
+      for (uint32_t v : tri)
+        if (boundary_distance[v] >= options.band_width_mm) hollowable[t.face_cell[f]] = 1;
+    }
     std::vector<GeodesicSource> next;
     double max_move = 0;
-    std::size_t removed = 0;
+    std::size_t removed = 0, non_hollowable = 0;
     remap.assign(n, kInvalid);
     for (std::size_t k = 0; k < n; ++k) {
       if (mass[k] <= 0 || !hollowable[k]) {
         ++removed;
+        non_hollowable += mass[k] > 0;
         continue;
       }
       max_move = std::max(max_move, (moved_generators[k].point - generators[k].point).norm());
@@ -618,7 +630,7 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
       next.push_back(moved_generators[k]);
     }
     face_cell = t.face_cell;
-    result.centroid_ms += msSince(start);
+    result.removal_ms += msSince(start);
     if (next.empty()) throw InputError("pattern: every cell was removed as too small to be hollowed; use fewer cells or a smaller r");
 
     // Step 5 on a discrete mesh: the centroid step minimizes the straight-line energy of a fixed
@@ -646,7 +658,8 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     result.history.push_back({++result.iterations, next.size(), energies, reassigned, removed, max_move});
     result.tessellation = t;
     result.energies = energies;
-    if (energies.E < best.energies.E) best = {result.iterations, t, energies};
+    // The result is the lowest-E state whose cells can all be hollowed (empty ones do no harm).
+    if (non_hollowable == 0 && energies.E < best.energies.E) best = {result.iterations, t, energies};
     // Step 5: stop when no generator moved (and none was removed), or when E stagnates: removing
     // non-hollowable cells raises E, and with C < 0 cells shrink, are removed and regrow, so E and
     // the generators can keep moving without getting anywhere.
@@ -675,7 +688,7 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     result.tessellation = std::move(best.tessellation);
     result.energies = best.energies;
   }
-  result.result_iteration = best.iteration;
+  result.result_iteration = best.iteration > 0 ? best.iteration : result.iterations;
   // The tessellation of the last iteration (its face_cell indexes its own generators); cells that
   // lost every triangle to their neighbours are not counted.
   std::vector<uint8_t> used(result.tessellation.generators.size(), 0);

@@ -90,7 +90,9 @@ struct PatternResult {
   std::size_t cells_start = 0, cells_end = 0;
   int iterations = 0;                    ///< accepted iterations (those in history)
   int backtracks = 0;                    ///< discarded steps that raised E, retried with half the moves
-  int result_iteration = 0;              ///< the iteration whose tessellation is returned: the lowest E
+  /// The iteration whose tessellation is returned: the lowest E among those whose every cell can be
+  /// hollowed (the last one if there is none).
+  int result_iteration = 0;
   bool converged = false;
   /// "no generator moved", "energy stagnated", "energy stopped decreasing" (a step that raised E
   /// even with halved moves) or "iteration cap"
@@ -98,6 +100,7 @@ struct PatternResult {
   std::string backend;                   ///< of the geodesic kernel
   double membership_ms = 0, reassignment_ms = 0, centroid_ms = 0;
   double single_moves_ms = 0;  ///< the part of reassignment_ms spent on single-triangle moves
+  double removal_ms = 0;       ///< step 4: the distance to the cell boundaries and the removal
 };
 
 /// Precomputed neighbourhoods of a mesh for the band: per face, the edges within r of its centroid.

@@ -203,3 +203,17 @@ TEST(CliPattern, bad_inputs_are_one_line_errors_and_leave_no_output) {
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("occupied"), std::string::npos) << r.output;
 }
+
+// Must show (determinism): the same inputs and --seed give byte-identical outputs; another seed does not.
+TEST(CliPattern, the_same_seed_gives_identical_outputs) {
+  const auto a = scratchDir("cli_pattern_seed_a"), b = scratchDir("cli_pattern_seed_b"), c = scratchDir("cli_pattern_seed_c");
+  const std::string args = " pattern " + thermalPly().string() + " --cells 120 --max-iterations 20 --no-baseline --out ";
+  for (const auto& [dir, seed] : {std::pair{a, 4}, std::pair{b, 4}, std::pair{c, 5}}) {
+    const auto r = runCommand(exe() + args + dir.string() + " --seed " + std::to_string(seed) + " 2>&1");
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  for (const char* file : {"pattern.ply", "band.ply", "band.obj", "generators.csv"}) {
+    EXPECT_EQ(slurp(a / file), slurp(b / file)) << file;
+    EXPECT_NE(slurp(a / file), slurp(c / file)) << file;
+  }
+}
