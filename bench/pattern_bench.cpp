@@ -81,8 +81,9 @@ int main(int argc, char** argv) {
           std::printf("      iteration %3d: %zu cells, A(P)/A(M) %.4f, E %.8g, max move %.3f mm, %zu faces moved, %zu cells removed\n",
                       h.iteration, h.cells, h.energies.coveredFraction(), h.energies.E, h.max_move_mm, h.reassigned_faces,
                       h.removed_cells);
-      std::printf("      stages: membership %.0f ms, reassignment %.0f ms (single-triangle moves %.0f ms), centroids %.0f ms\n",
-                  r.membership_ms, r.reassignment_ms, r.single_moves_ms, r.centroid_ms);
+      std::printf("      stages: membership %.0f ms, reassignment %.0f ms (single-triangle moves %.0f ms), centroids %.0f ms, "
+                  "removal %.0f ms\n",
+                  r.membership_ms, r.reassignment_ms, r.single_moves_ms, r.centroid_ms, r.removal_ms);
     }
     if (s.count("optimizeNative") && s.count("optimizeVulkan"))
       std::printf("  vulkan / native: %.1f\n", s.at("optimizeVulkan") / s.at("optimizeNative"));

@@ -98,7 +98,12 @@ nlohmann::json patternFigures(const pattern::PatternResult& r, const Band& band,
             {"triangles", band.surface.faceCount()},
             {"boundary_loops", band.boundary_loops}}},
           {"backend", r.backend},
-          {"time_ms", {{"membership", r.membership_ms}, {"reassignment", r.reassignment_ms}, {"centroid", r.centroid_ms}, {"band_surface", band.ms}}},
+          {"time_ms",
+           {{"membership", r.membership_ms},
+            {"reassignment", r.reassignment_ms},
+            {"centroid", r.centroid_ms},
+            {"removal", r.removal_ms},
+            {"band_surface", band.ms}}},
           {"history", history}};
 }
 

@@ -64,7 +64,7 @@ TEST(CliPattern, writes_the_pattern_its_band_surface_generators_baseline_and_met
   EXPECT_GT(fraction, 0.05);
   EXPECT_LT(fraction, 0.95);
   EXPECT_NEAR(double(m["E"]), double(m["E_P"]) + 75 * double(m["E_T"]), 1e-9 * std::abs(double(m["E"])));
-  for (const char* stage : {"read", "membership", "reassignment", "centroid", "pattern", "band_surface", "baseline", "total"})
+  for (const char* stage : {"read", "membership", "reassignment", "centroid", "removal", "pattern", "band_surface", "baseline", "total"})
     EXPECT_TRUE(m["time_ms"].contains(stage)) << stage;
   EXPECT_TRUE(m["backend"] == "cpu" || m["backend"] == "gpu");
   EXPECT_EQ(m["options"]["r_mm"], 1.5);
