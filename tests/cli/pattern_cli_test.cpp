@@ -19,12 +19,7 @@ namespace fs = std::filesystem;
 namespace {
 std::string exe() { return CASTFORGE_EXE; }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+std::string slurp(const fs::path& p) { return castforge::test::readFile(p); }
 
 double area(const castforge::mesh::TriangleMesh& m, std::size_t f) {
   const auto& t = m.triangles[f];

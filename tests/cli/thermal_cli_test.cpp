@@ -19,12 +19,7 @@ namespace fs = std::filesystem;
 namespace {
 std::string exe() { return CASTFORGE_EXE; }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+std::string slurp(const fs::path& p) { return castforge::test::readFile(p); }
 
 /// A 20k-triangle forearm with a synthetic 4-view capture, made once for the tests below.
 const fs::path& captureDir() {

@@ -17,6 +17,7 @@
 #include "core/error.h"
 #include "core/random.h"
 #include "mesh/mesh_topology.h"
+#include "pattern/pattern_test_meshes.h"
 #include "pattern/detail/hollowed_voronoi_impl.h"
 #include "sample/body_part.h"
 
@@ -28,24 +29,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double msSince(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
-// A square [0, size]^2 in z = 0 meshed with n x n quads split along alternating diagonals.
-mesh::TriangleMesh square(double size, int n) {
-  mesh::TriangleMesh m;
-  for (int j = 0; j <= n; ++j)
-    for (int i = 0; i <= n; ++i) m.positions.emplace_back(size * i / n, size * j / n, 0.0);
-  for (int j = 0; j < n; ++j)
-    for (int i = 0; i < n; ++i) {
-      uint32_t a = j * (n + 1) + i, b = a + 1, c = a + n + 1, d = c + 1;
-      if ((i + j) % 2) {
-        m.triangles.push_back({a, b, d});
-        m.triangles.push_back({a, d, c});
-      } else {
-        m.triangles.push_back({a, b, c});
-        m.triangles.push_back({b, d, c});
-      }
-    }
-  return m;
-}
+using castforge::test::square;
 
 /// A mesh, random generators, their geodesic Voronoi field and a non-uniform C (and rho = ((4 - C) / 6)^2
 /// as in the papers' Eq. 2).

@@ -10,30 +10,14 @@
 
 #include "core/error.h"
 #include "mesh/mesh_topology.h"
+#include "pattern/pattern_test_meshes.h"
 
 using namespace castforge;
 using namespace castforge::pattern;
 
 namespace {
 
-// A square [0, size]^2 in z = 0 meshed with n x n quads split along alternating diagonals.
-mesh::TriangleMesh square(double size, int n) {
-  mesh::TriangleMesh m;
-  for (int j = 0; j <= n; ++j)
-    for (int i = 0; i <= n; ++i) m.positions.emplace_back(size * i / n, size * j / n, 0.0);
-  for (int j = 0; j < n; ++j)
-    for (int i = 0; i < n; ++i) {
-      uint32_t a = j * (n + 1) + i, b = a + 1, c = a + n + 1, d = c + 1;
-      if ((i + j) % 2) {
-        m.triangles.push_back({a, b, d});
-        m.triangles.push_back({a, d, c});
-      } else {
-        m.triangles.push_back({a, b, c});
-        m.triangles.push_back({b, d, c});
-      }
-    }
-  return m;
-}
+using castforge::test::square;
 
 Eigen::Vector3d centroid(const mesh::TriangleMesh& m, std::size_t f) {
   const auto& t = m.triangles[f];

@@ -1,5 +1,8 @@
 #include "support/test_support.h"
 
+#include <fstream>
+#include <sstream>
+
 #include <sys/wait.h>
 
 #include <array>
@@ -29,6 +32,13 @@ CommandResult runCommand(const std::string& command) {
   int status = ::pclose(pipe);
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return result;
+}
+
+std::string readFile(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
 }
 
 }  // namespace castforge::test

@@ -34,4 +34,7 @@ struct CommandResult {
 };
 CommandResult runCommand(const std::string& command);
 
+/// The whole content of a file (empty when it cannot be read).
+std::string readFile(const std::filesystem::path& path);
+
 }  // namespace castforge::test
