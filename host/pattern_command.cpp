@@ -103,6 +103,8 @@ nlohmann::json patternFigures(const pattern::PatternResult& r, const Band& band,
             {"reassignment", r.reassignment_ms},
             {"centroid", r.centroid_ms},
             {"removal", r.removal_ms},
+            {"membership_gpu", r.membership_gpu_ms},
+            {"reassignment_gpu", r.reassignment_gpu_ms},
             {"band_surface", band.ms}}},
           {"history", history}};
 }

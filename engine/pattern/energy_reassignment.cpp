@@ -366,6 +366,7 @@ struct EnergyReassignment::Impl {
             state ? state->cut_count.data() : nullptr};
   }
   std::size_t runNative(const Arrays& a, float lambda, int passes, uint32_t min_owned) const;
+  double last_gpu_ms = 0;
   std::size_t runGpu(const std::vector<VertexLabels>& vertices, const std::vector<gpu::Float4>& points, float lambda,
                      int passes, uint32_t min_owned, ReassignmentState& state);
 };
@@ -431,6 +432,8 @@ EnergyReassignment::EnergyReassignment(const HollowedVoronoi& hvt, const std::ve
 }
 
 EnergyReassignment::~EnergyReassignment() = default;
+
+double EnergyReassignment::lastGpuMilliseconds() const { return impl_->last_gpu_ms; }
 
 gpu::Backend EnergyReassignment::backend() const { return impl_->backend; }
 std::size_t EnergyReassignment::colourCount() const { return impl_->class_offsets.size() - 1; }
@@ -556,6 +559,7 @@ std::size_t EnergyReassignment::Impl::runGpu(const std::vector<VertexLabels>& ve
   gpu::CommandRecorder rec(*g.context);
   std::size_t total = 0;
   int done = 0;
+  last_gpu_ms = 0;
   while (done < passes) {
     const uint32_t batch = uint32_t(std::min<int>(int(kPassesPerSubmit), passes - done));
     rec.fill(g.moves.buffer(), 0);
@@ -565,7 +569,7 @@ std::size_t EnergyReassignment::Impl::runGpu(const std::vector<VertexLabels>& ve
                              kOneThird, min_owned};
         if (push.class_size) g.record(rec, push);
       }
-    rec.submitAndWait();
+    last_gpu_ms += rec.submitAndWait().total_gpu_ms;
     // Passes after the first one without a move find the same state and move nothing either: the
     // result is the state after that pass, as on the native path.
     const std::vector<uint32_t> moves = g.moves.download(0, batch);

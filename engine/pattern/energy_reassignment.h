@@ -65,6 +65,8 @@ class EnergyReassignment {
   /// Recomputes state.cut and state.cut_count from state.face_cell.
   void initializeCuts(ReassignmentState& state) const;
 
+  /// GPU timestamps of the last run, first to last, summed over its submissions (0 on cpu).
+  double lastGpuMilliseconds() const;
   gpu::Backend backend() const;
   std::size_t colourCount() const;
   /// #F: the colour of each face. A pass runs colour 0's faces, then colour 1's, ...

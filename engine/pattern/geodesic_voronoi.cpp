@@ -573,6 +573,7 @@ GeodesicField GeodesicVoronoiSolver::Impl::solveGpu(const std::vector<VertexStat
   SweepPush push{V, mesh.face_count, wave ? 1u : 0u, 0, float(options.tolerance_mm)};
   gpu::CommandRecorder rec(*g.context);
   int done = 0, sweeps = 0;
+  double gpu_ms = 0;
   while (sweeps == 0) {
     if (done >= options.max_sweeps) throwNotConverged(options.max_sweeps);
     const uint32_t batch = uint32_t(std::min<int>(int(kSweepsPerSubmit), options.max_sweeps - done));
@@ -581,7 +582,7 @@ GeodesicField GeodesicVoronoiSolver::Impl::solveGpu(const std::vector<VertexStat
       push.slot = k;
       g.record(rec, g.sweep, push, (done + int(k)) % 2, V, "geodesic_voronoi/sweep");
     }
-    rec.submitAndWait();
+    gpu_ms += rec.submitAndWait().total_gpu_ms;
     // Sweeps after the first one without a change find every vertex inactive and copy the state:
     // the result is the state after that sweep, as on the native path.
     const std::vector<uint32_t> counts = g.counters.download(0, batch);
@@ -591,8 +592,10 @@ GeodesicField GeodesicVoronoiSolver::Impl::solveGpu(const std::vector<VertexStat
   }
   const int parity = done % 2;  // the buffer the last recorded sweep wrote
   g.record(rec, g.faces, push, parity, mesh.face_count, "geodesic_voronoi/faces");
-  rec.submitAndWait();
-  return makeField(g.state[parity].download(), g.face_out.download(), sweeps, gpu::Backend::Gpu);
+  gpu_ms += rec.submitAndWait().total_gpu_ms;
+  GeodesicField field = makeField(g.state[parity].download(), g.face_out.download(), sweeps, gpu::Backend::Gpu);
+  field.gpu_ms = gpu_ms;
+  return field;
 }
 
 }  // namespace castforge::pattern

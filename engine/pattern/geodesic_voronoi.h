@@ -55,6 +55,7 @@ struct GeodesicField {
   std::vector<float> face_distance;     ///< #F, mm, that distance (+inf where unreachable)
   int sweeps = 0;                       ///< FIM sweeps, the last being the first in which no vertex changed
   std::string backend;                  ///< "gpu" or "cpu"
+  double gpu_ms = 0;                    ///< GPU timestamps, first to last, summed over submissions (0 on cpu)
 };
 
 class GeodesicVoronoiSolver {

@@ -544,6 +544,7 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     auto start = Clock::now();
     GeodesicField field = solver.solvePoints(generators);
     result.backend = field.backend;
+    result.membership_gpu_ms += field.gpu_ms;
     Tessellation t;
     t.generators = generators;
     if (face_cell.empty()) {
@@ -573,6 +574,7 @@ PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<
     }
     std::size_t reassigned = reassignment.run(field, generators, options.lambda, options.reassignment_passes, state,
                                               options.min_owned_neighbors);
+    result.reassignment_gpu_ms += reassignment.lastGpuMilliseconds();
     t.face_cell = std::move(state.face_cell);
     d2.assign(state.d2.begin(), state.d2.end());
     std::vector<uint8_t> cut = std::move(state.cut);

@@ -101,6 +101,8 @@ struct PatternResult {
   double membership_ms = 0, reassignment_ms = 0, centroid_ms = 0;
   double single_moves_ms = 0;  ///< the part of reassignment_ms spent on single-triangle moves
   double removal_ms = 0;       ///< step 4: the distance to the cell boundaries and the removal
+  /// GPU timestamps of the kernels (0 on the cpu backend): geodesic membership, single-triangle moves
+  double membership_gpu_ms = 0, reassignment_gpu_ms = 0;
 };
 
 /// Precomputed neighbourhoods of a mesh for the band: per face, the edges within r of its centroid.
