@@ -33,6 +33,10 @@ find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
+# OpenVDB (engine/fea): Debian's libopenvdb-dev ships a find module, not a package configuration file.
+# The module also requires Boost iostreams' CMake files (libboost-iostreams-dev).
+list(APPEND CMAKE_MODULE_PATH /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/OpenVDB)
+find_package(OpenVDB REQUIRED)
 
 include(cmake/Shaders.cmake)
 

@@ -14,6 +14,7 @@ void addSampleCommand(CLI::App& app);
 void addTrimCommand(CLI::App& app);
 void addThermalCommand(CLI::App& app);
 void addPatternCommand(CLI::App& app);
+void addFeaCommand(CLI::App& app);
 
 /// Prints `figures` as one JSON object when --json was given, else the human-readable `text`.
 void printResult(bool json, const nlohmann::json& figures, const std::string& text);

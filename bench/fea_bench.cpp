@@ -1,0 +1,200 @@
+// The voxel elasticity solver (engine/fea/elasticity_solver.h) on a forearm-like 3 mm shell: an
+// elliptic tube 250 mm long whose semi-axes grow from 26 x 20.8 mm (wrist) to 46 x 36.8 mm (elbow),
+// 3 mm wall, at 1 mm voxels (a 250 x 98 x 98 box in a 256^3 grid) and at 2 mm (the same shape in a
+// 128^3 grid), clamped at the elbow end, 100 N down on a patch at the wrist end.
+//   - solveMultigrid/h: the solver from the voxel grid (hierarchy, Galerkin operators, PCG to 1e-6);
+//   - solveEigenCG/h: the same system assembled (Eigen::SparseMatrix) and solved by Eigen's
+//     ConjugateGradient with IncompleteCholesky to the same tolerance (assembly not timed);
+//   - applyFloat / applyDouble: y = A x on the finest level at 1 mm (the operator the PCG and the
+//     smoothers use), in nodes/s and GB/s of compulsory traffic;
+//   - triad: a STREAM-style triad a = b + s c on 3 x 32M doubles with TBB, for the memory bandwidth.
+//
+//   build/bench/castforge_bench_fea [--benchmark_filter=solveMultigrid]
+//   The Eigen comparison is single-threaded and slow (~20 s at 2 mm, ~5 min at 1 mm):
+//   CASTFORGE_FEA_BENCH_EIGEN=0 skips it, =2 runs only the 2 mm one.
+// GCC 12 reports -Wmaybe-uninitialized inside its own AVX-512 intrinsics when it inlines Eigen's
+// vectorized reductions (ConjugateGradient, IncompleteCholesky): a known false positive.
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include "median_reporter.h"
+
+#include <tbb/parallel_for.h>
+
+#include <Eigen/IterativeLinearSolvers>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "../tests/fea/fea_test_grids.h"
+#include "fea/elasticity_operator.h"
+#include "fea/elasticity_solver.h"
+
+using namespace castforge;
+using namespace castforge::fea;
+
+namespace {
+
+struct Scene {
+  VoxelGrid grid;
+  HexLevel level;
+  LoadCase load;
+};
+
+/// The forearm shell at voxel size h and its load case.
+const Scene& scene(double h) {
+  static std::map<double, std::unique_ptr<Scene>> cache;
+  auto& s = cache[h];
+  if (!s) {
+    s = std::make_unique<Scene>();
+    s->grid = test::forearmShell(26, 46, 3, 250, h);
+    s->level = buildHexLevel(s->grid);
+    s->load = test::emptyLoad(s->level);
+    const double L = 250;
+    for (const uint32_t n : test::nodesWhere(s->level, [&](const Eigen::Vector3d& p) { return p.x() > L - 0.5 * h; }))
+      s->load.fixed_mask[n] = 7;
+    const auto patch = test::nodesWhere(s->level, [&](const Eigen::Vector3d& p) {
+      return p.x() < 10 + 1e-9 && p.z() > 15 && std::abs(p.y()) < 8 + 1e-9;
+    });
+    for (const uint32_t n : patch) s->load.nodal_force_n[n] = Eigen::Vector3d(0, 0, -100.0 / double(patch.size()));
+  }
+  return *s;
+}
+
+struct SolveFigures {
+  int iterations = 0;
+  double setup_ms = 0, solve_ms = 0, ms_per_vcycle = 0, peak = 0, compliance = 0;
+  std::size_t dofs = 0;
+  int levels = 0;
+};
+std::map<std::string, SolveFigures> figures;
+
+void solveMultigrid(benchmark::State& state) {
+  const double h = state.range(0) == 1 ? 1.0 : 2.0;
+  const Scene& s = scene(h);
+  SolveFigures f;
+  for (auto _ : state) {
+    ElasticitySolver solver(s.grid, Material{}, {});
+    const ElasticityResult r = solver.solve(s.load);
+    f = {r.iterations, r.timings.setup_ms, r.timings.solve_ms, r.timings.ms_per_vcycle, r.peak_displacement_mm,
+         r.compliance_nmm, r.dofs, r.levels};
+    benchmark::DoNotOptimize(r.displacement_mm.data());
+  }
+  figures["solveMultigrid/" + std::to_string(state.range(0))] = f;
+  state.counters["iterations"] = f.iterations;
+  state.counters["dofs"] = double(f.dofs);
+  state.counters["setup_ms"] = f.setup_ms;
+  state.counters["solve_ms"] = f.solve_ms;
+}
+
+void solveEigenCG(benchmark::State& state) {
+  const char* env = std::getenv("CASTFORGE_FEA_BENCH_EIGEN");
+  if (env && (std::string(env) == "0" || (std::string(env) == "2" && state.range(0) == 1)))
+    return state.SkipWithError(("skipped: CASTFORGE_FEA_BENCH_EIGEN=" + std::string(env)).c_str());
+  const double h = state.range(0) == 1 ? 1.0 : 2.0;
+  const Scene& s = scene(h);
+  const Eigen::SparseMatrix<double> A = assembleStiffness(s.level, Material{}, s.load.fixed_mask);
+  Eigen::VectorXd b(A.rows());
+  for (std::size_t n = 0; n < s.level.nodeCount(); ++n)
+    for (int d = 0; d < 3; ++d) b[3 * n + d] = (s.load.fixed_mask[n] >> d & 1) ? 0.0 : s.load.nodal_force_n[n][d];
+  SolveFigures f;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper,
+                             Eigen::IncompleteCholesky<double>>
+        cg;
+    cg.setTolerance(1e-6);
+    cg.setMaxIterations(20000);
+    cg.compute(A);
+    const auto t1 = std::chrono::steady_clock::now();
+    const Eigen::VectorXd u = cg.solve(b);
+    const auto t2 = std::chrono::steady_clock::now();
+    f.iterations = int(cg.iterations());
+    f.setup_ms = std::chrono::duration<double, std::milli>(t1 - t0).count();
+    f.solve_ms = std::chrono::duration<double, std::milli>(t2 - t1).count();
+    f.dofs = std::size_t(A.rows());
+    if (cg.info() != Eigen::Success) state.SkipWithError("Eigen CG did not converge");
+    benchmark::DoNotOptimize(u.data());
+  }
+  figures["solveEigenCG/" + std::to_string(state.range(0))] = f;
+  state.counters["iterations"] = f.iterations;
+  state.counters["setup_ms"] = f.setup_ms;
+}
+
+/// Compulsory traffic of one finest-level application: x read, y written and read back by the
+/// scatter, per element the node indices, scale and fixed bits and its colour-list entry.
+double applyBytes(const HexLevel& level, std::size_t scalar) {
+  return double(level.nodeCount()) * 3 * scalar * 3 + double(level.elementCount()) * (32 + 4 + 4 + 4);
+}
+std::map<std::string, double> apply_bytes;
+
+template <typename T>
+void applyFinest(benchmark::State& state, const char* name) {
+  const Scene& s = scene(1.0);
+  const auto op = ElasticityOperator::finest(s.level, Material{}, s.load.fixed_mask);
+  std::vector<T> x(op.dofCount()), y(op.dofCount());
+  for (std::size_t i = 0; i < x.size(); ++i) x[i] = T(std::sin(0.001 * double(i)));
+  op.apply(x.data(), y.data());
+  for (auto _ : state) {
+    op.apply(x.data(), y.data());
+    benchmark::DoNotOptimize(y.data());
+  }
+  apply_bytes[name] = applyBytes(s.level, sizeof(T));
+  state.counters["nodes/s"] = benchmark::Counter(double(s.level.nodeCount()), benchmark::Counter::kIsIterationInvariantRate);
+}
+void applyFloat(benchmark::State& state) { applyFinest<float>(state, "applyFloat"); }
+void applyDouble(benchmark::State& state) { applyFinest<double>(state, "applyDouble"); }
+
+constexpr std::size_t kTriad = std::size_t(32) << 20;
+void triad(benchmark::State& state) {
+  std::vector<double> a(kTriad), b(kTriad, 1.0), c(kTriad, 2.0);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, kTriad, 1 << 16), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i < r.end(); ++i) a[i] = 0;
+  });
+  for (auto _ : state) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, kTriad, 1 << 16), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i < r.end(); ++i) a[i] = b[i] + 3.0 * c[i];
+    });
+    benchmark::DoNotOptimize(a.data());
+  }
+}
+
+}  // namespace
+
+BENCHMARK(solveMultigrid)->Arg(2)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(solveEigenCG)->Arg(2)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(applyFloat)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(applyDouble)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(triad)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+int main(int argc, char** argv) {
+  return castforge::bench::runBenchmarks(argc, argv, [](const std::map<std::string, double>& ms) {
+    std::printf("\nvoxel elasticity, forearm-like 3 mm shell (250 mm, semi-axes 26 -> 46 mm), PLA, 100 N, to 1e-6:\n");
+    for (const char* arg : {"2", "1"}) {
+      const std::string mg = std::string("solveMultigrid/") + arg, eg = std::string("solveEigenCG/") + arg;
+      if (!ms.count(mg)) continue;
+      const SolveFigures& f = figures[mg];
+      std::printf("  %s mm voxels (%s^3 grid): %zu DOFs, %d levels\n", arg, arg[0] == '1' ? "256" : "128", f.dofs, f.levels);
+      std::printf("    multigrid PCG:  %8.0f ms wall (setup %.0f + solve %.0f), %d iterations, %.1f ms per V-cycle, "
+                  "peak |u| %.4f mm\n",
+                  ms.at(mg), f.setup_ms, f.solve_ms, f.iterations, f.ms_per_vcycle, f.peak);
+      if (ms.count(eg)) {
+        const SolveFigures& e = figures[eg];
+        std::printf("    Eigen CG + IC:  %8.0f ms wall (factorization %.0f + solve %.0f), %d iterations; Eigen / multigrid = %.1f\n",
+                    ms.at(eg), e.setup_ms, e.solve_ms, e.iterations, ms.at(eg) / ms.at(mg));
+      }
+    }
+    const Scene& s = scene(1.0);
+    for (const char* name : {"applyFloat", "applyDouble"}) {
+      if (!ms.count(name)) continue;
+      const double sec = ms.at(name) / 1e3;
+      std::printf("  y = A x at 1 mm (%s): %.2f ms, %.0f million nodes/s, %.1f GB/s compulsory traffic\n",
+                  name + 5, ms.at(name), double(s.level.nodeCount()) / sec / 1e6, apply_bytes[name] / sec / 1e9);
+    }
+    if (ms.count("triad"))
+      std::printf("  STREAM triad (TBB, 3 x %zu doubles): %.1f GB/s\n", kTriad, 3.0 * 8 * double(kTriad) / (ms.at("triad") / 1e3) / 1e9);
+  });
+}

@@ -1,0 +1,802 @@
+#include "fea/load_case.h"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <set>
+#include <sstream>
+#include <unordered_map>
+
+#include "core/error.h"
+#include "core/text.h"
+
+namespace castforge::fea {
+
+namespace {
+
+using nlohmann::json;
+using Vec3 = Eigen::Vector3d;
+constexpr const char* kAxisName[] = {"x", "y", "z"};
+
+/// Union-find with path halving; the smaller index becomes the root, so ids do not depend on visit order.
+struct DisjointSets {
+  std::vector<uint32_t> parent;
+  explicit DisjointSets(std::size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0u); }
+  uint32_t find(uint32_t x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  }
+  void unite(uint32_t a, uint32_t b) {
+    a = find(a);
+    b = find(b);
+    if (a != b) parent[std::max(a, b)] = std::min(a, b);
+  }
+};
+
+using Matrix6 = Eigen::Matrix<double, 6, 6>;
+
+/// Eigen-decomposition of a symmetric 6 x 6 matrix by cyclic Jacobi rotations: a = V diag(values) V^T.
+/// (Plain loops: Eigen's tridiagonalization at this size trips GCC 12's -Wmaybe-uninitialized in its
+/// AVX-512 reductions.)
+void symmetricEigen6(Matrix6 a, Eigen::Matrix<double, 6, 1>& values, Matrix6& vectors) {
+  vectors.setIdentity();
+  for (int sweep = 0; sweep < 50; ++sweep) {
+    double off = 0, total = 0;
+    for (int i = 0; i < 6; ++i)
+      for (int j = 0; j < 6; ++j) (i == j ? total : off) += a(i, j) * a(i, j);
+    if (off <= 1e-30 * (total + off) || off == 0) break;
+    for (int p = 0; p < 5; ++p)
+      for (int q = p + 1; q < 6; ++q) {
+        if (a(p, q) == 0) continue;
+        const double theta = (a(q, q) - a(p, p)) / (2 * a(p, q));
+        const double t = (theta >= 0 ? 1.0 : -1.0) / (std::abs(theta) + std::sqrt(theta * theta + 1));
+        const double c = 1 / std::sqrt(t * t + 1), s = t * c;
+        for (int k = 0; k < 6; ++k) {  // a = J^T a J with the rotation J in the (p, q) plane
+          const double akp = a(k, p), akq = a(k, q);
+          a(k, p) = c * akp - s * akq;
+          a(k, q) = s * akp + c * akq;
+        }
+        for (int k = 0; k < 6; ++k) {
+          const double apk = a(p, k), aqk = a(q, k);
+          a(p, k) = c * apk - s * aqk;
+          a(q, k) = s * apk + c * aqk;
+        }
+        for (int k = 0; k < 6; ++k) {
+          const double vkp = vectors(k, p), vkq = vectors(k, q);
+          vectors(k, p) = c * vkp - s * vkq;
+          vectors(k, q) = s * vkp + c * vkq;
+        }
+      }
+  }
+  for (int i = 0; i < 6; ++i) values[i] = a(i, i);
+}
+
+// ---------------------------------------------------------------------------------------------------
+// JSON parsing
+
+std::string shown(const json& value) {
+  std::string s = value.dump();
+  if (s.size() > 60) s = s.substr(0, 57) + "...";
+  return s;
+}
+
+struct Parser {
+  const std::string& source;
+
+  [[noreturn]] void fail(const std::string& path, const json& value, const std::string& problem) const {
+    throw InputError(source + ": " + path + " = " + shown(value) + ": " + problem);
+  }
+  [[noreturn]] void fail(const std::string& path, const std::string& problem) const {
+    throw InputError(source + ": " + path + ": " + problem);
+  }
+
+  void allowOnly(const json& object, const std::string& path, std::initializer_list<const char*> keys) const {
+    for (auto it = object.begin(); it != object.end(); ++it)
+      if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return it.key() == k; })) {
+        std::string list;
+        for (const char* k : keys) list += (list.empty() ? "" : ", ") + std::string(k);
+        fail((path.empty() ? "" : path + ".") + it.key(), "unknown key (expected one of " + list + ")");
+      }
+  }
+  const json& require(const json& object, const std::string& path, const char* key, const std::string& why) const {
+    if (!object.contains(key)) fail(path, std::string("missing \"") + key + "\" (" + why + ")");
+    return object.at(key);
+  }
+  double number(const json& value, const std::string& path) const {
+    if (!value.is_number()) fail(path, value, "must be a number");
+    const double v = value.get<double>();
+    if (!std::isfinite(v)) fail(path, value, "must be finite");
+    return v;
+  }
+  double positive(const json& value, const std::string& path) const {
+    const double v = number(value, path);
+    if (!(v > 0)) fail(path, value, "must be positive");
+    return v;
+  }
+  Vec3 vector3(const json& value, const std::string& path) const {
+    if (!value.is_array() || value.size() != 3) fail(path, value, "must be an array of 3 numbers [x, y, z]");
+    Vec3 v;
+    for (int a = 0; a < 3; ++a) v[a] = number(value[std::size_t(a)], path + "[" + std::to_string(a) + "]");
+    return v;
+  }
+  std::string string(const json& value, const std::string& path) const {
+    if (!value.is_string()) fail(path, value, "must be a string");
+    return value.get<std::string>();
+  }
+};
+
+uint8_t parseAxes(const Parser& p, const json& value, const std::string& path) {
+  const std::string s = p.string(value, path);
+  uint8_t bits = 0;
+  for (char c : s) {
+    const int a = c == 'x' ? 0 : c == 'y' ? 1 : c == 'z' ? 2 : -1;
+    if (a < 0 || (bits & (1 << a))) p.fail(path, value, "expected distinct axes from x, y, z, e.g. \"y\" or \"xz\"");
+    bits = uint8_t(bits | (1 << a));
+  }
+  if (!bits) p.fail(path, value, "expected at least one axis of x, y, z");
+  return bits;
+}
+
+RegionSpec parseRegion(const Parser& p, const json& r, std::size_t index) {
+  RegionSpec spec;
+  const std::string path = "regions[" + std::to_string(index) + "]";
+  if (!r.is_object()) p.fail(path, r, "must be an object with \"shape\" and \"support\" or \"load_n\"");
+  p.allowOnly(r, path,
+              {"name", "shape", "min_mm", "max_mm", "center_mm", "radius_mm", "vertices", "vertex_property", "support",
+               "axis", "load_n"});
+  spec.label = path;
+  if (r.contains("name")) {
+    spec.name = p.string(r["name"], path + ".name");
+    spec.label += " (\"" + spec.name + "\")";
+  }
+  const std::string shape = p.string(p.require(r, path, "shape", "box, sphere or vertices"), path + ".shape");
+  auto forbid = [&](std::initializer_list<const char*> keys) {
+    for (const char* k : keys)
+      if (r.contains(k)) p.fail(path + "." + k, r[k], "does not apply to a " + shape + " region");
+  };
+  if (shape == "box") {
+    spec.shape = RegionShape::kBox;
+    spec.min_mm = p.vector3(p.require(r, path, "min_mm", "a box needs min_mm and max_mm"), path + ".min_mm");
+    spec.max_mm = p.vector3(p.require(r, path, "max_mm", "a box needs min_mm and max_mm"), path + ".max_mm");
+    for (int a = 0; a < 3; ++a)
+      if (!(spec.max_mm[a] >= spec.min_mm[a]))
+        p.fail(path + ".max_mm[" + std::to_string(a) + "]", r["max_mm"][std::size_t(a)],
+               "must be >= min_mm[" + std::to_string(a) + "] = " + formatNumber(spec.min_mm[a]));
+    forbid({"center_mm", "radius_mm", "vertices", "vertex_property"});
+  } else if (shape == "sphere") {
+    spec.shape = RegionShape::kSphere;
+    spec.center_mm =
+        p.vector3(p.require(r, path, "center_mm", "a sphere needs center_mm and radius_mm"), path + ".center_mm");
+    spec.radius_mm =
+        p.positive(p.require(r, path, "radius_mm", "a sphere needs center_mm and radius_mm"), path + ".radius_mm");
+    forbid({"min_mm", "max_mm", "vertices", "vertex_property"});
+  } else if (shape == "vertices") {
+    spec.shape = RegionShape::kVertices;
+    forbid({"min_mm", "max_mm", "center_mm", "radius_mm"});
+    if (r.contains("vertices") == r.contains("vertex_property"))
+      p.fail(path, "a vertices region needs exactly one of \"vertices\" (indices) and \"vertex_property\" (a name)");
+    if (r.contains("vertices")) {
+      const json& list = r["vertices"];
+      if (!list.is_array() || list.empty())
+        p.fail(path + ".vertices", list, "must be a non-empty array of vertex indices");
+      for (std::size_t i = 0; i < list.size(); ++i) {
+        const json& v = list[i];
+        if (!v.is_number_integer() || v.get<long long>() < 0 ||
+            v.get<long long>() > std::numeric_limits<uint32_t>::max())
+          p.fail(path + ".vertices[" + std::to_string(i) + "]", v, "must be a vertex index (an integer >= 0)");
+        spec.vertices.push_back(uint32_t(v.get<long long>()));
+      }
+    } else {
+      spec.vertex_property = p.string(r["vertex_property"], path + ".vertex_property");
+      if (spec.vertex_property.empty())
+        p.fail(path + ".vertex_property", r["vertex_property"], "must name a vertex property");
+    }
+  } else {
+    p.fail(path + ".shape", r["shape"], "expected box, sphere or vertices");
+  }
+  if (r.contains("support") == r.contains("load_n"))
+    p.fail(path, "a region needs exactly one of \"support\" (fixed or roller) and \"load_n\" (a force vector)");
+  if (r.contains("support")) {
+    const std::string type = p.string(r["support"], path + ".support");
+    if (type == "fixed") {
+      if (r.contains("axis"))
+        p.fail(path + ".axis", r["axis"], "a fixed support holds all axes; \"axis\" is for rollers");
+      spec.held_axes = kHoldAll;
+    } else if (type == "roller") {
+      spec.held_axes = parseAxes(p, p.require(r, path, "axis", "the held axis of a roller: x, y or z"), path + ".axis");
+    } else {
+      p.fail(path + ".support", r["support"], "expected fixed or roller");
+    }
+  } else {
+    if (r.contains("axis")) p.fail(path + ".axis", r["axis"], "applies to roller supports only");
+    spec.load_n = p.vector3(r["load_n"], path + ".load_n");
+  }
+  return spec;
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Exposed faces of the voxel solid
+
+struct ExposedFace {
+  uint32_t element;
+  int axis;  ///< normal axis
+  int sign;  ///< outward normal = sign * e_axis
+  std::array<uint32_t, 4> nodes;
+  Vec3 centre;
+};
+
+Vec3 elementCentre(const HexLevel& level, std::size_t e) {
+  const IntCoord& c = level.element_coords[e];
+  return level.origin_mm + level.element_size_mm * (Vec3(c[0], c[1], c[2]) + Vec3::Constant(0.5));
+}
+
+std::vector<ExposedFace> exposedFaces(const HexLevel& level) {
+  std::vector<ExposedFace> faces;
+  const double h = level.element_size_mm;
+  for (std::size_t e = 0; e < level.elementCount(); ++e) {
+    const uint32_t* nodes = &level.element_nodes[8 * e];
+    for (int a = 0; a < 3; ++a)
+      for (int sign : {-1, 1}) {
+        // The neighbour across the face shares the node at corner (1 << a) (sign +1) or 0 (sign -1), as its
+        // corner 0 or (1 << a).
+        const uint32_t shared = sign > 0 ? nodes[1 << a] : nodes[0];
+        const int corner_in_neighbour = sign > 0 ? 0 : (1 << a);
+        if (level.node_elements[8 * std::size_t(shared) + std::size_t(corner_in_neighbour)] != kNone) continue;
+        ExposedFace f{uint32_t(e), a, sign, {}, elementCentre(level, e)};
+        f.centre[a] += 0.5 * h * sign;
+        int k = 0;
+        for (int c = 0; c < 8; ++c)
+          if (((c >> a) & 1) == (sign > 0 ? 1 : 0)) f.nodes[std::size_t(k++)] = nodes[c];
+        faces.push_back(f);
+      }
+  }
+  return faces;
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Nearest surface vertex (vertex-set regions): a hash grid of cell size = the search radius.
+
+class VertexLocator {
+ public:
+  VertexLocator(const mesh::TriangleMesh& m, double radius) : mesh_(m), radius_(radius) {
+    for (uint32_t v = 0; v < m.vertexCount(); ++v) cells_[key(cell(m.positions[v]))].push_back(v);
+  }
+  /// The nearest vertex within the radius, or kNone.
+  uint32_t nearest(const Vec3& p) const {
+    const std::array<int64_t, 3> c = cell(p);
+    uint32_t best = kNone;
+    double best_d2 = radius_ * radius_;
+    for (int64_t dz = -1; dz <= 1; ++dz)
+      for (int64_t dy = -1; dy <= 1; ++dy)
+        for (int64_t dx = -1; dx <= 1; ++dx) {
+          auto it = cells_.find(key({c[0] + dx, c[1] + dy, c[2] + dz}));
+          if (it == cells_.end()) continue;
+          for (uint32_t v : it->second) {
+            const double d2 = (mesh_.positions[v] - p).squaredNorm();
+            if (d2 < best_d2 || (d2 == best_d2 && v < best)) {
+              best_d2 = d2;
+              best = v;
+            }
+          }
+        }
+    return best;
+  }
+
+ private:
+  std::array<int64_t, 3> cell(const Vec3& p) const {
+    return {int64_t(std::floor(p.x() / radius_)), int64_t(std::floor(p.y() / radius_)),
+            int64_t(std::floor(p.z() / radius_))};
+  }
+  static uint64_t key(const std::array<int64_t, 3>& c) {
+    return (uint64_t(c[0] & 0x1FFFFF) << 42) | (uint64_t(c[1] & 0x1FFFFF) << 21) | uint64_t(c[2] & 0x1FFFFF);
+  }
+  const mesh::TriangleMesh& mesh_;
+  double radius_;
+  std::unordered_map<uint64_t, std::vector<uint32_t>> cells_;
+};
+
+double meanEdgeLength(const mesh::TriangleMesh& m) {
+  double sum = 0;
+  for (const auto& t : m.triangles)
+    for (int i = 0; i < 3; ++i)
+      sum += (m.positions[t[std::size_t(i)]] - m.positions[t[std::size_t((i + 1) % 3)]]).norm();
+  return m.faceCount() ? sum / double(3 * m.faceCount()) : 0.0;
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Applying patches
+
+std::string heldName(uint8_t bits) {
+  if (bits == kHoldAll) return "fixed";
+  std::string axes;
+  for (int a = 0; a < 3; ++a)
+    if (bits & (1 << a)) axes += kAxisName[a];
+  return (axes.size() == 1 ? "roller " : "held ") + axes;
+}
+
+struct Applier {
+  const HexLevel& level;
+  LoadCase& out;
+  LoadCaseReport& report;
+  std::vector<char> node_loaded;  // nodes that received a load (for the held-DOF warning)
+
+  RegionReport apply(const std::vector<const ExposedFace*>& patch, const std::string& label, uint8_t held,
+                     const Vec3& force, const std::string& kind) {
+    RegionReport r;
+    r.label = label;
+    r.kind = kind;
+    r.faces = patch.size();
+    const double h = level.element_size_mm;
+    r.area_mm2 = double(patch.size()) * h * h;
+    std::set<uint32_t> nodes;
+    for (const ExposedFace* f : patch) {
+      r.centroid_mm += f->centre;
+      nodes.insert(f->nodes.begin(), f->nodes.end());
+    }
+    r.nodes = nodes.size();
+    if (!patch.empty()) r.centroid_mm /= double(patch.size());
+    if (held) {
+      for (uint32_t n : nodes) out.fixed_mask[n] = uint8_t(out.fixed_mask[n] | held);
+    } else {
+      // Uniform traction: force / #faces per face, a quarter per node.
+      const Vec3 per_node = force / (4.0 * double(patch.size()));
+      for (const ExposedFace* f : patch)
+        for (uint32_t n : f->nodes) {
+          out.nodal_force_n[n] += per_node;
+          node_loaded[n] = 1;
+        }
+      r.force_n = force;
+    }
+    report.regions.push_back(r);
+    return r;
+  }
+};
+
+void requireNonEmpty(const std::vector<const ExposedFace*>& patch, const std::string& source, const std::string& label,
+                     const std::string& what, const HexLevel& level) {
+  if (!patch.empty()) return;
+  Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (std::size_t e = 0; e < level.elementCount(); ++e) {
+    lo = lo.cwiseMin(elementCentre(level, e));
+    hi = hi.cwiseMax(elementCentre(level, e));
+  }
+  const double h2 = 0.5 * level.element_size_mm;
+  std::ostringstream s;
+  s << source << ": " << label << ": " << what << " selects no exposed face of the voxelized solid (which spans ("
+    << formatNumber(lo.x() - h2) << ", " << formatNumber(lo.y() - h2) << ", " << formatNumber(lo.z() - h2) << ") to ("
+    << formatNumber(hi.x() + h2) << ", " << formatNumber(hi.y() + h2) << ", " << formatNumber(hi.z() + h2) << ") mm)";
+  throw InputError(s.str());
+}
+
+void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std::vector<ExposedFace>& faces,
+                     Applier& applier, LoadCaseReport& report) {
+  const ThreePointBending& tp = *spec.three_point;
+  const std::string where = spec.source + ": three_point_bending";
+  if (!(tp.load_n > 0) || !std::isfinite(tp.load_n))
+    throw InputError(where + ".load_n = " + formatNumber(tp.load_n) + ": must be a positive force in N");
+  if (!(tp.support_fraction > 0 && tp.support_fraction < 0.5))
+    throw InputError(where + ".support_fraction = " + formatNumber(tp.support_fraction) + ": must be in (0, 0.5)");
+  if (!(tp.patch_width_mm > 0) || !std::isfinite(tp.patch_width_mm))
+    throw InputError(where + ".patch_width_mm = " + formatNumber(tp.patch_width_mm) + ": must be positive");
+  const auto [side_axis, side_sign] = parseSide(tp.side, where + ".side");
+
+  // Principal axis of the voxel centres.
+  ThreePointReport t;
+  const std::size_t M = level.elementCount();
+  for (std::size_t e = 0; e < M; ++e) t.centroid_mm += elementCentre(level, e);
+  t.centroid_mm /= double(M);
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (std::size_t e = 0; e < M; ++e) {
+    const Vec3 d = elementCentre(level, e) - t.centroid_mm;
+    cov += d * d.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  t.axis = eig.eigenvectors().col(2).normalized();
+  Eigen::Index largest;
+  t.axis.cwiseAbs().maxCoeff(&largest);
+  if (t.axis[largest] < 0) t.axis = -t.axis;
+  if (std::abs(t.axis[side_axis]) > 0.5)
+    throw InputError(where + ".side = " + tp.side + ": the load must act across the limb axis, which is (" +
+                     formatNumber(std::round(t.axis.x() * 1000) / 1000) + ", " +
+                     formatNumber(std::round(t.axis.y() * 1000) / 1000) + ", " +
+                     formatNumber(std::round(t.axis.z() * 1000) / 1000) + ") here; choose a side across it");
+  t.side_axis = side_axis;
+  t.side_sign = side_sign;
+
+  std::vector<double> s(faces.size());
+  t.s_min_mm = std::numeric_limits<double>::infinity();
+  t.s_max_mm = -t.s_min_mm;
+  for (std::size_t i = 0; i < faces.size(); ++i) {
+    s[i] = (faces[i].centre - t.centroid_mm).dot(t.axis);
+    t.s_min_mm = std::min(t.s_min_mm, s[i]);
+    t.s_max_mm = std::max(t.s_max_mm, s[i]);
+  }
+  const double L = t.length();
+  t.support_s_mm[0] = t.s_min_mm + tp.support_fraction * L;
+  t.support_s_mm[1] = t.s_max_mm - tp.support_fraction * L;
+  t.load_s_mm = 0.5 * (t.s_min_mm + t.s_max_mm);
+
+  // The outermost voxel of each column along the side axis, seen from +side and from -side.
+  const int u = (side_axis + 1) % 3, v = (side_axis + 2) % 3;
+  auto column = [&](const IntCoord& c) { return (uint64_t(uint32_t(c[u])) << 32) | uint32_t(c[v]); };
+  std::unordered_map<uint64_t, std::pair<int32_t, int32_t>> extent;  // column -> (min, max) along side_axis
+  for (const IntCoord& c : level.element_coords) {
+    auto [it, fresh] = extent.try_emplace(column(c), c[side_axis], c[side_axis]);
+    if (!fresh) {
+      it->second.first = std::min(it->second.first, c[side_axis]);
+      it->second.second = std::max(it->second.second, c[side_axis]);
+    }
+  }
+  auto patch = [&](double centre_s, int facing) {
+    std::vector<const ExposedFace*> out;
+    for (std::size_t i = 0; i < faces.size(); ++i) {
+      const ExposedFace& f = faces[i];
+      if (f.axis != side_axis || f.sign != facing || std::abs(s[i] - centre_s) > 0.5 * tp.patch_width_mm) continue;
+      const IntCoord& c = level.element_coords[f.element];
+      const auto& range = extent.at(column(c));
+      if (c[side_axis] == (facing > 0 ? range.second : range.first)) out.push_back(&f);
+    }
+    return out;
+  };
+  const std::string side_name = std::string(side_sign > 0 ? "+" : "-") + kAxisName[side_axis];
+  const std::string opposite_name = std::string(side_sign > 0 ? "-" : "+") + kAxisName[side_axis];
+  const auto support_1 = patch(t.support_s_mm[0], -side_sign);
+  const auto support_2 = patch(t.support_s_mm[1], -side_sign);
+  const auto load = patch(t.load_s_mm, side_sign);
+  requireNonEmpty(support_1, spec.source, "three_point_bending support_1",
+                  "the " + opposite_name + " side at s = " + formatNumber(t.support_s_mm[0]) + " mm", level);
+  requireNonEmpty(support_2, spec.source, "three_point_bending support_2",
+                  "the " + opposite_name + " side at s = " + formatNumber(t.support_s_mm[1]) + " mm", level);
+  requireNonEmpty(load, spec.source, "three_point_bending load",
+                  "the " + side_name + " side at s = " + formatNumber(t.load_s_mm) + " mm", level);
+  applier.apply(support_1, "support_1", kHoldAll, Vec3::Zero(), "pinned");
+  applier.apply(support_2, "support_2", uint8_t(1 << side_axis), Vec3::Zero(), heldName(uint8_t(1 << side_axis)));
+  Vec3 force = Vec3::Zero();
+  force[side_axis] = -side_sign * tp.load_n;
+  applier.apply(load, "load", 0, force, "load");
+  report.three_point = t;
+}
+
+}  // namespace
+
+// -----------------------------------------------------------------------------------------------------
+
+std::pair<int, int> parseSide(const std::string& side, const std::string& field) {
+  if (side.size() == 2 && (side[0] == '+' || side[0] == '-') && side[1] >= 'x' && side[1] <= 'z')
+    return {side[1] - 'x', side[0] == '+' ? 1 : -1};
+  throw InputError(field + " = " + side + ": expected +x, -x, +y, -y, +z or -z");
+}
+
+LoadCaseSpec parseLoadCase(std::string_view json_text, const std::string& source) {
+  json doc;
+  try {
+    doc = json::parse(json_text.begin(), json_text.end());
+  } catch (const json::parse_error& e) {
+    throw InputError(source + ": not valid JSON: " + e.what());
+  }
+  const Parser p{source};
+  if (!doc.is_object())
+    throw InputError(source + ": the load case must be a JSON object with \"regions\" and/or \"three_point_bending\"");
+  p.allowOnly(doc, "", {"regions", "three_point_bending", "description"});
+  LoadCaseSpec spec;
+  spec.source = source;
+  if (!doc.contains("regions") && !doc.contains("three_point_bending"))
+    throw InputError(source + ": no \"regions\" and no \"three_point_bending\": nothing supports or loads the part");
+  if (doc.contains("regions")) {
+    const json& regions = doc["regions"];
+    if (!regions.is_array()) p.fail("regions", regions, "must be an array of regions");
+    for (std::size_t i = 0; i < regions.size(); ++i) spec.regions.push_back(parseRegion(p, regions[i], i));
+  }
+  if (doc.contains("three_point_bending")) {
+    const json& t = doc["three_point_bending"];
+    const std::string path = "three_point_bending";
+    if (!t.is_object()) p.fail(path, t, "must be an object (may be empty: {} takes every default)");
+    p.allowOnly(t, path, {"load_n", "side", "support_fraction", "patch_width_mm"});
+    ThreePointBending tp;
+    if (t.contains("load_n")) tp.load_n = p.positive(t["load_n"], path + ".load_n");
+    if (t.contains("side")) {
+      tp.side = p.string(t["side"], path + ".side");
+      parseSide(tp.side, source + ": " + path + ".side");
+    }
+    if (t.contains("support_fraction")) {
+      tp.support_fraction = p.number(t["support_fraction"], path + ".support_fraction");
+      if (!(tp.support_fraction > 0 && tp.support_fraction < 0.5))
+        p.fail(path + ".support_fraction", t["support_fraction"], "must be in (0, 0.5)");
+    }
+    if (t.contains("patch_width_mm")) tp.patch_width_mm = p.positive(t["patch_width_mm"], path + ".patch_width_mm");
+    spec.three_point = tp;
+  }
+  return spec;
+}
+
+LoadCaseSpec readLoadCase(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path.string() + ": cannot open the load-case file");
+  std::stringstream text;
+  text << in.rdbuf();
+  return parseLoadCase(text.str(), path.string());
+}
+
+LoadCase buildLoadCase(const HexLevel& level, const LoadCaseSpec& spec, const mesh::TriangleMesh* surface,
+                       LoadCaseReport* report) {
+  if (level.elementCount() == 0) throw InputError(spec.source + ": the voxelized solid has no elements");
+  LoadCase out;
+  out.fixed_mask.assign(level.nodeCount(), 0);
+  out.nodal_force_n.assign(level.nodeCount(), Vec3::Zero());
+  LoadCaseReport local;
+  LoadCaseReport& rep = report ? *report : local;
+  rep = LoadCaseReport{};
+  Applier applier{level, out, rep, std::vector<char>(level.nodeCount(), 0)};
+  const std::vector<ExposedFace> faces = exposedFaces(level);
+  const double h = level.element_size_mm;
+
+  std::optional<VertexLocator> locator;
+  for (const RegionSpec& r : spec.regions) {
+    std::vector<const ExposedFace*> patch;
+    std::string what;
+    if (r.shape == RegionShape::kBox) {
+      what = "the box";
+      for (const ExposedFace& f : faces)
+        if ((f.centre.array() >= r.min_mm.array()).all() && (f.centre.array() <= r.max_mm.array()).all())
+          patch.push_back(&f);
+    } else if (r.shape == RegionShape::kSphere) {
+      what = "the sphere";
+      for (const ExposedFace& f : faces)
+        if ((f.centre - r.center_mm).norm() <= r.radius_mm) patch.push_back(&f);
+    } else {
+      what = "the vertex set";
+      if (!surface || surface->vertexCount() == 0)
+        throw InputError(spec.source + ": " + r.label + ": a vertices region needs the solid's surface mesh");
+      std::vector<char> in_set(surface->vertexCount(), 0);
+      if (r.vertex_property.empty()) {
+        for (std::size_t i = 0; i < r.vertices.size(); ++i) {
+          if (r.vertices[i] >= surface->vertexCount())
+            throw InputError(spec.source + ": " + r.label + ".vertices[" + std::to_string(i) +
+                             "] = " + std::to_string(r.vertices[i]) + ": outside the surface's vertices 0.." +
+                             std::to_string(surface->vertexCount() - 1));
+          in_set[r.vertices[i]] = 1;
+        }
+      } else {
+        auto it = surface->vertex_properties.find(r.vertex_property);
+        if (it == surface->vertex_properties.end()) {
+          std::string names;
+          for (const auto& [name, values] : surface->vertex_properties) names += (names.empty() ? "" : ", ") + name;
+          throw InputError(
+              spec.source + ": " + r.label + ".vertex_property = \"" + r.vertex_property +
+              "\": the surface mesh has no such vertex property (it has: " + (names.empty() ? "none" : names) + ")");
+        }
+        std::size_t count = 0;
+        for (std::size_t v = 0; v < it->second.size(); ++v) count += (in_set[v] = it->second[v] > 0);
+        if (!count)
+          throw InputError(spec.source + ": " + r.label + ".vertex_property = \"" + r.vertex_property +
+                           "\": no vertex has a value > 0");
+      }
+      if (!locator) locator.emplace(*surface, 2 * h + meanEdgeLength(*surface));
+      for (const ExposedFace& f : faces) {
+        const uint32_t v = locator->nearest(f.centre);
+        if (v != kNone && in_set[v]) patch.push_back(&f);
+      }
+    }
+    requireNonEmpty(patch, spec.source, r.label, what, level);
+    applier.apply(patch, r.label, r.held_axes, r.load_n, r.isSupport() ? heldName(r.held_axes) : "load");
+  }
+  if (spec.three_point) applyThreePoint(level, spec, faces, applier, rep);
+
+  // Force on held components goes straight into the support: say so.
+  Vec3 lost = Vec3::Zero(), total = Vec3::Zero();
+  for (std::size_t n = 0; n < level.nodeCount(); ++n) {
+    total += out.nodal_force_n[n];
+    for (int a = 0; a < 3; ++a)
+      if (out.fixed_mask[n] & (1 << a)) lost[a] += std::abs(out.nodal_force_n[n][a]);
+  }
+  if (lost.norm() > 1e-9 * std::max(1.0, total.norm()))
+    rep.warnings.push_back(
+        formatNumber(lost.norm()) +
+        " N of the loads falls on displacement components a support holds; it goes straight into that "
+        "support and bends nothing");
+  bool any_load = false;
+  for (const auto& f : out.nodal_force_n) any_load = any_load || f.squaredNorm() > 0;
+  if (!any_load) rep.warnings.push_back("the load case has no load: the displacement will be zero");
+  return out;
+}
+
+// -----------------------------------------------------------------------------------------------------
+
+std::string SupportCheck::message() const {
+  if (unsupported.empty()) return "every part of the solid is held";
+  std::ostringstream s;
+  s << unsupported.size() << " of " << components << " connected part" << (components == 1 ? "" : "s")
+    << " of the solid " << (unsupported.size() == 1 ? "is" : "are")
+    << " not held by the supports (the stiffness matrix is singular): ";
+  for (std::size_t i = 0; i < unsupported.size(); ++i) {
+    const auto& c = unsupported[i];
+    s << (i ? "; " : "") << c.voxels << " voxels (" << formatNumber(std::round(c.volume_mm3 * 10) / 10)
+      << " mm^3) from (" << formatNumber(c.bbox_min_mm.x()) << ", " << formatNumber(c.bbox_min_mm.y()) << ", "
+      << formatNumber(c.bbox_min_mm.z()) << ") to (" << formatNumber(c.bbox_max_mm.x()) << ", "
+      << formatNumber(c.bbox_max_mm.y()) << ", " << formatNumber(c.bbox_max_mm.z()) << ") mm, "
+      << (c.held_dofs == 0 ? std::string("no support") : std::to_string(c.held_dofs) + " held displacement components")
+      << ", free: " << c.free_description;
+    if (c.force_n.norm() > 0) s << ", loaded with " << formatNumber(std::round(c.force_n.norm() * 1000) / 1000) << " N";
+    if (i == 4 && unsupported.size() > 6) {
+      s << "; and " << unsupported.size() - 5 << " more";
+      break;
+    }
+  }
+  return s.str();
+}
+
+SupportCheck findUnsupportedComponents(const HexLevel& level, const LoadCase& load_case) {
+  const std::size_t M = level.elementCount(), N = level.nodeCount();
+  CASTFORGE_ASSERT(load_case.fixed_mask.size() == N, "fixed_mask has one entry per node");
+  DisjointSets sets(M);
+  for (std::size_t n = 0; n < N; ++n) {
+    uint32_t first = kNone;
+    for (int c = 0; c < 8; ++c) {
+      const uint32_t e = level.node_elements[8 * n + std::size_t(c)];
+      if (e == kNone) continue;
+      if (first == kNone)
+        first = e;
+      else
+        sets.unite(first, e);
+    }
+  }
+  std::vector<uint32_t> component(M);
+  std::unordered_map<uint32_t, uint32_t> id_of_root;
+  for (std::size_t e = 0; e < M; ++e) {
+    const uint32_t root = sets.find(uint32_t(e));
+    auto [it, fresh] = id_of_root.try_emplace(root, uint32_t(id_of_root.size()));
+    component[e] = it->second;
+  }
+  const std::size_t C = id_of_root.size();
+  const double h = level.element_size_mm;
+
+  struct Acc {
+    std::size_t voxels = 0, held = 0;
+    Vec3 lo = Vec3::Constant(std::numeric_limits<double>::infinity()),
+         hi = -Vec3::Constant(std::numeric_limits<double>::infinity());
+    Vec3 centre_sum = Vec3::Zero();
+    Matrix6 gram = Matrix6::Zero();
+    uint8_t axes = 0;
+    Vec3 force = Vec3::Zero();
+  };
+  std::vector<Acc> acc(C);
+  for (std::size_t e = 0; e < M; ++e) {
+    Acc& a = acc[component[e]];
+    ++a.voxels;
+    const Vec3 c = elementCentre(level, e);
+    a.lo = a.lo.cwiseMin(c - Vec3::Constant(0.5 * h));
+    a.hi = a.hi.cwiseMax(c + Vec3::Constant(0.5 * h));
+    a.centre_sum += c;
+  }
+  // Each node belongs to one component (all its elements are connected through it).
+  std::vector<uint32_t> node_component(N, kNone);
+  for (std::size_t e = 0; e < M; ++e)
+    for (int c = 0; c < 8; ++c) node_component[level.element_nodes[8 * e + std::size_t(c)]] = component[e];
+  for (std::size_t n = 0; n < N; ++n)
+    if (node_component[n] != kNone && n < load_case.nodal_force_n.size())
+      acc[node_component[n]].force += load_case.nodal_force_n[n];
+  for (std::size_t n = 0; n < N; ++n) {
+    const uint8_t bits = load_case.fixed_mask[n];
+    if (!bits || node_component[n] == kNone) continue;
+    Acc& a = acc[node_component[n]];
+    const double scale = std::max((a.hi - a.lo).norm(), h);
+    const IntCoord& q = level.node_coords[n];
+    const Vec3 x = level.origin_mm + h * Vec3(q[0], q[1], q[2]);
+    const Vec3 r = (x - a.centre_sum / double(a.voxels)) / scale;
+    for (int d = 0; d < 3; ++d) {
+      if (!(bits & (1 << d))) continue;
+      ++a.held;
+      a.axes = uint8_t(a.axes | (1 << d));
+      Eigen::Matrix<double, 6, 1> row;
+      row.head<3>() = Vec3::Unit(d);
+      row.tail<3>() = r.cross(Vec3::Unit(d));  // (w x r)_d = w . (r x e_d)
+      a.gram += row * row.transpose();
+    }
+  }
+
+  SupportCheck check;
+  check.components = C;
+  for (uint32_t id = 0; id < C; ++id) {
+    Acc& a = acc[id];
+    Eigen::Matrix<double, 6, 1> values;
+    Matrix6 vectors;
+    symmetricEigen6(a.gram, values, vectors);
+    const double tol = 1e-9 * std::max(values.maxCoeff(), 1e-300);
+    int free_modes = 0;
+    for (int i = 0; i < 6; ++i) free_modes += values[i] <= tol;
+    if (a.held == 0) free_modes = 6;
+    if (free_modes == 0) continue;
+    UnsupportedComponent u;
+    u.voxels = a.voxels;
+    u.volume_mm3 = double(a.voxels) * h * h * h;
+    u.bbox_min_mm = a.lo;
+    u.bbox_max_mm = a.hi;
+    u.held_dofs = a.held;
+    u.free_modes = free_modes;
+    u.force_n = a.force;
+    for (std::size_t e = 0; e < M; ++e)
+      if (component[e] == id) u.elements.push_back(uint32_t(e));
+    std::vector<std::string> parts;
+    int free_translations = 0;
+    for (int d = 0; d < 3; ++d)
+      if (!(a.axes & (1 << d))) {
+        parts.push_back(std::string("translation ") + kAxisName[d]);
+        ++free_translations;
+      }
+    const int rotations = free_modes - free_translations;
+    if (rotations == 1 && a.held > 0) {
+      // The null-space direction with a rotation part (orthogonal to the free translations).
+      Eigen::Matrix<double, 6, 1> best = Eigen::Matrix<double, 6, 1>::Zero();
+      for (int i = 0; i < 6; ++i) {
+        if (values[i] > tol) continue;
+        Eigen::Matrix<double, 6, 1> m = vectors.col(i);
+        for (int d = 0; d < 3; ++d)
+          if (!(a.axes & (1 << d))) m[d] = 0;
+        if (m.tail<3>().norm() > best.tail<3>().norm()) best = m;
+      }
+      const Vec3 w = best.tail<3>(), t = best.head<3>();
+      if (w.norm() > 1e-6) {
+        const double scale = std::max((a.hi - a.lo).norm(), h);
+        const Vec3 axis = w.normalized() * (w[Eigen::Index(0)] + w[1] + w[2] < 0 ? -1.0 : 1.0);
+        const Vec3 through = a.centre_sum / double(a.voxels) + scale * w.cross(t) / w.squaredNorm();
+        auto r3 = [](double v) { return formatNumber(std::round(v * 1000) / 1000 + 0.0); };  // + 0.0: no "-0"
+        auto r1 = [](double v) { return formatNumber(std::round(v * 10) / 10 + 0.0); };
+        parts.push_back("rotation about (" + r3(axis.x()) + ", " + r3(axis.y()) + ", " + r3(axis.z()) + ") through (" +
+                        r1(through.x()) + ", " + r1(through.y()) + ", " + r1(through.z()) + ") mm");
+      } else {
+        parts.push_back("1 rotation");
+      }
+    } else if (rotations > 0) {
+      parts.push_back(std::to_string(rotations) + " rotations");
+    }
+    for (std::size_t i = 0; i < parts.size(); ++i) u.free_description += (i ? ", " : "") + parts[i];
+    check.unsupported.push_back(u);
+  }
+  std::stable_sort(check.unsupported.begin(), check.unsupported.end(),
+                   [](const UnsupportedComponent& a, const UnsupportedComponent& b) { return a.voxels > b.voxels; });
+  return check;
+}
+
+std::vector<char> patchNeighbourhood(const HexLevel& level, const LoadCase& load_case, double distance_mm) {
+  const std::size_t M = level.elementCount(), N = level.nodeCount();
+  CASTFORGE_ASSERT(load_case.fixed_mask.size() == N && load_case.nodal_force_n.size() == N,
+                   "load case sized for the level");
+  const int steps = int(std::floor(distance_mm / level.element_size_mm + 1e-9));
+  // Breadth-first from the held and loaded nodes, `steps` steps through shared elements.
+  std::vector<int> depth(N, -1);
+  std::vector<uint32_t> frontier;
+  for (std::size_t n = 0; n < N; ++n)
+    if (load_case.fixed_mask[n] || load_case.nodal_force_n[n].squaredNorm() > 0) {
+      depth[n] = 0;
+      frontier.push_back(uint32_t(n));
+    }
+  for (int d = 1; d <= steps && !frontier.empty(); ++d) {
+    std::vector<uint32_t> next;
+    for (uint32_t n : frontier)
+      for (int c = 0; c < 8; ++c) {
+        const uint32_t e = level.node_elements[8 * std::size_t(n) + std::size_t(c)];
+        if (e == kNone) continue;
+        for (int k = 0; k < 8; ++k) {
+          const uint32_t m = level.element_nodes[8 * std::size_t(e) + std::size_t(k)];
+          if (depth[m] < 0) {
+            depth[m] = d;
+            next.push_back(m);
+          }
+        }
+      }
+    frontier.swap(next);
+  }
+  std::vector<char> near(M, 0);
+  for (std::size_t e = 0; e < M; ++e)
+    for (int c = 0; c < 8; ++c) near[e] = near[e] || depth[level.element_nodes[8 * e + std::size_t(c)]] >= 0;
+  return near;
+}
+
+}  // namespace castforge::fea
