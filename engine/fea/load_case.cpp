@@ -16,6 +16,7 @@
 
 #include "core/error.h"
 #include "core/text.h"
+#include "mesh/detail/disjoint_sets.h"
 
 namespace castforge::fea {
 
@@ -25,20 +26,7 @@ using nlohmann::json;
 using Vec3 = Eigen::Vector3d;
 constexpr const char* kAxisName[] = {"x", "y", "z"};
 
-/// Union-find with path halving; the smaller index becomes the root, so ids do not depend on visit order.
-struct DisjointSets {
-  std::vector<uint32_t> parent;
-  explicit DisjointSets(std::size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0u); }
-  uint32_t find(uint32_t x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  }
-  void unite(uint32_t a, uint32_t b) {
-    a = find(a);
-    b = find(b);
-    if (a != b) parent[std::max(a, b)] = std::min(a, b);
-  }
-};
+using mesh::detail::DisjointSets;
 
 using Matrix6 = Eigen::Matrix<double, 6, 6>;
 

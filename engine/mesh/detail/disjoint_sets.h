@@ -1,5 +1,5 @@
 #pragma once
-// Internal to engine/mesh: union-find over element indices.
+// Internal to the engine (mesh components, fea support check): union-find over element indices.
 
 #include <algorithm>
 #include <cstdint>
