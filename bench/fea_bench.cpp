@@ -5,6 +5,11 @@
 //   - solveMultigrid/h: the solver from the voxel grid (hierarchy, Galerkin operators, PCG to 1e-6);
 //   - solveEigenCG/h: the same system assembled (Eigen::SparseMatrix) and solved by Eigen's
 //     ConjugateGradient with IncompleteCholesky to the same tolerance (assembly not timed);
+//   - solveVulkan/h: the same solve on the Vulkan backend (ElasticitySolverOptions::backend = Gpu: the
+//     device multigrid cycle and fp32 CG vectors, lavapipe here). Warm-up first (VULKAN-NOTES: the first
+//     dispatch of a pipeline JITs): one solve builds everything and compiles the pipelines; the timed
+//     solve is a second one on the same solver (same supports: iterations only), against a second solve
+//     of a native solver, so the ratio compares the iterations alone;
 //   - applyFloat / applyDouble: y = A x on the finest level at 1 mm (the operator the PCG and the
 //     smoothers use), in nodes/s and GB/s of compulsory traffic;
 //   - triad: a STREAM-style triad a = b + s c on 3 x 32M doubles with TBB, for the memory bandwidth.
@@ -32,6 +37,7 @@
 #include "../tests/fea/fea_test_grids.h"
 #include "fea/elasticity_operator.h"
 #include "fea/elasticity_solver.h"
+#include "gpu/context.h"
 
 using namespace castforge;
 using namespace castforge::fea;
@@ -88,6 +94,54 @@ void solveMultigrid(benchmark::State& state) {
   state.counters["dofs"] = double(f.dofs);
   state.counters["setup_ms"] = f.setup_ms;
   state.counters["solve_ms"] = f.solve_ms;
+}
+
+struct VulkanFigures {
+  double first_ms = 0;            ///< first solve on the Vulkan backend: hierarchy, uploads, pipelines, solve
+  SolveFigures vulkan, native;    ///< the second solves
+  double vulkan_wall_ms = 0, native_wall_ms = 0, gpu_ms = 0, max_difference = 0;
+  std::size_t submits = 0;
+};
+std::map<std::string, VulkanFigures> vulkan_figures;
+
+void solveVulkan(benchmark::State& state) {
+  const double h = state.range(0) == 1 ? 1.0 : 2.0;
+  const Scene& s = scene(h);
+  std::string why;
+  if (!gpu::sharedContext(&why)) return state.SkipWithError(("no Vulkan device: " + why).c_str());
+  VulkanFigures f;
+  auto figuresOf = [](const ElasticityResult& r) {
+    return SolveFigures{r.iterations, r.timings.setup_ms, r.timings.solve_ms, r.timings.ms_per_vcycle,
+                        r.peak_displacement_mm, r.compliance_nmm, r.dofs, r.levels};
+  };
+  ElasticitySolverOptions vo;
+  vo.backend = gpu::Backend::Gpu;
+  ElasticitySolverOptions no;
+  no.backend = gpu::Backend::Cpu;
+  for (auto _ : state) {
+    auto t0 = std::chrono::steady_clock::now();
+    ElasticitySolver vulkan(s.grid, Material{}, vo);
+    vulkan.solve(s.load);  // warm-up: everything built, every pipeline dispatched once
+    f.first_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    t0 = std::chrono::steady_clock::now();
+    const ElasticityResult rv = vulkan.solve(s.load);
+    f.vulkan_wall_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    ElasticitySolver native(s.grid, Material{}, no);
+    native.solve(s.load);
+    t0 = std::chrono::steady_clock::now();
+    const ElasticityResult rn = native.solve(s.load);
+    f.native_wall_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    f.vulkan = figuresOf(rv), f.native = figuresOf(rn);
+    f.gpu_ms = rv.timings.gpu_ms, f.submits = rv.timings.gpu_submits;
+    double d = 0, n = 0;
+    for (std::size_t i = 0; i < rn.displacement_mm.size(); ++i)
+      d = std::max(d, (rv.displacement_mm[i] - rn.displacement_mm[i]).norm()), n = std::max(n, rn.displacement_mm[i].norm());
+    f.max_difference = d / n;
+  }
+  vulkan_figures[std::to_string(state.range(0))] = f;
+  state.counters["iterations"] = f.vulkan.iterations;
+  state.counters["vulkan_ms"] = f.vulkan_wall_ms;
+  state.counters["native_ms"] = f.native_wall_ms;
 }
 
 void solveEigenCG(benchmark::State& state) {
@@ -165,6 +219,7 @@ void triad(benchmark::State& state) {
 }  // namespace
 
 BENCHMARK(solveMultigrid)->Arg(2)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
+BENCHMARK(solveVulkan)->Arg(2)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 BENCHMARK(solveEigenCG)->Arg(2)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime()->Iterations(1);
 BENCHMARK(applyFloat)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(applyDouble)->Unit(benchmark::kMillisecond)->UseRealTime();
@@ -175,16 +230,26 @@ int main(int argc, char** argv) {
     std::printf("\nvoxel elasticity, forearm-like 3 mm shell (250 mm, semi-axes 26 -> 46 mm), PLA, 100 N, to 1e-6:\n");
     for (const char* arg : {"2", "1"}) {
       const std::string mg = std::string("solveMultigrid/") + arg, eg = std::string("solveEigenCG/") + arg;
-      if (!ms.count(mg)) continue;
-      const SolveFigures& f = figures[mg];
+      if (!ms.count(mg) && !vulkan_figures.count(arg)) continue;
+      const SolveFigures& f = ms.count(mg) ? figures[mg] : vulkan_figures[arg].vulkan;
       std::printf("  %s mm voxels (%s^3 grid): %zu DOFs, %d levels\n", arg, arg[0] == '1' ? "256" : "128", f.dofs, f.levels);
-      std::printf("    multigrid PCG:  %8.0f ms wall (setup %.0f + solve %.0f), %d iterations, %.1f ms per V-cycle, "
+      if (ms.count(mg))
+        std::printf("    multigrid PCG:  %8.0f ms wall (setup %.0f + solve %.0f), %d iterations, %.1f ms per V-cycle, "
                   "peak |u| %.4f mm\n",
                   ms.at(mg), f.setup_ms, f.solve_ms, f.iterations, f.ms_per_vcycle, f.peak);
       if (ms.count(eg)) {
         const SolveFigures& e = figures[eg];
         std::printf("    Eigen CG + IC:  %8.0f ms wall (factorization %.0f + solve %.0f), %d iterations; Eigen / multigrid = %.1f\n",
                     ms.at(eg), e.setup_ms, e.solve_ms, e.iterations, ms.at(eg) / ms.at(mg));
+      }
+      if (vulkan_figures.count(arg)) {
+        const VulkanFigures& v = vulkan_figures[arg];
+        std::printf("    Vulkan (%s): first solve %.0f ms (hierarchy, uploads, pipelines, solve); second solve %.0f ms "
+                    "(%d iterations, %.1f ms per cycle, GPU %.0f ms in %zu submits) vs native second solve %.0f ms "
+                    "(%d iterations, %.1f ms per cycle): Vulkan / native = %.1f; max |u_vulkan - u_native| / max |u| = %.1e\n",
+                    gpu::sharedContext()->device().name.c_str(), v.first_ms, v.vulkan_wall_ms, v.vulkan.iterations,
+                    v.vulkan.ms_per_vcycle, v.gpu_ms, v.submits, v.native_wall_ms, v.native.iterations,
+                    v.native.ms_per_vcycle, v.vulkan_wall_ms / v.native_wall_ms, v.max_difference);
       }
     }
     const Scene& s = scene(1.0);

@@ -16,6 +16,7 @@
 #include "fea/fea_output.h"
 #include "fea/load_case.h"
 #include "fea/voxelize.h"
+#include "gpu/backend.h"
 #include "mesh/mesh_io.h"
 
 namespace castforge::cli {
@@ -67,7 +68,7 @@ void addFeaCommand(CLI::App& app) {
       "OUT/stress.vdb (OpenVDB grids von_mises_mpa and displacement_mm), OUT/surface.ply (per-vertex von_mises_mpa and "
       "displacement) and OUT/metrics.json (docs/fea.md)");
   struct Args {
-    std::string mesh, output, load_case, side = "+y", material = "pla";
+    std::string mesh, output, load_case, side = "+y", material = "pla", backend = "auto";
     double voxel_mm = 1.0, load_n = 200, tolerance = 1e-6;
     std::optional<double> shell_mm;
     int max_iterations = 200, max_dimension = 256;
@@ -104,6 +105,10 @@ void addFeaCommand(CLI::App& app) {
   cmd->add_option("--max-iterations", args->max_iterations, "Cap on conjugate-gradient iterations")
       ->capture_default_str();
   cmd->add_option("--max-dimension", args->max_dimension, "Most voxels along an axis")->capture_default_str();
+  cmd->add_option("--backend", args->backend,
+                  "Where the solver iterates: auto (Vulkan on a real GPU, native C++ when the only Vulkan device is a "
+                  "CPU driver such as lavapipe; CASTFORGE_BACKEND decides first), gpu (Vulkan) or cpu (native)")
+      ->capture_default_str();
   cmd->add_flag("--drop-unsupported", args->drop_unsupported,
                 "Remove connected parts that no support holds and no load touches (e.g. loose voxel islands) instead "
                 "of refusing");
@@ -123,6 +128,7 @@ void addFeaCommand(CLI::App& app) {
     if (args->max_dimension < 2)
       throw InputError("--max-dimension " + std::to_string(args->max_dimension) + ": must be at least 2");
     const fea::Material material = materialNamed(args->material);
+    const gpu::Backend backend = gpu::parseBackend(args->backend, "--backend");
     fea::LoadCaseSpec spec;
     if (args->three_point) {
       if (!(args->load_n > 0) || !std::isfinite(args->load_n))
@@ -191,6 +197,7 @@ void addFeaCommand(CLI::App& app) {
     fea::ElasticitySolverOptions options;
     options.tolerance = args->tolerance;
     options.max_iterations = args->max_iterations;
+    options.backend = backend;
     fea::ElasticitySolver solver(grid, material, options);
     CASTFORGE_ASSERT(
         solver.level().nodeCount() == level.nodeCount() && solver.level().elementCount() == level.elementCount(),
@@ -283,7 +290,9 @@ void addFeaCommand(CLI::App& app) {
                            {"poisson_ratio", material.poisson_ratio}};
     metrics["load_case"] = load_figures;
     metrics["unsupported_components"] = unsupported;
-    metrics["solver"] = {{"dofs", result.dofs},
+    metrics["backend"] = result.backend;
+    metrics["solver"] = {{"backend", result.backend},
+                         {"dofs", result.dofs},
                          {"levels", result.levels},
                          {"level_dofs", result.level_dofs},
                          {"iterations", result.iterations},
@@ -295,7 +304,8 @@ void addFeaCommand(CLI::App& app) {
                           {{"setup", result.timings.setup_ms},
                            {"solve", result.timings.solve_ms},
                            {"per_vcycle", result.timings.ms_per_vcycle},
-                           {"stress", result.timings.stress_ms}}}};
+                           {"stress", result.timings.stress_ms},
+                           {"gpu", result.timings.gpu_ms}}}};
     metrics["results"] = {
         {"compliance_nmm", result.compliance_nmm},
         {"peak_displacement_mm", result.peak_displacement_mm},

@@ -7,11 +7,25 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <string>
 
 #include "core/text.h"
+#include "fea/device_multigrid.h"
+#include "fea/stiffness_kernels.h"
+#include "gpu/context.h"
+#include "gpu/kernel.h"
 
 namespace castforge::fea {
+
+/// The Vulkan backend's state: the device multigrid (rebuilt when the constraints change), the vector
+/// operations and the conjugate-gradient vectors (#N float4 each).
+struct ElasticitySolver::Device {
+  std::unique_ptr<DeviceMultigrid> mg;
+  std::optional<FeaVectorOps> ops;
+  std::optional<DeviceNodalVector> r, z, p, q;
+  std::vector<float> host;                         // 3 #N floats for uploads and downloads
+};
 
 namespace {
 
@@ -58,6 +72,10 @@ ElasticitySolver::ElasticitySolver(const VoxelGrid& grid, const Material& materi
   if (options.max_iterations < 1)
     throw InputError("elasticity solver options: max_iterations = " + std::to_string(options.max_iterations) +
                      " is below 1");
+  std::shared_ptr<gpu::Context> context;
+  if (options.backend != gpu::Backend::Cpu) context = gpu::sharedContext();
+  backend_ = gpu::resolveBackend(options.backend, context ? &context->device() : nullptr);
+  if (backend_ == gpu::Backend::Gpu) device_ = std::make_unique<Device>();
   const auto t0 = Clock::now();
   multigrid_ = std::make_unique<Multigrid>(buildHexLevel(grid), material, options.multigrid, options.progress);
   hierarchy_ms_ = msSince(t0);
@@ -90,6 +108,7 @@ ElasticityResult ElasticitySolver::solve(const LoadCase& load) {
                      " nodes, all free): the model can move as a rigid body, so the problem is singular");
 
   ElasticityResult result;
+  result.backend = backend_ == gpu::Backend::Gpu ? "vulkan" : "native";
   result.dofs = n;
   result.levels = int(multigrid_->levelCount());
   for (std::size_t l = 0; l < multigrid_->levelCount(); ++l) result.level_dofs.push_back(multigrid_->level(l).dofCount());
@@ -110,8 +129,19 @@ ElasticityResult ElasticitySolver::solve(const LoadCase& load) {
   // Setup: the constraint-dependent operators, unless the last solve had the same fixed DOFs (or
   // there is no load: u = 0).
   const auto t_setup = Clock::now();
-  if (b_norm > 0 && multigrid_->constraints() != load.fixed_mask)
+  if (b_norm > 0 && multigrid_->constraints() != load.fixed_mask) {
+    if (device_) device_->mg.reset();  // its levels are those of the old constraints
     multigrid_->setConstraints(load.fixed_mask, options_.progress);
+  }
+  if (device_ && b_norm > 0 && !device_->mg) {
+    device_->mg = std::make_unique<DeviceMultigrid>(*multigrid_);
+    gpu::Context& ctx = device_->mg->context();
+    if (!device_->ops) device_->ops.emplace(ctx);
+    if (!device_->r || device_->r->size() != N) {
+      device_->r.emplace(ctx, N, "fea_solve/r"), device_->z.emplace(ctx, N, "fea_solve/z");
+      device_->p.emplace(ctx, N, "fea_solve/p"), device_->q.emplace(ctx, N, "fea_solve/q");
+    }
+  }
   result.timings.setup_ms = msSince(t_setup) + (first_solve_ ? hierarchy_ms_ : 0.0);
   first_solve_ = false;
 
@@ -149,7 +179,115 @@ ElasticityResult ElasticitySolver::solve(const LoadCase& load) {
 
   bool converged = b_norm == 0;
   double rel = 0;
-  if (!converged) {
+  if (!converged && device_) {
+    // Vulkan backend: the same flexible PCG with the cycle, the direction update, r -= alpha q and the
+    // dots on fp32 device vectors. q = A p is computed on the host with the double finest operator (the
+    // native PCG's): p is downloaded, q uploaded. A float stiffness cannot do it: its stencil sums
+    // cancel on smooth fields, ~1e-7 ||K|| ||p|| absolute error, which on a slender cantilever is a
+    // large fraction of ||A p|| and made the recursion diverge. u is accumulated on the host in double
+    // (u += alpha p). "Reliable updates": whenever the float recursive residual has dropped by
+    // kReliableDrop since the last one, or reaches the tolerance, the host recomputes r = b - A u in
+    // double and uploads it (the float recursion drifts by rounding); convergence is always judged on
+    // that true residual. The search direction is kept across an update (Polak-Ribiere beta with the
+    // last A p); when the float recursion claimed convergence but the true residual is above the
+    // tolerance, the iteration restarts from the true residual as on the native backend.
+    constexpr double kReliableDrop = 0.1;
+    const ElasticityOperator& A = *multigrid_->level(0).op;
+    Device& dev = *device_;
+    DeviceMultigrid& dmg = *dev.mg;
+    const FeaVectorOps& ops = *dev.ops;
+    DeviceNodalVector &r_d = *dev.r, &z_d = *dev.z, &p_d = *dev.p, &q_d = *dev.q;
+    const double gpu_ms0 = dmg.gpuMilliseconds();
+    const std::size_t submits0 = dmg.submits();
+    auto dots = [&](gpu::CommandRecorder& rec,
+                    std::initializer_list<std::pair<const DeviceNodalVector*, const DeviceNodalVector*>> pairs) {
+      gpu::SubmitResult sr;
+      std::vector<double> v = ops.dots(rec, std::span(pairs.begin(), pairs.size()), &sr);
+      dmg.account(sr);
+      return v;
+    };
+    dev.host.resize(n);
+    auto upload = [&](const std::vector<double>& v, DeviceNodalVector& d) {
+      forChunks(n, [&](std::size_t i0, std::size_t i1) {
+        for (std::size_t i = i0; i < i1; ++i) dev.host[i] = float(v[i]);
+      });
+      uploadNodal(dev.host, d);
+    };
+    // r = b - A u (double, into the host r), uploaded; returns the true relative residual.
+    auto trueResidual = [&] {
+      A.apply(u.data(), q.data());
+      forChunks(n, [&](std::size_t i0, std::size_t i1) {
+        for (std::size_t i = i0; i < i1; ++i) r[i] = b[i] - q[i];
+      });
+      upload(r, r_d);
+      return std::sqrt(sumOf(n, [&](std::size_t i) { return r[i] * r[i]; })) / b_norm;
+    };
+    upload(b, r_d);
+    bool restart = true;
+    double rz = 0, alpha = 0, rel_updated = 1;
+    while (result.iterations < options_.max_iterations) {
+      gpu::CommandRecorder rec(dmg.context());
+      const auto t = Clock::now();
+      dmg.recordCycle(rec, r_d, z_d);
+      if (restart) {
+        rz = dots(rec, {{&r_d, &z_d}})[0];
+        rec.copy(z_d.buffer(), p_d.buffer(), z_d.buffer().bytes());
+        restart = false;
+      } else {
+        const std::vector<double> d = dots(rec, {{&r_d, &z_d}, {&q_d, &z_d}});
+        const double beta = -alpha * d[1] / rz;
+        ops.recordXpay(rec, z_d, float(beta), p_d);  // p = z + beta p
+        rz = d[0];
+      }
+      vcycle_ms += msSince(t);
+      ++vcycles;
+      if (!(rz > 0) || !std::isfinite(rz)) {
+        if (!options_.throw_if_not_converged) break;
+        fail("the multigrid preconditioner is not positive definite (r.z = " + formatNumber(rz) + ")");
+      }
+      dmg.submit(rec);
+      downloadNodal(p_d, dev.host);
+      forChunks(n, [&](std::size_t i0, std::size_t i1) {
+        for (std::size_t i = i0; i < i1; ++i) p[i] = double(dev.host[i]);
+      });
+      A.apply(p.data(), q.data());
+      const double pq = sumOf(n, [&](std::size_t i) { return p[i] * q[i]; });
+      if (!(pq > 0) || !std::isfinite(pq)) {
+        if (!options_.throw_if_not_converged) break;
+        fail("conjugate-gradient breakdown, p.Ap = " + formatNumber(pq) + " (singular or indefinite stiffness)");
+      }
+      alpha = rz / pq;
+      upload(q, q_d);
+      forChunks(n, [&](std::size_t i0, std::size_t i1) {
+        for (std::size_t i = i0; i < i1; ++i) u[i] += alpha * p[i];
+      });
+      ops.recordAxpy(rec, float(-alpha), q_d, r_d);
+      ++result.iterations;
+      rel = std::sqrt(std::max(dots(rec, {{&r_d, &r_d}})[0], 0.0)) / b_norm;
+      result.residual_history.push_back(rel);
+      if (!std::isfinite(rel) || rel > 1e6) {
+        if (!options_.throw_if_not_converged) break;
+        fail("the conjugate gradients diverged after " + std::to_string(result.iterations) + " iterations");
+      }
+      reportProgress(options_.progress, "fea solve", std::clamp(std::log(rel) / std::log(options_.tolerance), 0.0, 1.0));
+      if (rel <= options_.tolerance || rel <= kReliableDrop * rel_updated) {
+        const bool claimed = rel <= options_.tolerance;
+        rel = rel_updated = trueResidual();
+        result.residual_history.back() = rel;  // the true residual replaces the float recursion's
+        if (rel <= options_.tolerance) {
+          converged = true;
+          break;
+        }
+        if (claimed) restart = true;
+      }
+    }
+    if (!converged && result.iterations > 0) {  // stopped early: the true residual of the returned u
+      rel = trueResidual();
+      result.residual_history.back() = rel;
+    }
+    result.timings.gpu_ms = dmg.gpuMilliseconds() - gpu_ms0;
+    result.timings.gpu_submits = dmg.submits() - submits0;
+  } else if (!converged) {
     const ElasticityOperator& A = *multigrid_->level(0).op;
     std::copy(b.begin(), b.end(), r.begin());
     bool restart = true;

@@ -19,10 +19,15 @@
 // The system is A u = M f with A = M K M + (I - M) (elasticity_operator.h): fixed DOFs are held at 0
 // and forces on them are ignored (they are reactions). Convergence: ||M f - A u|| / ||M f|| <=
 // tolerance, with the true residual recomputed in double at the end.
+//
+// Backends (ElasticitySolverOptions::backend): native (TBB), or Vulkan (device_multigrid.h: the same
+// cycle and PCG vectors on the device in fp32; q = A p, u and the residual checks in double on the
+// host), the same semantics on both; ElasticityResult::backend says which ran.
 
 #include <Eigen/Core>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "core/error.h"
@@ -30,6 +35,7 @@
 #include "fea/hex_element.h"
 #include "fea/multigrid.h"
 #include "fea/voxel_grid.h"
+#include "gpu/backend.h"
 
 namespace castforge::fea {
 
@@ -40,6 +46,12 @@ struct ElasticitySolverOptions {
   /// true: a solve that does not converge throws NonConvergence; false: it returns the last iterate
   /// with converged = false (for diagnostics and benchmarks only).
   bool throw_if_not_converged = true;
+  /// Where the iterations run. Auto (default): Vulkan on a real GPU, native where the only Vulkan
+  /// device is a CPU driver such as lavapipe (~20x slower there) or there is none; CASTFORGE_BACKEND
+  /// decides first (gpu/backend.h). Gpu: the multigrid cycle and the conjugate-gradient vectors on the
+  /// device in fp32; q = A p, u and the true residual in double on the host (docs/fea-solver.md,
+  /// "Vulkan backend"); the constructor throws Error when there is no Vulkan device. Cpu: native (TBB).
+  gpu::Backend backend = gpu::Backend::Auto;
   Progress progress;            ///< stages "fea multigrid hierarchy", "fea multigrid operators", "fea solve"
 };
 
@@ -49,6 +61,10 @@ struct ElasticityTimings {
   double solve_ms = 0;       ///< the conjugate gradients
   double ms_per_vcycle = 0;  ///< mean over this solve's V-cycles
   double stress_ms = 0;      ///< strain, stress, von Mises, compliance
+  /// Vulkan backend: GPU timestamps summed over this solve's submits (0 on the native backend or
+  /// where the queue has no timestamps), and the submits' count.
+  double gpu_ms = 0;
+  std::size_t gpu_submits = 0;
 };
 
 struct ElasticityResult {
@@ -67,6 +83,7 @@ struct ElasticityResult {
   std::size_t dofs = 0;                          ///< 3 #N
   std::vector<std::size_t> level_dofs;           ///< DOFs per multigrid level, finest first
   int levels = 0;
+  std::string backend;                           ///< "native" or "vulkan": where the iterations ran
 };
 
 /// The conjugate gradients did not reach the tolerance (or broke down); what() shows the residual history.
@@ -91,6 +108,8 @@ class ElasticitySolver {
   const Material& material() const { return material_; }
   const ElasticitySolverOptions& options() const { return options_; }
   const Multigrid& multigrid() const { return *multigrid_; }
+  /// The resolved backend (Gpu or Cpu) the solves run on.
+  gpu::Backend backend() const { return backend_; }
 
   /// Solves for one load case. Throws InputError when sizes do not match the level, a force is not
   /// finite, a fixed_mask has bits beyond 0-2, or no DOF is fixed (the problem is singular); throws
@@ -107,6 +126,9 @@ class ElasticitySolver {
   } work_;
   double hierarchy_ms_ = 0;  ///< the constructor's, reported by the first solve
   bool first_solve_ = true;
+  gpu::Backend backend_ = gpu::Backend::Cpu;
+  struct Device;                    ///< Vulkan backend: the device multigrid and vectors (elasticity_solver.cpp)
+  std::unique_ptr<Device> device_;
 };
 
 /// One-call form: builds a solver for `grid` and solves `load`.

@@ -443,11 +443,7 @@ void Multigrid::cycle(std::size_t l) {
   const MultigridLevel& level = *levels_[l];
   const std::size_t n = w.b.size();
   if (l + 1 == levels_.size()) {
-    Eigen::VectorXd rhs(n);
-    for (std::size_t i = 0; i < n; ++i) rhs[i] = w.b[i];
-    const Eigen::VectorXd sol = coarsest_.solve(rhs);
-    const auto& mask = level.op->fixedMask();
-    for (std::size_t i = 0; i < n; ++i) w.x[i] = (mask[i / 3] >> (i % 3) & 1) ? 0.0f : float(sol[i]);
+    solveCoarsest(w.b.data(), w.x.data());
     return;
   }
   forChunks(n, [&](std::size_t b, std::size_t e) {
@@ -466,6 +462,16 @@ void Multigrid::cycle(std::size_t l) {
     });
   }
   smooth(l, false);
+}
+
+void Multigrid::solveCoarsest(const float* b, float* x) const {
+  CASTFORGE_ASSERT(levels_.back()->op, "Multigrid::solveCoarsest before setConstraints");
+  const std::size_t n = levels_.back()->dofCount();
+  Eigen::VectorXd rhs(n);
+  for (std::size_t i = 0; i < n; ++i) rhs[i] = b[i];
+  const Eigen::VectorXd sol = coarsest_.solve(rhs);
+  const auto& mask = levels_.back()->op->fixedMask();
+  for (std::size_t i = 0; i < n; ++i) x[i] = (mask[i / 3] >> (i % 3) & 1) ? 0.0f : float(sol[i]);
 }
 
 void Multigrid::smooth(std::size_t l, bool keep_residual) {
@@ -503,12 +509,13 @@ void Multigrid::smooth(std::size_t l, bool keep_residual) {
   }
 }
 
-void Multigrid::restrictTo(std::size_t c) {
+void Multigrid::restrictTo(std::size_t c) { restrictVector(c, work_[c - 1]->r.data(), work_[c]->b.data()); }
+
+void Multigrid::restrictVector(std::size_t c, const float* r, float* b) const {
+  CASTFORGE_ASSERT(c >= 1 && c < levels_.size() && levels_[c]->op, "Multigrid::restrictVector: level or setup");
   const MultigridLevel& coarse = *levels_[c];
   const auto& fine_mask = levels_[c - 1]->op->fixedMask();
   const auto& coarse_mask = coarse.op->fixedMask();
-  const float* r = work_[c - 1]->r.data();
-  float* b = work_[c]->b.data();
   forChunks(coarse.hex.nodeCount(), [&](std::size_t m0, std::size_t m1) {
     for (std::size_t m = m0; m < m1; ++m) {
       float s[3] = {0, 0, 0};
@@ -524,11 +531,12 @@ void Multigrid::restrictTo(std::size_t c) {
   });
 }
 
-void Multigrid::prolongFrom(std::size_t c) {
+void Multigrid::prolongFrom(std::size_t c) { prolongVector(c, work_[c]->x.data(), work_[c - 1]->d.data()); }
+
+void Multigrid::prolongVector(std::size_t c, const float* xc, float* d) const {
+  CASTFORGE_ASSERT(c >= 1 && c < levels_.size() && levels_[c]->op, "Multigrid::prolongVector: level or setup");
   const MultigridLevel& fine = *levels_[c - 1];
   const auto& fine_mask = fine.op->fixedMask();
-  const float* xc = work_[c]->x.data();
-  float* d = work_[c - 1]->d.data();
   forChunks(fine.hex.nodeCount(), [&](std::size_t n0, std::size_t n1) {
     for (std::size_t n = n0; n < n1; ++n) {
       float s[3] = {0, 0, 0};

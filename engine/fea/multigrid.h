@@ -119,6 +119,15 @@ class Multigrid {
   /// of b are ignored, those of x are 0).
   void vcycle(const float* b, float* x);
 
+  /// The cycle's pieces, for a device implementation of the same cycle (device_multigrid.h) and its
+  /// tests. Restriction to level `coarse` (>= 1): b_c = P~^T r_f, r_f of level coarse - 1, fixed DOFs of
+  /// both levels masked (3 #N floats each).
+  void restrictVector(std::size_t coarse, const float* r_fine, float* b_coarse) const;
+  /// Prolongation from level `coarse`: d_f = P~ x_c (overwritten; 0 at the fine fixed DOFs).
+  void prolongVector(std::size_t coarse, const float* x_coarse, float* d_fine) const;
+  /// The coarsest level's direct solve: x = A^-1 b (SimplicialLDLT in double, x 0 at fixed DOFs).
+  void solveCoarsest(const float* b, float* x) const;
+
   std::size_t levelCount() const { return levels_.size(); }
   const MultigridLevel& level(std::size_t l) const { return *levels_[l]; }
   const MultigridOptions& options() const { return options_; }

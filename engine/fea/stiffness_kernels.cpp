@@ -1002,6 +1002,10 @@ struct FeaSmooth::Impl {
   void recordStep(gpu::CommandRecorder& rec, const DeviceNodalVector& b, DeviceNodalVector& x, DeviceNodalVector& p,
                   DeviceNodalVector& r, float omega, float beta) const {
     op->record(rec, x, r, &b);
+    recordUpdate(rec, r, x, p, omega, beta);
+  }
+  void recordUpdate(gpu::CommandRecorder& rec, const DeviceNodalVector& r, DeviceNodalVector& x, DeviceNodalVector& p,
+                    float omega, float beta) const {
     for (auto [n0, cnt] : ranges) {
       const SmoothPush push{cnt, omega, beta};
       rec.dispatchThreads(*kernel,
@@ -1198,6 +1202,17 @@ void FeaSmooth::recordStep(gpu::CommandRecorder& rec, const DeviceNodalVector& b
   impl_->recordStep(rec, b, x, p, r, omega, beta);
 }
 
+void FeaSmooth::recordUpdate(gpu::CommandRecorder& rec, const DeviceNodalVector& r, DeviceNodalVector& x,
+                             DeviceNodalVector& p, float omega, float beta) const {
+  if (!impl_->kernel) throw Error("fea_smooth: recordUpdate needs the Vulkan backend (this smoother runs native)");
+  const std::size_t N = impl_->N;
+  if (r.size() != N || x.size() != N || p.size() != N)
+    throw InputError("fea_smooth: device vectors must have " + std::to_string(N) + " entries (one per node)");
+  if (&r.buffer() == &x.buffer() || &r.buffer() == &p.buffer() || &x.buffer() == &p.buffer())
+    throw InputError("fea_smooth: recordUpdate needs three different vectors r, x, p");
+  impl_->recordUpdate(rec, r, x, p, omega, beta);
+}
+
 // =====================================================================================================
 // FeaVectorOps
 // =====================================================================================================
@@ -1208,9 +1223,8 @@ struct FeaVectorOps::Impl {
   mutable std::optional<gpu::DeviceArray<gpu::Float4>> partials;
 
   void run(gpu::CommandRecorder& rec, VectorOp op, const gpu::Buffer& in0, std::size_t in0_stride,
-           const gpu::Buffer& in1, gpu::Buffer& out, std::size_t N, float a) const {
+           const gpu::Buffer& in1, gpu::Buffer& out, std::size_t N, float a, uint32_t partial_base = 0) const {
     const std::size_t limit = bindingLimit(*context, 0);
-    uint32_t partial_base = 0;
     for (auto [n0, cnt] : elementwiseRanges(N, std::max<std::size_t>(in0_stride, 16), limit)) {
       const VectorPush push{cnt, a, partial_base};
       const gpu::Binding out_binding =
@@ -1281,18 +1295,35 @@ gpu::DeviceArray<gpu::Float4> FeaVectorOps::uploadBlocks(std::span<const float> 
 }
 
 double FeaVectorOps::dot(gpu::CommandRecorder& rec, const DeviceNodalVector& a, const DeviceNodalVector& b) const {
-  checkSameSize(a, b);
+  const std::pair<const DeviceNodalVector*, const DeviceNodalVector*> pair{&a, &b};
+  return dots(rec, std::span(&pair, 1))[0];
+}
+
+std::vector<double> FeaVectorOps::dots(
+    gpu::CommandRecorder& rec, std::span<const std::pair<const DeviceNodalVector*, const DeviceNodalVector*>> pairs,
+    gpu::SubmitResult* submit) const {
   auto& m = *impl_;
-  std::size_t groups = 0;
-  for (auto [n0, cnt] : elementwiseRanges(a.size(), 16, bindingLimit(*m.context, 0)))
-    groups += (cnt + kDotWorkgroup - 1) / kDotWorkgroup, (void)n0;
-  if (!m.partials || m.partials->size() < groups) m.partials.emplace(*m.context, groups, "fea_vector_ops/partials");
-  m.run(rec, kDot, a.buffer(), 16, b.buffer(), m.partials->buffer(), a.size(), 0.0f);
-  rec.submitAndWait();
-  const std::vector<gpu::Float4> p = m.partials->download(0, groups);
-  double sum = 0;
-  for (const auto& v : p) sum += double(v.x);
-  return sum;
+  // Each pair's partial sums go to its own slice of one partials buffer: one submit for all.
+  std::vector<std::size_t> first(pairs.size() + 1, 0);
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    checkSameSize(*pairs[i].first, *pairs[i].second);
+    std::size_t groups = 0;
+    for (auto [n0, cnt] : elementwiseRanges(pairs[i].first->size(), 16, bindingLimit(*m.context, 0)))
+      groups += (cnt + kDotWorkgroup - 1) / kDotWorkgroup, (void)n0;
+    first[i + 1] = first[i] + groups;
+  }
+  const std::size_t total = first.back();
+  if (!m.partials || m.partials->size() < total) m.partials.emplace(*m.context, total, "fea_vector_ops/partials");
+  for (std::size_t i = 0; i < pairs.size(); ++i)
+    m.run(rec, kDot, pairs[i].first->buffer(), 16, pairs[i].second->buffer(), m.partials->buffer(),
+          pairs[i].first->size(), 0.0f, uint32_t(first[i]));
+  gpu::SubmitResult result = rec.submitAndWait();
+  if (submit) *submit = std::move(result);
+  const std::vector<gpu::Float4> p = m.partials->download(0, total);
+  std::vector<double> sums(pairs.size(), 0.0);
+  for (std::size_t i = 0; i < pairs.size(); ++i)
+    for (std::size_t g = first[i]; g < first[i + 1]; ++g) sums[i] += double(p[g].x);
+  return sums;
 }
 
 }  // namespace castforge::fea

@@ -38,6 +38,7 @@
 namespace castforge::gpu {
 class CommandRecorder;
 class Context;
+struct SubmitResult;
 }  // namespace castforge::gpu
 
 namespace castforge::fea {
@@ -150,6 +151,11 @@ class FeaSmooth {
   /// Vulkan backend only: records one step; `r` is scratch (nodeCount() entries).
   void recordStep(gpu::CommandRecorder& rec, const DeviceNodalVector& b, DeviceNodalVector& x, DeviceNodalVector& p,
                   DeviceNodalVector& r, float omega, float beta) const;
+  /// Vulkan backend only: records the step's update alone for a residual `r` already at hand
+  /// (p = omega D^-1 r + beta p, x += p; no K application). With x = 0, r = b it is the first step
+  /// from a zero guess (a multigrid cycle's pre-smoothing); `r` may be `b` then.
+  void recordUpdate(gpu::CommandRecorder& rec, const DeviceNodalVector& r, DeviceNodalVector& x, DeviceNodalVector& p,
+                    float omega, float beta) const;
 
   struct Impl;
 
@@ -175,6 +181,11 @@ class FeaVectorOps {
   /// sum over nodes of dot(a.xyz, b.xyz): float partial sums per workgroup, added in double on the
   /// host. Submits what `rec` holds, then the dot, and waits.
   double dot(gpu::CommandRecorder& rec, const DeviceNodalVector& a, const DeviceNodalVector& b) const;
+  /// Several dots in one submit (what `rec` holds, then one dot dispatch per pair). `submit`, when
+  /// given, receives the submit's timings.
+  std::vector<double> dots(gpu::CommandRecorder& rec,
+                           std::span<const std::pair<const DeviceNodalVector*, const DeviceNodalVector*>> pairs,
+                           gpu::SubmitResult* submit = nullptr) const;
 
   struct Impl;
 

@@ -4,7 +4,9 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
+#include <string>
 #include <nlohmann/json.hpp>
 
 #include "mesh/mesh_io.h"
@@ -124,6 +126,35 @@ TEST(CliFea, json_cantilever_deflects_as_a_timoshenko_beam) {
   // The loads of the file: the end faces of the tip (100 voxel faces), the exact 10 N.
   EXPECT_EQ(m["load_case"]["regions"][1]["faces"], 100);
   EXPECT_DOUBLE_EQ(m["load_case"]["regions"][1]["force_n"][2].get<double>(), -10);
+}
+
+TEST(CliFea, backend_gpu_solves_on_vulkan_as_the_native_backend_does) {
+  const auto dir = scratchDir("cli_fea_backend");
+  nlohmann::json m[2];
+  const char* backends[2] = {"cpu", "gpu"};
+  for (int k = 0; k < 2; ++k) {
+    auto r = runCommand(quiet(exe() + " fea " + beamObj(dir, false).string() + " --load-case " +
+                              cantileverJson(dir).string() + " -o " + (dir / backends[k]).string() +
+                              " --tolerance 1e-8 --json --backend " + backends[k]));
+    if (k == 1 && r.exit_code != 0 && r.output.find("no Vulkan device") != std::string::npos) {
+      const char* allow = std::getenv("CASTFORGE_ALLOW_NO_VULKAN");
+      if (allow && std::string(allow) == "1") GTEST_SKIP() << "no Vulkan device";
+    }
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    m[k] = nlohmann::json::parse(r.output);
+  }
+  EXPECT_EQ(m[0]["backend"], "native");
+  EXPECT_EQ(m[1]["backend"], "vulkan");
+  EXPECT_EQ(m[1]["solver"]["backend"], "vulkan");
+  const double native = m[0]["results"]["peak_displacement_mm"].get<double>();
+  const double vulkan = m[1]["results"]["peak_displacement_mm"].get<double>();
+  EXPECT_NEAR(vulkan / native, 1.0, 1e-5);
+  EXPECT_LE(m[1]["solver"]["final_relative_residual"].get<double>(), 1e-8);
+  EXPECT_LE(std::abs(m[1]["solver"]["iterations"].get<int>() - m[0]["solver"]["iterations"].get<int>()), 2);
+  auto r = runCommand(exe() + " fea " + beamObj(dir, false).string() + " --three-point --backend tpu -o " +
+                      (dir / "bad").string());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("--backend: unknown backend 'tpu'"), std::string::npos) << r.output;
 }
 
 TEST(CliFea, refuses_parts_no_support_holds_and_names_them) {
