@@ -8,3 +8,10 @@ include(CGAL_TBB_support)
 if(TARGET CGAL::TBB_support)
   target_link_libraries(castforge_mesh PRIVATE CGAL::TBB_support)
 endif()
+# 3MF files (three_mf.cpp) through lib3mf 1.8's C interface. Debian's lib3MF.pc also lists -lzip and
+# -lz, which lib3MF.so links itself (and libzip's development link is not installed), so only the
+# library and its header folder are looked up. Its headers stay private to three_mf.cpp.
+find_path(LIB3MF_INCLUDE_DIR Model/COM/NMR_DLLInterfaces.h PATH_SUFFIXES lib3mf REQUIRED)
+find_library(LIB3MF_LIBRARY NAMES 3MF REQUIRED)
+target_include_directories(castforge_mesh SYSTEM PRIVATE ${LIB3MF_INCLUDE_DIR})
+target_link_libraries(castforge_mesh PRIVATE ${LIB3MF_LIBRARY})
