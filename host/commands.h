@@ -15,6 +15,7 @@ void addTrimCommand(CLI::App& app);
 void addThermalCommand(CLI::App& app);
 void addPatternCommand(CLI::App& app);
 void addFeaCommand(CLI::App& app);
+void addDesignCommand(CLI::App& app);
 
 /// Prints `figures` as one JSON object when --json was given, else the human-readable `text`.
 void printResult(bool json, const nlohmann::json& figures, const std::string& text);

@@ -33,6 +33,7 @@ if(TARGET castforge_thermal_tests)
 endif()
 castforge_add_test_suite(pattern castforge_pattern castforge_sample castforge_thermal castforge_shaders)
 castforge_add_test_suite(fea castforge_fea castforge_sample castforge_mesh castforge_gpu castforge_shaders)
+castforge_add_test_suite(solid castforge_solid castforge_pattern castforge_sample castforge_thermal castforge_shaders)
 castforge_add_test_suite(cli castforge_mesh castforge_thermal)
 # The command-line tests run the real castforge binary.
 if(TARGET castforge_cli_tests)

@@ -1,0 +1,472 @@
+#include "solid/cast_solid.h"
+
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/VolumeToMesh.h>
+#include <openvdb/tree/LeafManager.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "core/text.h"
+#include "mesh/mesh_repair.h"
+#include "mesh/mesh_topology.h"
+
+namespace castforge::solid {
+
+namespace {
+
+using Vec3 = Eigen::Vector3d;
+using Clock = std::chrono::steady_clock;
+
+double msSince(Clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+void validateOptions(const CastSolidOptions& o) {
+  auto fail = [](const char* field, double value, const char* expected) {
+    throw InputError(std::string("cast solid: ") + field + " = " + formatNumber(value) + ": " + expected);
+  };
+  if (!(o.voxel_size_mm > 0) || !std::isfinite(o.voxel_size_mm)) fail("voxel_size_mm", o.voxel_size_mm, "must be a positive number of mm");
+  if (!(o.clearance_mm >= 0) || !std::isfinite(o.clearance_mm)) fail("clearance_mm", o.clearance_mm, "must be a finite number of mm, >= 0");
+  if (!(o.rim_radius_mm >= 0) || !std::isfinite(o.rim_radius_mm)) fail("rim_radius_mm", o.rim_radius_mm, "must be a finite number of mm, >= 0");
+  if (!(o.density_g_per_cm3 > 0) || !std::isfinite(o.density_g_per_cm3))
+    fail("density_g_per_cm3", o.density_g_per_cm3, "must be a positive number of g/cm^3");
+}
+
+/// Checks t and returns its range.
+std::pair<double, double> validateThickness(std::span<const double> t, std::size_t vertices, double h) {
+  if (t.size() != vertices)
+    throw InputError("cast solid: thickness_mm has " + std::to_string(t.size()) + " values, the band has " +
+                     std::to_string(vertices) + " vertices (one value per vertex expected)");
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (std::size_t v = 0; v < t.size(); ++v) {
+    const std::string at = "cast solid: thickness_mm[" + std::to_string(v) + "] = " + formatNumber(t[v]) + " mm";
+    if (!std::isfinite(t[v]) || !(t[v] > 0)) throw InputError(at + ": must be a positive finite number");
+    // Two voxels across the wall: below that the inner and outer zero crossings can fall into one cell
+    // and the wall disappears or tears.
+    if (t[v] < 2 * h)
+      throw InputError(at + " is thinner than 2 voxels (2 * voxel_size_mm = " + formatNumber(2 * h) +
+                       " mm): the level set cannot resolve it; use voxel_size_mm <= " + formatNumber(t[v] / 2));
+    lo = std::min(lo, t[v]);
+    hi = std::max(hi, t[v]);
+  }
+  return {lo, hi};
+}
+
+/// Area-weighted unit vertex normals (double; zero for a vertex no face uses).
+std::vector<Vec3> vertexNormals(const mesh::TriangleMesh& m) {
+  std::vector<Vec3> n(m.vertexCount(), Vec3::Zero());
+  for (const auto& tri : m.triangles) {
+    const Vec3 a = (m.positions[tri[1]] - m.positions[tri[0]]).cross(m.positions[tri[2]] - m.positions[tri[0]]);
+    for (uint32_t v : tri) n[v] += a;  // |a| = 2 * area: the weight
+  }
+  for (Vec3& x : n)
+    if (x.squaredNorm() > 0) x.normalize();
+  return n;
+}
+
+/// Closest point to p on triangle (a, b, c) (Ericson, Real-Time Collision Detection 5.1.5), as
+/// barycentric weights of a, b, c. Weights of features the point does not lie on are exactly 0 and a
+/// vertex's weight is exactly 1, which the rim test relies on. (Same routine as engine/fea/voxelize.cpp.)
+Vec3 closestBarycentric(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return {1, 0, 0};
+  const Vec3 bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return {0, 1, 0};
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+    const double v = d1 / (d1 - d3);
+    return {1 - v, v, 0};
+  }
+  const Vec3 cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return {0, 0, 1};
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+    const double w = d2 / (d2 - d6);
+    return {1 - w, 0, w};
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    return {0, 1 - w, w};
+  }
+  const double denom = 1 / (va + vb + vc);
+  const double v = vb * denom, w = vc * denom;
+  return {1 - v - w, v, w};
+}
+
+/// The thickness field over P as one cubic Bernstein-Bezier triangle per face (the paper's "cubic
+/// Bernstein function"). Control values from the vertex values t_i and a per-vertex tangent gradient
+/// g_i (least squares over the one-ring): b_iij = t_i + g_i . (p_j - p_i) / 3 on the edges and the
+/// centre b_111 = E + (E - V) / 2 (E, V: means of the six edge and three vertex values), the scalar
+/// form of PN triangles. Every triangle around a vertex shares that vertex's gradient, so the field
+/// is C1 at the vertices (piecewise-linear interpolation kinks at every edge, and the kinks of t show up
+/// as creases of the outer face); linear fields are reproduced exactly. The value is clamped to the
+/// range of its face's three vertex values so the cubic never overshoots below the t_min the
+/// structural loop asked for.
+class CubicThickness {
+ public:
+  CubicThickness(const mesh::TriangleMesh& m, const mesh::MeshTopology& topo, const std::vector<Vec3>& normals,
+                 std::span<const double> t) {
+    std::vector<Vec3> gradient(m.vertexCount(), Vec3::Zero());
+    for (std::size_t v = 0; v < m.vertexCount(); ++v) {
+      const Vec3& n = normals[v];
+      if (n.squaredNorm() == 0) continue;
+      // Tangent basis (e1, e2) of the vertex's plane.
+      const Vec3 any = std::abs(n.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
+      const Vec3 e1 = n.cross(any).normalized(), e2 = n.cross(e1);
+      Eigen::Matrix2d A = Eigen::Matrix2d::Zero();
+      Eigen::Vector2d b = Eigen::Vector2d::Zero();
+      double scale = 0;
+      for (uint32_t k = topo.vertex_vertex_offsets[v]; k < topo.vertex_vertex_offsets[v + 1]; ++k) {
+        const uint32_t u = topo.vertex_neighbors[k];
+        const Vec3 d = m.positions[u] - m.positions[v];
+        const Eigen::Vector2d x(d.dot(e1), d.dot(e2));
+        A += x * x.transpose();
+        b += x * (t[u] - t[v]);
+        scale = std::max(scale, x.squaredNorm());
+      }
+      // A one-ring spanning less than a plane (a vertex with collinear neighbours) gets no gradient.
+      if (scale == 0 || A.determinant() <= 1e-6 * scale * scale) continue;
+      const Eigen::Vector2d g = A.ldlt().solve(b);
+      gradient[v] = g.x() * e1 + g.y() * e2;
+    }
+    control_.resize(m.faceCount());
+    range_.resize(m.faceCount());
+    for (std::size_t f = 0; f < m.faceCount(); ++f) {
+      const auto& tri = m.triangles[f];
+      auto edge = [&](int i, int j) {
+        return t[tri[i]] + gradient[tri[i]].dot(m.positions[tri[j]] - m.positions[tri[i]]) / 3;
+      };
+      // Order: b300 b030 b003 | b210 b120 b021 b012 b102 b201 | b111.
+      std::array<double, 10>& c = control_[f];
+      c[0] = t[tri[0]], c[1] = t[tri[1]], c[2] = t[tri[2]];
+      c[3] = edge(0, 1), c[4] = edge(1, 0), c[5] = edge(1, 2), c[6] = edge(2, 1), c[7] = edge(2, 0), c[8] = edge(0, 2);
+      const double E = (c[3] + c[4] + c[5] + c[6] + c[7] + c[8]) / 6, V = (c[0] + c[1] + c[2]) / 3;
+      c[9] = E + (E - V) / 2;
+      range_[f] = {std::min({c[0], c[1], c[2]}), std::max({c[0], c[1], c[2]})};
+    }
+  }
+
+  /// t at barycentric point w of face f, mm.
+  double operator()(std::size_t f, const Vec3& w) const {
+    const std::array<double, 10>& c = control_[f];
+    const double u = w[0], v = w[1], s = w[2];
+    const double value = c[0] * u * u * u + c[1] * v * v * v + c[2] * s * s * s +
+                         3 * (c[3] * u * u * v + c[4] * u * v * v + c[5] * v * v * s + c[6] * v * s * s +
+                              c[7] * u * s * s + c[8] * u * u * s) +
+                         6 * c[9] * u * v * s;
+    return std::clamp(value, range_[f].first, range_[f].second);
+  }
+
+ private:
+  std::vector<std::array<double, 10>> control_;
+  std::vector<std::pair<double, double>> range_;
+};
+
+/// Signed distance (mm) of a point to the rim profile in the plane (e, y) across the wall: the
+/// rectangle e <= 0, y <= 0 with its corner rounded by radius r, where e is the signed distance beyond
+/// the rim wall (> 0 outside the hole rim) and y = |height above the mid-surface| - t/2. The classic
+/// rounded-box distance: exact outside, and inside it is the distance to the nearest side.
+double roundedProfile(double e, double y, double r) {
+  const double qx = e + r, qy = y + r;
+  return std::hypot(std::max(qx, 0.0), std::max(qy, 0.0)) + std::min(std::max(qx, qy), 0.0) - r;
+}
+
+std::vector<openvdb::Vec3s> indexSpace(const std::vector<Vec3>& points, double h) {
+  std::vector<openvdb::Vec3s> out(points.size());
+  for (std::size_t v = 0; v < points.size(); ++v)
+    out[v] = openvdb::Vec3s(float(points[v].x() / h), float(points[v].y() / h), float(points[v].z() / h));
+  return out;
+}
+
+/// Signed volume by the divergence theorem, about the first vertex (smaller round-off than about 0).
+double signedVolume(const mesh::TriangleMesh& m) {
+  if (m.positions.empty()) return 0;
+  const Vec3 o = m.positions.front();
+  double sum = 0, carry = 0;  // Kahan: ~10^6 terms of both signs
+  for (const auto& tri : m.triangles) {
+    const Vec3 a = m.positions[tri[0]] - o, b = m.positions[tri[1]] - o, c = m.positions[tri[2]] - o;
+    const double term = a.dot(b.cross(c)) / 6 - carry;
+    const double next = sum + term;
+    carry = (next - sum) - term;
+    sum = next;
+  }
+  return sum;
+}
+
+
+/// Removes the vertex-connected components of m enclosing less than min_volume (mm^3), compacting the
+/// vertices; returns (components removed, volume removed). They are what the level set makes of the
+/// parts of P thinner than a voxel (a sliver where a hole's rim nearly touches a cut end or another
+/// rim): crumbs of a few voxels, not printable material.
+std::pair<std::size_t, double> dropCrumbs(mesh::TriangleMesh& m, double min_volume) {
+  std::vector<uint32_t> parent(m.vertexCount());
+  for (uint32_t v = 0; v < parent.size(); ++v) parent[v] = v;
+  auto find = [&](uint32_t v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];
+    return v;
+  };
+  for (const auto& t : m.triangles) {
+    parent[find(t[1])] = find(t[0]);
+    parent[find(t[2])] = find(t[0]);
+  }
+  std::vector<double> volume(m.vertexCount(), 0.0);
+  for (const auto& t : m.triangles) {
+    const Vec3& a = m.positions[t[0]];
+    const Vec3 ab = m.positions[t[1]] - a, ac = m.positions[t[2]] - a;
+    volume[find(t[0])] += (a - m.positions.front()).dot(ab.cross(ac)) / 6;
+  }
+  std::size_t removed = 0;
+  double removed_volume = 0;
+  std::vector<char> keep_root(m.vertexCount(), 1);
+  for (uint32_t v = 0; v < parent.size(); ++v)
+    if (parent[v] == v && std::abs(volume[v]) < min_volume) keep_root[v] = 0;
+  std::vector<char> keep(m.faceCount(), 1);
+  std::vector<char> counted(m.vertexCount(), 0);
+  for (std::size_t f = 0; f < m.faceCount(); ++f) {
+    const uint32_t r = find(m.triangles[f][0]);
+    if (keep_root[r]) continue;
+    keep[f] = 0;
+    if (!counted[r]) counted[r] = 1, ++removed, removed_volume += std::abs(volume[r]);
+  }
+  if (removed == 0) return {0, 0.0};
+  mesh::keepFaces(m, keep);
+  mesh::removeUnusedVertices(m);
+  return {removed, removed_volume};
+}
+
+}  // namespace
+
+std::string CastSolidResult::summary() const {
+  char line[512];
+  std::snprintf(line, sizeof line,
+                "cast solid: %zu triangles, %zu vertices, %zu component%s, genus %ld, %s%s%s, volume %.1f cm^3, "
+                "weight %.1f g, thickness %.2f-%.2f mm, %zu crumbs dropped, %zu voxels, %.0f ms (level set %.0f: "
+                "distance %.0f, walls %.0f; mesh %.0f, inspect %.0f)",
+                solid.faceCount(), solid.vertexCount(), components, components == 1 ? "" : "s", genus,
+                closed ? "closed" : "open", manifold ? ", manifold" : ", non-manifold",
+                !self_intersections_checked ? ", self-intersections not checked"
+                : self_intersecting         ? ", self-intersecting"
+                                            : ", no self-intersections",
+                volume_mm3 / 1000, weight_g, thickness_min_mm, thickness_max_mm, dropped_crumbs, active_voxels, build_ms,
+                level_set_ms, distance_ms, walls_ms, meshing_ms, inspect_ms);
+  return line;
+}
+
+CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const double> thickness_mm,
+                               const CastSolidOptions& options) {
+  const auto start = Clock::now();
+  validateOptions(options);
+  mesh::requireValidMesh(band, "cast solid: band");
+  if (band.empty()) throw InputError("cast solid: the band surface has no triangles");
+  const double h = options.voxel_size_mm;
+  CastSolidResult result;
+  std::tie(result.thickness_min_mm, result.thickness_max_mm) = validateThickness(thickness_mm, band.vertexCount(), h);
+  const std::string stage = "cast solid";
+  reportProgress(options.progress, stage, 0.0);
+
+  // --- The mid-surface S: every vertex of P moved along its normal by clearance + t/2. Q is the set of
+  // points within t/2 of S (measured across the wall), cut off at P's rim walls.
+  const mesh::MeshTopology topo = mesh::buildTopology(band);
+  const std::vector<Vec3> normals = vertexNormals(band);
+  const CubicThickness thickness(band, topo, normals, thickness_mm);
+  std::vector<Vec3> mid(band.vertexCount());
+  for (std::size_t v = 0; v < band.vertexCount(); ++v)
+    mid[v] = band.positions[v] + (options.clearance_mm + thickness_mm[v] / 2) * normals[v];
+  openvdb::initialize();
+  const auto transform = openvdb::math::Transform::createLinearTransform(h);
+  // Narrow band of the distance to S: everything within t_max/2 (all of Q) plus 3 voxels outside it,
+  // the band the polygonizer and a later offset need. Memory ~ area(P) * (t + 6h) / h^3.
+  const double band_mm = result.thickness_max_mm / 2 + 3 * h;
+  const float band_voxels = float(band_mm / h);
+  const auto mid_points = indexSpace(mid, h);
+  std::vector<openvdb::Vec3I> mid_triangles(band.faceCount());
+  for (std::size_t f = 0; f < band.faceCount(); ++f)
+    mid_triangles[f] = openvdb::Vec3I(band.triangles[f][0], band.triangles[f][1], band.triangles[f][2]);
+  openvdb::Int32Grid::Ptr closest = openvdb::Int32Grid::create(int32_t(openvdb::util::INVALID_IDX));
+  openvdb::FloatGrid::Ptr distance;
+  {
+    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> adapter(mid_points, mid_triangles);
+    distance = openvdb::tools::meshToVolume<openvdb::FloatGrid>(adapter, *transform, band_voxels, band_voxels,
+                                                                openvdb::tools::UNSIGNED_DISTANCE_FIELD, closest.get());
+  }
+  result.distance_ms = msSince(start);
+  reportProgress(options.progress, stage, 0.3);
+
+  // --- The prism E: P extruded along its vertex normals from below the inner face to beyond the outer
+  // face by a margin, closed by the rim walls (each boundary edge of P swept along its vertices'
+  // normals). Its signed distance e says on which side of the rim walls a point lies and how far from
+  // the nearest wall. The side comes from OpenVDB's inside/outside classification of a closed mesh,
+  // not from the kind of closest feature on S: near a rim where S bends or the rim turns, a point
+  // beyond the wall can have its closest point of S on an interior edge, and classifying by that
+  // leaves specks of material in the holes (seen on the forearm pattern).
+  const double rim_radius = std::min(options.rim_radius_mm, result.thickness_max_mm / 2);
+  result.rim_radius_mm = rim_radius;
+  // The margin keeps E's inner and outer faces farther than the rounding and the band from Q's faces,
+  // so only the rim walls shape phi.
+  const double margin = rim_radius + 4 * h;
+  openvdb::FloatGrid::Ptr prism;
+  if (!topo.boundary_edges.empty()) {
+    const uint32_t nv = uint32_t(band.vertexCount());
+    std::vector<Vec3> points(2 * std::size_t(nv));
+    for (uint32_t v = 0; v < nv; ++v) {
+      const Vec3 up = (thickness_mm[v] / 2 + margin) * normals[v];
+      points[v] = mid[v] - up;       // below: v
+      points[nv + v] = mid[v] + up;  // above: nv + v
+    }
+    std::vector<openvdb::Vec3I> triangles;
+    triangles.reserve(2 * band.faceCount() + topo.boundary_edges.size());
+    for (const auto& tri : band.triangles) {
+      triangles.emplace_back(tri[0], tri[2], tri[1]);  // reversed: faces away from the cast
+      triangles.emplace_back(nv + tri[0], nv + tri[1], nv + tri[2]);
+    }
+    for (std::size_t k = 0; k + 1 < topo.boundary_edges.size(); k += 2) {
+      // (a, b) as its face traverses it, the face on its left seen from outside: the quad
+      // (a, b, b', a') faces away from the face.
+      const uint32_t a = topo.boundary_edges[k], b = topo.boundary_edges[k + 1];
+      triangles.emplace_back(a, b, nv + b);
+      triangles.emplace_back(a, nv + b, nv + a);
+    }
+    const auto index_points = indexSpace(points, h);
+    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> adapter(index_points, triangles);
+    // Outside, 2 voxels are enough (beyond them phi is positive through e alone); inside, the rounding
+    // needs the distance to the wall up to rim_radius, plus the polygonizer's 3 voxels.
+    prism = openvdb::tools::meshToVolume<openvdb::FloatGrid>(adapter, *transform, 2.0f, float(rim_radius / h + 3));
+  }
+  result.walls_ms = msSince(start) - result.distance_ms;
+  reportProgress(options.progress, stage, 0.45);
+
+  // --- The field phi (mm, negative inside Q) on the voxels of S's narrow band:
+  //   y = d_S(x) - t(c)/2   (d_S: distance to S, recomputed in double from the voxel's closest
+  //                          triangle; t at the closest point c),
+  //   e = sdf_E(x)           (negative inside the rim walls),
+  //   phi = roundedProfile(e, y, min(rim radius, t(c)/2)).
+  // Inside the walls d_S is the height above or below the mid-surface, so this is the rounded
+  // rectangle across the wall; beyond a wall d_S also grows with e, which keeps phi positive and
+  // continuous there. This is the paper's thickness-scaled distance field, kept in mm (|grad phi| ~ 1
+  // rather than the 2/t of d / (t/2), the same zero set) so the polygonizer's linear interpolation
+  // and any later offset of the level set see a true distance.
+  const float background = float(band_mm);
+  openvdb::FloatGrid::Ptr phi = openvdb::FloatGrid::create(background);
+  phi->setTransform(transform);
+  phi->setGridClass(openvdb::GRID_LEVEL_SET);
+  phi->tree().topologyUnion(distance->tree());
+  {
+    openvdb::tree::LeafManager<openvdb::FloatTree> leaves(phi->tree());
+    leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
+      auto closest_at = closest->getConstAccessor();
+      std::optional<openvdb::FloatGrid::ConstAccessor> prism_at;
+      if (prism) prism_at.emplace(prism->getConstAccessor());
+      for (auto it = leaf.beginValueOn(); it; ++it) {
+        const openvdb::Coord ijk = it.getCoord();
+        const int32_t face = closest_at.getValue(ijk);
+        if (face < 0 || std::size_t(face) >= band.faceCount()) {
+          it.setValue(background);
+          continue;
+        }
+        const std::size_t f = std::size_t(face);
+        const auto& tri = band.triangles[f];
+        const Vec3 x = h * Vec3(ijk.x(), ijk.y(), ijk.z());
+        const Vec3 w = closestBarycentric(x, mid[tri[0]], mid[tri[1]], mid[tri[2]]);
+        const double d = (x - (w[0] * mid[tri[0]] + w[1] * mid[tri[1]] + w[2] * mid[tri[2]])).norm();
+        const double t = thickness(f, w);
+        // Beyond E's band a point is deep inside the walls (e = -rim_radius - 3 voxels, too deep to
+        // matter) or beyond one (e > 0). A band with no rim has no walls: e = -infinity.
+        const double e = prism_at ? double(prism_at->getValue(ijk)) : -std::numeric_limits<double>::infinity();
+        double value = std::clamp(roundedProfile(e, d - t / 2, std::min(rim_radius, t / 2)), -band_mm, band_mm);
+        // A sample on (or within float rounding of) the zero level puts the polygonizer's edge crossings
+        // on the voxel itself, and the points of all cells around it coincide: zero-area triangles and
+        // faces touching at unshared points (a plane wall on a grid plane does this on every voxel).
+        // Moving such samples off the level by 1e-3 voxels shifts the surface by at most that.
+        if (std::abs(value) < 1e-3 * h) value = value < 0 ? -1e-3 * h : 1e-3 * h;
+        it.setValue(float(value));
+      }
+    });
+  }
+  result.active_voxels = std::size_t(phi->activeVoxelCount());
+  distance.reset();
+  closest.reset();
+  prism.reset();
+  result.level_set_ms = msSince(start);
+  reportProgress(options.progress, stage, 0.6);
+
+  // --- Polygonize the zero level (OpenVDB's dual marching cubes, adaptivity 0: all quads, welded,
+  // manifold), split each quad along its shorter diagonal, and orient outward by the sign of the
+  // volume (all quads share OpenVDB's winding convention, so one global decision suffices).
+  const auto mesh_start = Clock::now();
+  {
+    std::vector<openvdb::Vec3s> points;
+    std::vector<openvdb::Vec3I> triangles;
+    std::vector<openvdb::Vec4I> quads;
+    openvdb::tools::volumeToMesh(*phi, points, triangles, quads, 0.0, 0.0, false);
+    phi.reset();
+    mesh::TriangleMesh& q = result.solid;
+    q.positions.resize(points.size());
+    for (std::size_t v = 0; v < points.size(); ++v) q.positions[v] = Vec3(points[v].x(), points[v].y(), points[v].z());
+    q.triangles.reserve(triangles.size() + 2 * quads.size());
+    for (const auto& t : triangles) q.triangles.push_back({t[0], t[1], t[2]});
+    for (const auto& quad : quads) {
+      const double d02 = (q.positions[quad[0]] - q.positions[quad[2]]).squaredNorm();
+      const double d13 = (q.positions[quad[1]] - q.positions[quad[3]]).squaredNorm();
+      if (d02 <= d13) {
+        q.triangles.push_back({quad[0], quad[1], quad[2]});
+        q.triangles.push_back({quad[0], quad[2], quad[3]});
+      } else {
+        q.triangles.push_back({quad[0], quad[1], quad[3]});
+        q.triangles.push_back({quad[1], quad[2], quad[3]});
+      }
+    }
+    result.volume_mm3 = signedVolume(q);
+    if (result.volume_mm3 < 0) {
+      for (auto& t : q.triangles) std::swap(t[1], t[2]);
+      result.volume_mm3 = -result.volume_mm3;
+    }
+  }
+  // A crumb is anything below a cube of 2 voxels.
+  std::tie(result.dropped_crumbs, result.dropped_crumb_volume_mm3) = dropCrumbs(result.solid, 8 * h * h * h);
+  result.volume_mm3 -= result.dropped_crumb_volume_mm3;
+  result.weight_g = result.volume_mm3 / 1000 * options.density_g_per_cm3;
+  result.meshing_ms = msSince(mesh_start);
+  if (result.solid.empty())
+    throw Error("cast solid: the level set has no zero crossing (thickness " + formatNumber(result.thickness_min_mm) +
+                "-" + formatNumber(result.thickness_max_mm) + " mm at voxel size " + formatNumber(h) + " mm)");
+  reportProgress(options.progress, stage, 0.7);
+
+  // --- Verify. Dual marching cubes on a level set that is positive outside a bounded band gives a
+  // closed, manifold mesh; anything else is a bug, reported as such.
+  const auto inspect_start = Clock::now();
+  mesh::InspectOptions inspect;
+  inspect.self_intersections = options.check_self_intersections;
+  const mesh::MeshReport report = mesh::inspectMesh(result.solid, inspect);
+  result.inspect_ms = msSince(inspect_start);
+  result.closed = report.closed;
+  result.manifold = report.manifold;
+  result.self_intersections_checked = report.self_intersections_checked;
+  result.self_intersecting = !report.self_intersecting_pairs.empty();
+  result.components = report.components;
+  result.genus = report.genus.value_or(0);
+  if (!result.closed || !result.manifold) {
+    std::string findings;
+    for (const std::string& line : report.findings()) findings += (findings.empty() ? "" : "; ") + line;
+    throw Error("cast solid: the polygonized solid is not a closed manifold (" + findings + ")");
+  }
+  result.build_ms = msSince(start);
+  reportProgress(options.progress, stage, 1.0);
+  return result;
+}
+
+}  // namespace castforge::solid

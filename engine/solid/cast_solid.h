@@ -1,0 +1,80 @@
+#pragma once
+// @brief The cast solid Q (paper 1, "Solids with Variational Thickness"): the band surface P lying on
+// the skin thickened outward by a per-vertex thickness t into a closed, manifold triangle mesh, via a
+// sparse narrow-band level set (OpenVDB) and polygonization at the zero level.
+//
+//   castforge::mesh::TriangleMesh band = castforge::pattern::cutBandSurface(region, face_cell, d, 1.5);
+//   std::vector<double> t(band.vertexCount(), 4.0);  // mm, e.g. the Eq. 8 harmonic field
+//   castforge::solid::CastSolidResult q = castforge::solid::buildCastSolid(band, t, {.voxel_size_mm = 0.5});
+//   // q.solid: closed, manifold, outward; q.volume_mm3, q.weight_g
+//
+// Shape: Q is the extrusion of P along its normals from clearance to clearance + t(x). The rim walls
+// (hole rims and cut ends) follow the normal of P, so the holes keep the size they have on P (the
+// paper: "extrusion ... along the surface normals ... can keep the dimension of holes"); their two
+// edges are rounded with radius rim_radius_mm. Method, accuracy and limits: docs/cast-solid.md.
+
+#include <cstddef>
+#include <span>
+#include <string>
+
+#include "core/progress.h"
+#include "mesh/triangle_mesh.h"
+
+namespace castforge::solid {
+
+struct CastSolidOptions {
+  /// Level-set resolution, mm (the issue asks for at most 0.5). The thinnest t must span 2 voxels.
+  double voxel_size_mm = 0.5;
+  /// Gap between the skin (P) and the inner face of the cast, mm, >= 0.
+  double clearance_mm = 0.0;
+  /// Radius of the rounding of the rim edges (where a rim wall meets the inner and the outer face),
+  /// mm, >= 0. Where t/2 is smaller it is t/2: fully half-round rims, still inside P's rim line.
+  /// Roundings below about a voxel are only roughly resolved.
+  double rim_radius_mm = 1.0;
+  /// Printing material, g/cm^3: PLA 1.25, polypropylene 0.946.
+  double density_g_per_cm3 = 1.25;
+  /// Run the CGAL self-intersection test on the result (the costliest check, ~1/3 of the build).
+  bool check_self_intersections = true;
+  /// Called as stage "cast solid" with the fraction done; returning false throws castforge::Cancelled.
+  Progress progress = nullptr;
+};
+
+struct CastSolidResult {
+  mesh::TriangleMesh solid;   ///< closed, manifold, outward-oriented (CCW seen from outside), mm
+  double volume_mm3 = 0;      ///< enclosed volume (divergence theorem)
+  double weight_g = 0;        ///< volume * density
+  bool closed = false, manifold = false;
+  bool self_intersections_checked = false;
+  bool self_intersecting = false;  ///< meaningful when self_intersections_checked
+  std::size_t components = 0;      ///< vertex-connected components of the solid
+  long genus = 0;                  ///< summed over components (closed manifold: V - E + F = 2c - 2g)
+  double thickness_min_mm = 0, thickness_max_mm = 0;  ///< range of the input thickness
+  double rim_radius_mm = 0;        ///< min(options.rim_radius_mm, thickness_max_mm / 2)
+  /// Components below 8 voxels of volume, removed: what the level set makes of parts of P thinner than a
+  /// voxel (slivers where a hole's rim nearly touches another rim or a cut end).
+  std::size_t dropped_crumbs = 0;
+  double dropped_crumb_volume_mm3 = 0;
+  std::size_t active_voxels = 0;   ///< voxels of the narrow band the level set was evaluated on
+  double level_set_ms = 0;         ///< distance fields and the thickness-scaled field, in all
+  double distance_ms = 0;          ///< of which: the distance to the mid-surface (OpenVDB meshToVolume)
+  double walls_ms = 0;             ///< of which: the signed distance to the extruded rim walls
+  double meshing_ms = 0;           ///< polygonization and orientation
+  double inspect_ms = 0;           ///< inspectMesh (closed, manifold, self-intersections)
+  double build_ms = 0;             ///< total wall time of buildCastSolid
+  /// One line for logs: counts, topology, checks, volume, weight, thickness range, voxels, timings.
+  std::string summary() const;
+};
+
+/// Builds Q from P and t.
+/// @param band          the band surface P on the skin: #V positions (mm), #F triangles CCW seen from
+///                      outside (outward normals), open (its boundary loops are the hole rims and the
+///                      cut ends); properties are ignored
+/// @param thickness_mm  #V thickness per vertex of `band`, mm, finite, >= 2 voxels
+/// Throws InputError naming the field and value for a wrong thickness size, a non-finite or too
+/// small thickness, a non-positive voxel size or density, a negative clearance or rim radius, or an
+/// empty/invalid band; Error when the polygonized solid is not closed and manifold (it is, by
+/// construction, for any input, so that is a bug); Cancelled from the progress callback.
+CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const double> thickness_mm,
+                               const CastSolidOptions& options = {});
+
+}  // namespace castforge::solid

@@ -1,0 +1,681 @@
+#include "solid/split.h"
+
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/VolumeToMesh.h>
+#include <openvdb/tree/LeafManager.h>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "core/text.h"
+#include "mesh/mesh_repair.h"
+
+namespace castforge::solid {
+namespace {
+
+using Vec3 = Eigen::Vector3d;
+constexpr const char* kStage = "split";
+
+void requireFinite(double value, const char* field) {
+  if (!std::isfinite(value)) throw InputError("SplitOptions::" + std::string(field) + " = " + formatNumber(value) + " is not finite");
+}
+void requirePositive(double value, const char* field) {
+  requireFinite(value, field);
+  if (value <= 0) throw InputError("SplitOptions::" + std::string(field) + " = " + formatNumber(value) + " mm must be positive");
+}
+void requireNonNegative(double value, const char* field) {
+  requireFinite(value, field);
+  if (value < 0) throw InputError("SplitOptions::" + std::string(field) + " = " + formatNumber(value) + " mm must not be negative");
+}
+
+void validate(const SplitOptions& o) {
+  requireFinite(o.angle_deg, "angle_deg");
+  requirePositive(o.voxel_size_mm, "voxel_size_mm");
+  requirePositive(o.pin_diameter_mm, "pin_diameter_mm");
+  requirePositive(o.pin_length_mm, "pin_length_mm");
+  requireNonNegative(o.fit_clearance_mm, "fit_clearance_mm");
+  requireNonNegative(o.pin_wall_margin_mm, "pin_wall_margin_mm");
+  requirePositive(o.pin_spacing_mm, "pin_spacing_mm");
+  requirePositive(o.slot_width_mm, "slot_width_mm");
+  requirePositive(o.slot_height_mm, "slot_height_mm");
+  requireNonNegative(o.slot_end_margin_mm, "slot_end_margin_mm");
+  requirePositive(o.slot_seam_distance_mm, "slot_seam_distance_mm");
+  requireNonNegative(o.slot_search_mm, "slot_search_mm");
+  requireNonNegative(o.slot_rim_mm, "slot_rim_mm");
+  const double r = o.pin_diameter_mm / 2;
+  if (o.fit_clearance_mm >= r)
+    throw InputError("SplitOptions::fit_clearance_mm = " + formatNumber(o.fit_clearance_mm) +
+                     " mm must be less than the pin radius (pin_diameter_mm / 2 = " + formatNumber(r) + " mm)");
+  // Below 4 voxels across, the pin's level set no longer resolves a round pin and its clearance.
+  if (o.voxel_size_mm > o.pin_diameter_mm / 4)
+    throw InputError("SplitOptions::voxel_size_mm = " + formatNumber(o.voxel_size_mm) +
+                     " mm is too coarse for pin_diameter_mm = " + formatNumber(o.pin_diameter_mm) +
+                     " mm (at most a quarter of it)");
+  if (o.voxel_size_mm > o.slot_height_mm / 2)
+    throw InputError("SplitOptions::voxel_size_mm = " + formatNumber(o.voxel_size_mm) +
+                     " mm is too coarse for slot_height_mm = " + formatNumber(o.slot_height_mm) + " mm (at most half of it)");
+  // A slot must lie on its own half: its box reaches slot_height / 2 towards the plane.
+  if (o.slot_seam_distance_mm <= o.slot_height_mm / 2 + o.voxel_size_mm)
+    throw InputError("SplitOptions::slot_seam_distance_mm = " + formatNumber(o.slot_seam_distance_mm) +
+                     " mm must exceed slot_height_mm / 2 + voxel_size_mm = " +
+                     formatNumber(o.slot_height_mm / 2 + o.voxel_size_mm) + " mm (the slot would cross the cut)");
+}
+
+double signedVolume(const mesh::TriangleMesh& m) {
+  double v = 0;
+  for (const auto& t : m.triangles) v += m.positions[t[0]].dot(m.positions[t[1]].cross(m.positions[t[2]])) / 6.0;
+  return v;
+}
+
+// --- analytic signed distances of the tools (negative inside) -------------------------------------
+
+/// A capped cylinder from a to b of radius radius.
+struct Cylinder {
+  Vec3 a, b;
+  double radius;
+  Vec3 lo, hi;  ///< world bounding box
+  Cylinder(const Vec3& a_, const Vec3& b_, double r) : a(a_), b(b_), radius(r) {
+    lo = a.cwiseMin(b).array() - r;
+    hi = a.cwiseMax(b).array() + r;
+  }
+  double distance(const Vec3& p) const {
+    const Vec3 axis = b - a;
+    const double length = axis.norm();
+    const Vec3 d = axis / length;
+    const double along = (p - a).dot(d);
+    const double radial = ((p - a) - along * d).norm();
+    const double dx = radial - radius, dy = std::abs(along - length / 2) - length / 2;
+    return std::min(std::max(dx, dy), 0.0) + Eigen::Vector2d(std::max(dx, 0.0), std::max(dy, 0.0)).norm();
+  }
+};
+
+/// An oriented box: centre, orthonormal axes (columns) and half extents.
+struct Box {
+  Vec3 centre;
+  Eigen::Matrix3d axes;
+  Vec3 half;
+  Vec3 lo, hi;
+  Box(const Vec3& c, const Eigen::Matrix3d& ax, const Vec3& h) : centre(c), axes(ax), half(h) {
+    const Vec3 reach = ax.cwiseAbs() * h;
+    lo = c - reach;
+    hi = c + reach;
+  }
+  double distance(const Vec3& p) const {
+    const Vec3 q = (axes.transpose() * (p - centre)).cwiseAbs() - half;
+    return q.cwiseMax(0.0).norm() + std::min(q.maxCoeff(), 0.0);
+  }
+};
+
+bool boxesOverlap(const Vec3& alo, const Vec3& ahi, const Vec3& blo, const Vec3& bhi, double grow) {
+  for (int k = 0; k < 3; ++k)
+    if (ahi[k] + grow < blo[k] || bhi[k] + grow < alo[k]) return false;
+  return true;
+}
+
+// --- the solid's signed distance ------------------------------------------------------------------
+
+/// Q's narrow-band signed distance with an interior band deep enough for the pin test. Inactive
+/// values (beyond the band) count as the band's limit on their side.
+class SolidField {
+ public:
+  SolidField(openvdb::FloatGrid::Ptr grid, double h, double ex_width, double in_width)
+      : grid_(std::move(grid)), acc_(grid_->getConstAccessor()), h_(h), ex_(ex_width), in_(in_width) {}
+
+  double voxel(const openvdb::Coord& c) const {
+    float v = 0;
+    const bool on = acc_.probeValue(c, v);
+    if (on) return v;
+    return v < 0 ? -in_ : ex_;
+  }
+  /// Trilinear interpolation between voxel centres (at integer multiples of h).
+  double operator()(const Vec3& p) const {
+    const Vec3 x = p / h_;
+    const Vec3 f = x.array().floor();
+    const Vec3 t = x - f;
+    const openvdb::Coord c0(int(f.x()), int(f.y()), int(f.z()));
+    double value = 0;
+    for (int k = 0; k < 8; ++k) {
+      const int dx = k & 1, dy = (k >> 1) & 1, dz = (k >> 2) & 1;
+      const double w = (dx ? t.x() : 1 - t.x()) * (dy ? t.y() : 1 - t.y()) * (dz ? t.z() : 1 - t.z());
+      if (w != 0) value += w * voxel(c0.offsetBy(dx, dy, dz));
+    }
+    return value;
+  }
+
+ private:
+  openvdb::FloatGrid::Ptr grid_;
+  openvdb::FloatGrid::ConstAccessor acc_;
+  double h_, ex_, in_;
+};
+
+/// The wall met along a ray: the deepest point of its deepest solid interval.
+struct WallHit {
+  Vec3 point;        ///< deepest sample (mid-surface), mm
+  double depth;      ///< signed distance there (negative)
+  double thickness;  ///< length of the solid interval along the ray, mm
+};
+
+std::optional<WallHit> wallAlong(const SolidField& phi, const Vec3& origin, const Vec3& dir, double max_range,
+                                 double step) {
+  std::optional<WallHit> best;
+  double start = -1, deepest = 0;
+  Vec3 deepest_at = origin;
+  const int n = int(std::ceil(max_range / step));
+  for (int i = 0; i <= n + 1; ++i) {
+    const double rho = i * step;
+    const Vec3 p = origin + rho * dir;
+    const double v = i <= n ? phi(p) : 1.0;  // close an interval still open at the end
+    if (v < 0) {
+      if (start < 0) {
+        start = rho;
+        deepest = v;
+        deepest_at = p;
+      } else if (v < deepest) {
+        deepest = v;
+        deepest_at = p;
+      }
+    } else if (start >= 0) {
+      if (!best || deepest < best->depth) best = WallHit{deepest_at, deepest, rho - start};
+      start = -1;
+    }
+  }
+  return best;
+}
+
+// --- composite level sets and meshing -------------------------------------------------------------
+
+struct Tools {
+  Vec3 plane_point, normal;
+  double side = 1;  ///< +1: keep n . (x - p) >= 0 (half A), -1: the other side (half B)
+  std::vector<Cylinder> add;      ///< union (pins, on A)
+  std::vector<Cylinder> remove;   ///< difference (sockets, on B)
+  std::vector<Box> slots;         ///< difference (both halves)
+};
+
+/// The half's signed distance at p given Q's value there, clamped to the band [-in, ex].
+double composite(const Tools& tools, const Vec3& p, double q, double reach, double ex, double in) {
+  double v = std::max(q, -tools.side * tools.normal.dot(p - tools.plane_point));
+  auto near = [&](const Vec3& lo, const Vec3& hi) {
+    return (p.array() >= lo.array() - reach).all() && (p.array() <= hi.array() + reach).all();
+  };
+  for (const Cylinder& c : tools.add)
+    if (near(c.lo, c.hi)) v = std::min(v, c.distance(p));
+  for (const Cylinder& c : tools.remove)
+    if (near(c.lo, c.hi)) v = std::max(v, -c.distance(p));
+  for (const Box& b : tools.slots)
+    if (near(b.lo, b.hi)) v = std::max(v, -b.distance(p));
+  return std::clamp(v, -in, ex);
+}
+
+/// Whether an interior tile of Q (world box lo..hi) may meet a tool's surface within `reach`: such
+/// tiles become leaf voxels so the cut, pins and slots are resolved there.
+bool tileMeetsTools(const Tools& a, const Tools& b, const Vec3& lo, const Vec3& hi, double reach) {
+  double smin = std::numeric_limits<double>::infinity(), smax = -smin;
+  for (int k = 0; k < 8; ++k) {
+    const Vec3 corner((k & 1) ? hi.x() : lo.x(), (k & 2) ? hi.y() : lo.y(), (k & 4) ? hi.z() : lo.z());
+    const double s = a.normal.dot(corner - a.plane_point);
+    smin = std::min(smin, s);
+    smax = std::max(smax, s);
+  }
+  if (smax >= -reach && smin <= reach) return true;
+  for (const Tools* t : {&a, &b}) {
+    for (const Cylinder& c : t->add)
+      if (boxesOverlap(lo, hi, c.lo, c.hi, reach)) return true;
+    for (const Cylinder& c : t->remove)
+      if (boxesOverlap(lo, hi, c.lo, c.hi, reach)) return true;
+    for (const Box& s : t->slots)
+      if (boxesOverlap(lo, hi, s.lo, s.hi, reach)) return true;
+  }
+  return false;
+}
+
+/// Removes vertex-connected pieces enclosing less than `min_volume` (specks of a few triangles the
+/// polygonization leaves where the composite field touches zero at single voxels, e.g. where a hole's
+/// edge grazes the cut); returns how many.
+std::size_t dropSpecks(mesh::TriangleMesh& m, double min_volume) {
+  std::vector<uint32_t> parent(m.vertexCount());
+  for (uint32_t v = 0; v < parent.size(); ++v) parent[v] = v;
+  auto find = [&](uint32_t v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];
+    return v;
+  };
+  for (const auto& t : m.triangles) {
+    const uint32_t a = find(t[0]), b = find(t[1]), c = find(t[2]);
+    parent[b] = a;
+    parent[find(c)] = a;
+  }
+  std::vector<double> volume(m.vertexCount(), 0.0);
+  for (const auto& t : m.triangles)
+    volume[find(t[0])] += m.positions[t[0]].dot(m.positions[t[1]].cross(m.positions[t[2]])) / 6.0;
+  std::vector<char> keep(m.faceCount(), 1);
+  std::vector<char> dropped_root(m.vertexCount(), 0);
+  std::size_t dropped = 0;
+  for (std::size_t f = 0; f < m.faceCount(); ++f) {
+    const uint32_t root = find(m.triangles[f][0]);
+    if (std::abs(volume[root]) >= min_volume) continue;
+    keep[f] = 0;
+    if (!dropped_root[root]) {
+      dropped_root[root] = 1;
+      ++dropped;
+    }
+  }
+  if (dropped > 0) {
+    mesh::keepFaces(m, keep);
+    mesh::removeUnusedVertices(m);
+  }
+  return dropped;
+}
+
+/// The half's level set from Q's (already densified near the tools), meshed at 0.
+mesh::TriangleMesh meshHalf(const openvdb::FloatGrid& q_grid, const Tools& tools, double h, double ex, double in,
+                            std::size_t& specks) {
+  openvdb::FloatGrid::Ptr grid = q_grid.deepCopy();
+  const double reach = in + ex + h;
+  // Every voxel of every leaf, active or not: inactive voxels next to the band carry only a sign in
+  // Q's grid, and the cut or a tool may bring the surface to them.
+  openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
+  leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
+    for (auto it = leaf.beginValueAll(); it; ++it) {
+      const openvdb::Coord c = it.getCoord();
+      const double q = it.isValueOn() ? double(*it) : (*it < 0 ? -in : ex);
+      const double v = composite(tools, Vec3(c.x(), c.y(), c.z()) * h, q, reach, ex, in);
+      it.setValue(float(v));
+      it.setValueOn(v > -in && v < ex);
+    }
+  });
+  // Tiles (constant regions) met no tool within `reach` (those were densified), so their centre's
+  // value gives their sign.
+  {
+    auto it = grid->tree().beginValueAll();
+    it.setMaxDepth(openvdb::FloatTree::ValueAllIter::LEAF_DEPTH - 1);
+    for (; it; ++it) {
+      if (!it.isTileValue()) continue;
+      openvdb::CoordBBox box;
+      it.getBoundingBox(box);
+      const openvdb::Vec3d centre = box.getCenter();
+      const double q = *it < 0 ? -in : ex;
+      const double v = composite(tools, Vec3(centre.x(), centre.y(), centre.z()) * h, q, reach, ex, in);
+      it.setValue(float(v < 0 ? -in : ex));
+      it.setValueOff();
+    }
+  }
+  std::vector<openvdb::Vec3s> points;
+  std::vector<openvdb::Vec3I> triangles;
+  std::vector<openvdb::Vec4I> quads;
+  openvdb::tools::volumeToMesh(*grid, points, triangles, quads, 0.0, 0.0, true);
+
+  mesh::TriangleMesh m;
+  m.positions.reserve(points.size());
+  for (const auto& p : points) m.positions.emplace_back(p.x(), p.y(), p.z());
+  m.triangles.reserve(triangles.size() + 2 * quads.size());
+  for (const auto& t : triangles) m.triangles.push_back({t[0], t[1], t[2]});
+  for (const auto& q : quads) {
+    // Split along the shorter diagonal: better-shaped triangles on curved parts.
+    const double d02 = (m.positions[q[0]] - m.positions[q[2]]).squaredNorm();
+    const double d13 = (m.positions[q[1]] - m.positions[q[3]]).squaredNorm();
+    if (d02 <= d13) {
+      m.triangles.push_back({q[0], q[1], q[2]});
+      m.triangles.push_back({q[0], q[2], q[3]});
+    } else {
+      m.triangles.push_back({q[0], q[1], q[3]});
+      m.triangles.push_back({q[1], q[2], q[3]});
+    }
+  }
+  specks += dropSpecks(m, h * h * h);
+  // OpenVDB's polygon winding is consistent over the whole surface; make it outward (CCW seen from
+  // outside, positive volume) as every castforge mesh is.
+  if (signedVolume(m) < 0)
+    for (auto& t : m.triangles) std::swap(t[1], t[2]);
+  return m;
+}
+
+/// Smooths the vertices of the given faces and their neighbours (two rings) towards the average of
+/// their neighbours. Where the cut meets another sharp edge of Q (the end rims of the cast) the
+/// polygonization can fold a few triangles through each other within one voxel; a few local
+/// Laplacian steps unfold them and move the surface by less than a voxel.
+void relaxFaces(mesh::TriangleMesh& m, const std::vector<std::array<uint32_t, 2>>& pairs) {
+  std::vector<char> region(m.vertexCount(), 0);
+  for (const auto& pair : pairs)
+    for (uint32_t f : pair)
+      for (uint32_t v : m.triangles[f]) region[v] = 1;
+  for (int ring = 0; ring < 2; ++ring) {
+    std::vector<char> grown = region;
+    for (const auto& t : m.triangles)
+      if (region[t[0]] || region[t[1]] || region[t[2]]) grown[t[0]] = grown[t[1]] = grown[t[2]] = 1;
+    region.swap(grown);
+  }
+  for (int iteration = 0; iteration < 3; ++iteration) {
+    std::vector<Vec3> sum(m.vertexCount(), Vec3::Zero());
+    std::vector<int> count(m.vertexCount(), 0);
+    for (const auto& t : m.triangles)
+      for (int k = 0; k < 3; ++k) {
+        const uint32_t v = t[std::size_t(k)];
+        if (!region[v]) continue;
+        for (int j = 1; j < 3; ++j) {
+          sum[v] += m.positions[t[std::size_t((k + j) % 3)]];
+          ++count[v];
+        }
+      }
+    for (std::size_t v = 0; v < m.vertexCount(); ++v)
+      if (region[v] && count[v] > 0) m.positions[v] = 0.5 * m.positions[v] + 0.5 * sum[v] / count[v];
+  }
+}
+
+/// Checks a half and unfolds local self-intersections (relaxFaces, up to three rounds); throws Error
+/// naming what is wrong when the half is still not a closed, manifold, outward solid.
+void requireGoodHalf(mesh::TriangleMesh& half, const char* name, double& volume, std::size_t& components,
+                     std::size_t& relaxed, const Progress& progress) {
+  if (half.empty())
+    throw Error(std::string("splitCast: half ") + name + " came out empty (no solid on this side of the cut)");
+  mesh::MeshReport report = mesh::inspectMesh(half, {.self_intersections = true, .progress = progress});
+  for (int round = 0; round < 3 && !report.self_intersecting_pairs.empty() && report.closed && report.manifold;
+       ++round) {
+    relaxed += report.self_intersecting_pairs.size();
+    relaxFaces(half, report.self_intersecting_pairs);
+    report = mesh::inspectMesh(half, {.self_intersections = true, .progress = progress});
+  }
+  volume = signedVolume(half);
+  components = report.components;
+  std::string problems;
+  auto add = [&](const std::string& p) { problems += (problems.empty() ? "" : ", ") + p; };
+  if (!report.closed) add(std::to_string(report.boundary_edges) + " boundary edges");
+  if (!report.manifold)
+    add(std::to_string(report.non_manifold_edges) + " non-manifold edges, " +
+        std::to_string(report.non_manifold_vertices) + " non-manifold vertices");
+  if (!report.self_intersecting_pairs.empty()) {
+    const auto& t = half.triangles[report.self_intersecting_pairs.front()[0]];
+    const Vec3 at = (half.positions[t[0]] + half.positions[t[1]] + half.positions[t[2]]) / 3;
+    add(std::to_string(report.self_intersecting_pairs.size()) + " self-intersecting face pairs, the first at (" +
+        formatNumber(at.x()) + ", " + formatNumber(at.y()) + ", " + formatNumber(at.z()) + ") mm");
+  }
+  if (report.inconsistent_edges > 0) add(std::to_string(report.inconsistent_edges) + " inconsistently oriented edges");
+  if (volume <= 0) add("non-positive volume " + formatNumber(volume) + " mm^3");
+  if (!problems.empty())
+    throw Error(std::string("splitCast: half ") + name + " is not a printable solid (" + problems +
+                "); a smaller voxel_size_mm may resolve the thin features that cause it");
+}
+
+}  // namespace
+
+LimbAxis limbAxis(const mesh::TriangleMesh& surface) {
+  mesh::requireValidMesh(surface, "limbAxis");
+  if (surface.empty()) throw InputError("limbAxis: the mesh has no triangles");
+  double area = 0;
+  Vec3 mean = Vec3::Zero();
+  std::vector<std::pair<double, Vec3>> centroids;
+  centroids.reserve(surface.faceCount());
+  for (const auto& t : surface.triangles) {
+    const Vec3 &a = surface.positions[t[0]], &b = surface.positions[t[1]], &c = surface.positions[t[2]];
+    const double w = 0.5 * (b - a).cross(c - a).norm();
+    const Vec3 centre = (a + b + c) / 3;
+    centroids.emplace_back(w, centre);
+    area += w;
+    mean += w * centre;
+  }
+  if (!(area > 0)) throw InputError("limbAxis: the mesh has no area (all triangles degenerate)");
+  mean /= area;
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& [w, c] : centroids) cov += w * (c - mean) * (c - mean).transpose();
+  cov /= area;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);  // eigenvalues ascending
+  const Eigen::Vector3d values = eig.eigenvalues();
+  if (values[2] - values[1] <= 1e-9 * std::max(values[2], 1e-300))
+    throw InputError("limbAxis: the mesh has no long axis (largest principal variances " + formatNumber(values[2]) +
+                     " and " + formatNumber(values[1]) + " mm^2 are equal)");
+  Vec3 d = eig.eigenvectors().col(2).normalized();
+  int k = 0;
+  d.cwiseAbs().maxCoeff(&k);
+  if (d[k] < 0) d = -d;
+  return {mean, d};
+}
+
+SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis_in, const SplitOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  validate(options);
+  mesh::requireValidMesh(solid, "splitCast");
+  if (solid.empty()) throw InputError("splitCast: the solid has no triangles");
+  if (!axis_in.point.allFinite() || !axis_in.direction.allFinite() || !(axis_in.direction.norm() > 1e-12))
+    throw InputError("splitCast: the limb axis needs a finite point and a non-zero direction (direction = (" +
+                     formatNumber(axis_in.direction.x()) + ", " + formatNumber(axis_in.direction.y()) + ", " +
+                     formatNumber(axis_in.direction.z()) + "))");
+  {
+    const mesh::MeshReport report = mesh::inspectMesh(solid, {.self_intersections = false});
+    if (!report.closed)
+      throw InputError("splitCast: the solid is not closed: it has " + std::to_string(report.boundary_edges) +
+                       " boundary edges in " + std::to_string(report.boundaryLoopCount()) +
+                       " boundary loops (a solid needs a closed surface)");
+  }
+  reportProgress(options.progress, kStage, 0.0);
+
+  const double h = options.voxel_size_mm;
+  const double r = options.pin_diameter_mm / 2, c = options.fit_clearance_mm, L = options.pin_length_mm;
+  const Vec3 d = axis_in.direction.normalized();
+  const Vec3 o = axis_in.point;
+
+  SplitResult result;
+  result.volume_solid = signedVolume(solid);
+  if (result.volume_solid < 0) result.volume_solid = -result.volume_solid;
+
+  // The plane: normal = world +y made perpendicular to the axis (or +x for an axis along y), turned by
+  // angle_deg about the axis.
+  Vec3 reference = Vec3::UnitY();
+  if (std::abs(d.dot(reference)) > std::cos(std::numbers::pi / 180)) reference = Vec3::UnitX();
+  const Vec3 n0 = (reference - reference.dot(d) * d).normalized();
+  const double angle = options.angle_deg * std::numbers::pi / 180;
+  const Vec3 n = (std::cos(angle) * n0 + std::sin(angle) * d.cross(n0)).normalized();
+  const Vec3 e = d.cross(n).normalized();
+  result.plane_normal = n;
+  result.seam_direction = e;
+
+  // Extent of the solid along the axis and away from it.
+  double t_min = std::numeric_limits<double>::infinity(), t_max = -t_min, rho_max = 0;
+  Vec3 lo = solid.positions[0], hi = solid.positions[0];
+  for (const Vec3& p : solid.positions) {
+    const double t = (p - o).dot(d);
+    t_min = std::min(t_min, t);
+    t_max = std::max(t_max, t);
+    rho_max = std::max(rho_max, ((p - o) - t * d).norm());
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  const double diagonal = (hi - lo).norm();
+  if (h > diagonal / 10)
+    throw InputError("SplitOptions::voxel_size_mm = " + formatNumber(h) + " mm is too coarse for a solid " +
+                     formatNumber(diagonal) + " mm across (at most a tenth of it)");
+
+  // Q's signed distance. The exterior band is the usual 3 voxels; the interior band reaches the
+  // depth the pin test asks for, plus 3 voxels for the interpolation and the cut's own band.
+  openvdb::initialize();
+  const double pin_depth = r + c + options.pin_wall_margin_mm;
+  const float ex_voxels = 3.0f;
+  const float in_voxels = float(std::ceil(pin_depth / h) + 3);
+  const double ex = ex_voxels * h, in = in_voxels * h;
+  const auto transform = openvdb::math::Transform::createLinearTransform(h);
+  std::vector<openvdb::Vec3s> points(solid.vertexCount());
+  for (std::size_t v = 0; v < points.size(); ++v)
+    points[v] = openvdb::Vec3s(float(solid.positions[v].x()), float(solid.positions[v].y()), float(solid.positions[v].z()));
+  std::vector<openvdb::Vec3I> triangles(solid.faceCount());
+  for (std::size_t f = 0; f < triangles.size(); ++f)
+    triangles[f] = openvdb::Vec3I(solid.triangles[f][0], solid.triangles[f][1], solid.triangles[f][2]);
+  openvdb::FloatGrid::Ptr q_grid = openvdb::tools::meshToSignedDistanceField<openvdb::FloatGrid>(
+      *transform, points, triangles, std::vector<openvdb::Vec4I>(), ex_voxels, in_voxels);
+  points.clear();
+  triangles.clear();
+  reportProgress(options.progress, kStage, 0.25);
+  // The sampler holds an accessor on Q's tree: it lives only through placement, before the tree is
+  // densified.
+  std::optional<SolidField> phi_holder;
+  phi_holder.emplace(q_grid, h, ex, in);
+  const SolidField& phi = *phi_holder;
+  const double step = h / 2;
+  const double ray_range = rho_max + 2 * h;
+  auto axisPoint = [&](double t) -> Vec3 { return o + t * d; };
+  auto seamDir = [&](int seam) -> Vec3 { return seam == 0 ? e : Vec3(-e); };
+
+  Tools tools_a, tools_b;
+  tools_a.plane_point = tools_b.plane_point = o;
+  tools_a.normal = tools_b.normal = n;
+  tools_a.side = 1;
+  tools_b.side = -1;
+
+  // Strap slots, first, so pins can keep clear of them: at each end, next to each seam, on each half.
+  const double search_step = std::max(h, 0.5);
+  const char* half_names = "AB";
+  std::vector<Box> slots;
+  for (int end = 0; end < 2; ++end) {
+    const double t_nominal = end == 0 ? t_min + options.slot_end_margin_mm : t_max - options.slot_end_margin_mm;
+    const double inward = end == 0 ? 1.0 : -1.0;
+    for (int seam = 0; seam < 2; ++seam)
+      for (int half = 0; half < 2; ++half) {
+        const double side = half == 0 ? 1.0 : -1.0;
+        bool placed = false;
+        for (double shift = 0; shift <= options.slot_search_mm + 1e-9 && !placed; shift += search_step) {
+          const double t = t_nominal + inward * shift;
+          if (t <= t_min || t >= t_max) break;
+          // Along a line parallel to the seam ray, offset by the slot's distance from the plane: the
+          // wall it meets lies exactly that far from the cut.
+          const Vec3 origin = axisPoint(t) + side * options.slot_seam_distance_mm * n;
+          const auto hit = wallAlong(phi, origin, seamDir(seam), ray_range, step);
+          if (!hit || hit->depth > -h) continue;
+          const Vec3 radial = (hit->point - o) - (hit->point - o).dot(d) * d;
+          if (radial.norm() < 1e-9) continue;
+          const Vec3 through = radial.normalized();
+          const Vec3 around = through.cross(d).normalized();
+          const double hw = options.slot_width_mm / 2, hh = options.slot_height_mm / 2;
+          bool solid_rim = true;
+          for (int a = -1; a <= 1 && solid_rim; ++a)
+            for (int b = -1; b <= 1 && solid_rim; ++b) {
+              const Vec3 p = hit->point + a * (hw + options.slot_rim_mm) * d + b * (hh + options.slot_rim_mm) * around;
+              if (phi(p) > -h) solid_rim = false;
+            }
+          if (!solid_rim) continue;
+          Eigen::Matrix3d axes;
+          axes.col(0) = d;
+          axes.col(1) = around;
+          axes.col(2) = through;
+          slots.emplace_back(hit->point, axes, Vec3(hw, hh, hit->thickness / 2 + 1.0 + 2 * h));
+          result.strap_slots.push_back({hit->point, through, half_names[half], seam, end});
+          placed = true;
+        }
+        if (!placed)
+          result.warnings.push_back("no strap slot at end " + std::to_string(end) + " of seam " +
+                                    std::to_string(seam) + " on half " + half_names[half] +
+                                    ": no solid wall with a " + formatNumber(options.slot_rim_mm) +
+                                    " mm rim within " + formatNumber(options.slot_search_mm) + " mm of the nominal place");
+      }
+  }
+  result.slots = int(slots.size());
+  tools_a.slots = tools_b.slots = slots;
+  reportProgress(options.progress, kStage, 0.35);
+
+  // Pins along each seam, evenly spaced between the slot zones, each moved along the seam (up to a
+  // third of the spacing) to the nearest place where the wall holds its socket.
+  const double keep_out = options.slot_end_margin_mm + options.slot_width_mm;
+  const double lo_t = t_min + keep_out, hi_t = t_max - keep_out;
+  const double overlap = 2 * h;  // the pin starts inside half A so the union fuses
+  if (hi_t >= lo_t) {
+    const int count = int(std::floor((hi_t - lo_t) / options.pin_spacing_mm)) + 1;
+    const double t_centre = (lo_t + hi_t) / 2;
+    for (int seam = 0; seam < 2; ++seam)
+      for (int k = 0; k < count; ++k) {
+        const double t_nominal = t_centre + (k - (count - 1) / 2.0) * options.pin_spacing_mm;
+        const double max_shift = options.pin_spacing_mm / 3;
+        for (int s = 0; s <= 2 * int(std::floor(max_shift / search_step)); ++s) {
+          const double shift = (s % 2 == 1 ? 1 : -1) * ((s + 1) / 2) * search_step;
+          const double t = t_nominal + shift;
+          if (t < lo_t || t > hi_t) continue;
+          const auto hit = wallAlong(phi, axisPoint(t), seamDir(seam), ray_range, step);
+          if (!hit || hit->depth > -pin_depth) continue;
+          // The pin axis crosses the plane on the seam ray near the deepest wall point. The pin is
+          // straight while the wall curves away from it, so the crossing point moves along the ray
+          // (by up to 1 mm) to where the worst point of the whole axis lies deepest in the wall.
+          const Vec3 deepest = hit->point - n.dot(hit->point - o) * n;
+          Vec3 centre = deepest;
+          double best_excess = std::numeric_limits<double>::infinity();
+          for (double offset = -1.0; offset <= 1.0 + 1e-9; offset += h / 4) {
+            const Vec3 candidate = deepest + offset * seamDir(seam);
+            double excess = -std::numeric_limits<double>::infinity();  // > 0: too shallow somewhere
+            for (double along = -(L + c); along <= overlap + 1e-9; along += step)
+              excess = std::max(excess, phi(candidate + along * n) - (along <= 0 ? -pin_depth : -r));
+            if (excess < best_excess) {
+              best_excess = excess;
+              centre = candidate;
+            }
+          }
+          if (best_excess > 0) continue;
+          const Cylinder pin(centre + overlap * n, centre - L * n, r);
+          const Cylinder socket(centre + (overlap + ex) * n, centre - (L + c) * n, r + c);
+          bool clear = true;
+          for (const Box& slot : slots)
+            if (boxesOverlap(socket.lo, socket.hi, slot.lo, slot.hi, options.slot_rim_mm)) clear = false;
+          for (const Vec3& other : result.pin_centres)
+            if ((other - centre).norm() < 2 * (r + c) + options.pin_wall_margin_mm + 1.0) clear = false;
+          if (!clear) continue;
+          tools_a.add.push_back(pin);
+          tools_b.remove.push_back(socket);
+          result.pin_centres.push_back(centre);
+          result.pin_seams.push_back(seam);
+          ++result.pins_per_seam[std::size_t(seam)];
+          break;
+        }
+      }
+  }
+  result.pins = int(result.pin_centres.size());
+  for (int seam = 0; seam < 2; ++seam)
+    if (result.pins_per_seam[std::size_t(seam)] == 0)
+      result.warnings.push_back("seam " + std::to_string(seam) + " got no pin: " +
+                                (hi_t < lo_t ? std::string("the solid is too short for pins between the slot zones")
+                                             : "no place along it where the wall is solid " +
+                                                   formatNumber(pin_depth) + " mm deep around the pin axis"));
+  reportProgress(options.progress, kStage, 0.45);
+
+  phi_holder.reset();
+
+  // Interior tiles of Q near the cut or a tool become voxels (only those: the rest of the interior
+  // stays constant tiles).
+  {
+    const double reach = in + ex + 2 * h;
+    std::vector<std::pair<openvdb::CoordBBox, float>> dense;
+    auto it = q_grid->tree().cbeginValueAll();
+    it.setMaxDepth(openvdb::FloatTree::ValueAllIter::LEAF_DEPTH - 1);
+    for (; it; ++it) {
+      if (!it.isTileValue() || *it >= 0) continue;
+      openvdb::CoordBBox box;
+      it.getBoundingBox(box);
+      const Vec3 blo = Vec3(box.min().x(), box.min().y(), box.min().z()) * h - Vec3::Constant(h / 2);
+      const Vec3 bhi = Vec3(box.max().x(), box.max().y(), box.max().z()) * h + Vec3::Constant(h / 2);
+      if (tileMeetsTools(tools_a, tools_b, blo, bhi, reach)) dense.emplace_back(box, *it);
+    }
+    for (const auto& [box, value] : dense) q_grid->tree().denseFill(box, value, false);
+  }
+  reportProgress(options.progress, kStage, 0.5);
+
+  result.half_a = meshHalf(*q_grid, tools_a, h, ex, in, result.dropped_specks);
+  reportProgress(options.progress, kStage, 0.6);
+  result.half_b = meshHalf(*q_grid, tools_b, h, ex, in, result.dropped_specks);
+  reportProgress(options.progress, kStage, 0.7);
+  q_grid.reset();
+
+  requireGoodHalf(result.half_a, "A", result.volume_a, result.components_a, result.unfolded_pairs, options.progress);
+  reportProgress(options.progress, kStage, 0.85);
+  requireGoodHalf(result.half_b, "B", result.volume_b, result.components_b, result.unfolded_pairs, options.progress);
+  if (result.components_a > 1)
+    result.warnings.push_back("half A is in " + std::to_string(result.components_a) + " pieces");
+  if (result.components_b > 1)
+    result.warnings.push_back("half B is in " + std::to_string(result.components_b) + " pieces");
+  reportProgress(options.progress, kStage, 1.0);
+  result.build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace castforge::solid

@@ -1,0 +1,122 @@
+#pragma once
+// @brief The closed cast solid Q split into two wearable halves (paper 1, "Fabrication": two
+// interlocking halves closed by straps), by OpenVDB level-set CSG. See docs/cast-halves.md.
+//
+//   using namespace castforge;
+//   solid::LimbAxis axis = solid::limbAxis(cast_region);          // the open tube of the cast region
+//   solid::SplitResult split = solid::splitCast(q, axis, {.voxel_size_mm = 0.25});
+//   mesh::writeMesh("out/half_a.stl", split.half_a);
+//   mesh::write3mf("out/cast.3mf", {{"half_a", &split.half_a}, {"half_b", &split.half_b}});
+//   for (const std::string& w : split.warnings) std::puts(w.c_str());  // "seam 1 got no pin ..."
+//
+// The cutting plane contains the limb axis. It cuts the tube wall along two seams on opposite sides
+// of the limb. Half A is the solid on the plane's positive side plus cylindrical pins that stick out
+// of its cut face across the plane; half B is the solid on the negative side minus sockets (the pins
+// grown by the fit clearance). Pins sit on the seams wherever the wall around them is solid enough
+// (the band is web-like, so many seam points lie in holes). Rectangular slots through the wall near
+// both ends of the cast, on each half next to each seam, take a strap or cable tie that closes the cast.
+// Units: mm, degrees.
+
+#include <Eigen/Core>
+#include <array>
+#include <string>
+#include <vector>
+
+#include "core/progress.h"
+#include "mesh/triangle_mesh.h"
+
+namespace castforge::solid {
+
+/// A line in space: the limb's long axis.
+struct LimbAxis {
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();      ///< a point on the axis, mm
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();  ///< unit vector
+};
+
+/// The principal axis of a tube-like mesh (the cast region, the band surface P or the solid Q): the
+/// line through the area-weighted centroid of its triangles' centroids along the covariance's largest
+/// eigenvector. The direction's largest coordinate (in magnitude) is made positive, so the result is
+/// deterministic. Throws InputError for an invalid mesh, one without area, or one whose longest and
+/// second principal extents are equal within 1e-9 (a sphere or cube has no long axis).
+LimbAxis limbAxis(const mesh::TriangleMesh& surface);
+
+struct SplitOptions {
+  /// Rotation of the cutting plane about the limb axis, right-handed about axis.direction. At 0 the
+  /// plane's normal n is world +y made perpendicular to the axis (world +x if the axis is within 1 deg
+  /// of y): the plane contains the axis and is perpendicular to the 3-point load of the FEA preset
+  /// (side +y, docs/fea.md), so half A (n . (x - axis.point) >= 0) is the loaded front, half B the back.
+  double angle_deg = 0;
+  /// Resolution of the level sets, mm. Must be at most pin_diameter / 4, slot_height / 2 and a tenth
+  /// of the solid's bounding-box diagonal. Triangles of each half grow as 1 / voxel_size^2.
+  double voxel_size_mm = 0.25;
+  double pin_diameter_mm = 2.5;  ///< interlocking pins on half A, mm
+  double pin_length_mm = 4;      ///< how far a pin reaches across the plane into half B, mm
+  /// Gap between pin and socket on every side (the socket is the pin grown by it), mm; >= 0 and less
+  /// than the pin radius.
+  double fit_clearance_mm = 0.2;
+  /// Material kept around a socket beyond the clearance: a pin is placed only where the solid's
+  /// signed distance along the whole pin axis is <= -(pin radius + clearance + this), mm; >= 0.
+  double pin_wall_margin_mm = 0.3;
+  /// Distance between neighbouring pin positions along a seam, mm. Where the wall at a position is
+  /// not solid enough the position moves along the seam by up to a third of this to find solid wall.
+  double pin_spacing_mm = 25;
+  double slot_width_mm = 5;   ///< strap slots: size along the limb axis (the strap's width), mm
+  double slot_height_mm = 2;  ///< size across it, around the limb (the strap's thickness), mm
+  /// The slots' centres lie this far from each end of the solid along the axis; where the wall is not
+  /// there, the slot moves towards the middle by up to slot_search_mm. Pins keep clear of the ends by
+  /// slot_end_margin + slot_width.
+  double slot_end_margin_mm = 10;
+  double slot_seam_distance_mm = 5;  ///< slot centre to the cutting plane, mm (> slot_height / 2)
+  double slot_search_mm = 15;        ///< see slot_end_margin_mm, mm; >= 0
+  /// A slot needs solid wall (signed distance <= -voxel size) this far around its rim, mm; >= 0.
+  double slot_rim_mm = 1;
+  /// Called as stage "split" with the completed fraction; returning false throws castforge::Cancelled.
+  Progress progress = nullptr;
+};
+
+/// A strap slot: a box through the wall.
+struct StrapSlot {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();  ///< on the wall's mid-surface, mm
+  Eigen::Vector3d through = Eigen::Vector3d::Zero();  ///< unit, the box axis through the wall (outward)
+  char half = 'A';  ///< the half it is cut into: 'A' or 'B'
+  int seam = 0;     ///< next to seam 0 or 1
+  int end = 0;      ///< near end 0 (low axial coordinate) or 1
+};
+
+struct SplitResult {
+  mesh::TriangleMesh half_a;  ///< closed, manifold, outward; positive side of the plane plus pins
+  mesh::TriangleMesh half_b;  ///< closed, manifold, outward; negative side minus sockets
+  int pins = 0;               ///< pins placed (each with its socket)
+  std::array<int, 2> pins_per_seam = {0, 0};
+  int slots = 0;              ///< strap slots cut, in both halves together (at most 8)
+  /// Where each pin's axis crosses the cutting plane (the middle of the wall at the seam), mm. The
+  /// pin runs from there along -plane_normal for pin_length.
+  std::vector<Eigen::Vector3d> pin_centres;
+  std::vector<int> pin_seams;     ///< the seam (0 or 1) of each pin
+  std::vector<StrapSlot> strap_slots;
+  Eigen::Vector3d plane_normal = Eigen::Vector3d::UnitY();  ///< unit; the plane contains the axis
+  /// Seam 0 lies along axis.direction x plane_normal from the axis, seam 1 opposite.
+  Eigen::Vector3d seam_direction = Eigen::Vector3d::UnitX();
+  double volume_solid = 0, volume_a = 0, volume_b = 0;  ///< mm^3 (input solid, the two halves)
+  std::size_t components_a = 0, components_b = 0;       ///< vertex-connected pieces of each half
+  /// Self-intersecting face pairs the polygonization left (where the cut meets another sharp edge,
+  /// e.g. the cast's end rims) and that were unfolded by local smoothing (docs/cast-halves.md).
+  std::size_t unfolded_pairs = 0;
+  /// Closed specks of less than one voxel's volume the polygonization left, removed from the halves.
+  std::size_t dropped_specks = 0;
+  /// One line per placement that fell short: a seam without pins, an end of a seam without a slot,
+  /// a half in several pieces.
+  std::vector<std::string> warnings;
+  double build_ms = 0;  ///< wall time of splitCast
+};
+
+/// Splits the closed solid `solid` (mm; e.g. the cast solid Q) by the plane through `axis` (see
+/// SplitOptions::angle_deg). Memory grows with the solid's narrow band and the voxels near the cut,
+/// pins and slots: interior regions of Q stay tiles, nothing is dense over the bounding box.
+/// Throws InputError naming the field and value for a non-finite, non-positive or inconsistent
+/// option, for an invalid or non-closed solid, or an axis with a zero direction; Error when a half
+/// comes out empty, not closed, not manifold, self-intersecting or inside out (a bug or a resolution
+/// too coarse for the solid's features); Cancelled from the progress callback.
+SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis, const SplitOptions& options = {});
+
+}  // namespace castforge::solid

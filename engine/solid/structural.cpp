@@ -1,0 +1,428 @@
+#include "solid/structural.h"
+
+#include <tbb/parallel_for.h>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <unordered_map>
+
+#include "core/error.h"
+#include "core/text.h"
+#include "fea/fea_output.h"
+#include "fea/voxelize.h"
+
+namespace castforge::solid {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double msSince(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
+
+/// Nearest band vertex to a point, by a uniform bucket grid over the vertices (cell = `cell_mm`):
+/// the queries (voxel centres of Q) lie within the cast's thickness of P, so a few rings of cells
+/// around the query always hold the answer; a kd-tree library would add a dependency for this one use.
+class NearestVertex {
+ public:
+  NearestVertex(const std::vector<Eigen::Vector3d>& points, double cell_mm) : points_(points), cell_(cell_mm) {
+    for (std::size_t i = 0; i < points.size(); ++i) buckets_[key(cellOf(points[i]))].push_back(uint32_t(i));
+  }
+  /// The nearest point within `max_rings` rings of cells (kNone beyond: none is that close).
+  uint32_t find(const Eigen::Vector3d& q, int max_rings) const {
+    const Eigen::Vector3i c = cellOf(q);
+    uint32_t best = fea::kNone;
+    double best_d2 = std::numeric_limits<double>::infinity();
+    for (int ring = 0; ring <= max_rings; ++ring) {
+      for (int dz = -ring; dz <= ring; ++dz)
+        for (int dy = -ring; dy <= ring; ++dy)
+          for (int dx = -ring; dx <= ring; ++dx) {
+            if (std::max({std::abs(dx), std::abs(dy), std::abs(dz)}) != ring) continue;
+            const auto it = buckets_.find(key(c + Eigen::Vector3i(dx, dy, dz)));
+            if (it == buckets_.end()) continue;
+            for (const uint32_t i : it->second) {
+              const double d2 = (points_[i] - q).squaredNorm();
+              if (d2 < best_d2 || (d2 == best_d2 && i < best)) best_d2 = d2, best = i;
+            }
+          }
+      // Everything within ring * cell of q has been seen: stop once the best is that close.
+      if (best != fea::kNone && std::sqrt(best_d2) <= ring * cell_) break;
+    }
+    return best;
+  }
+
+ private:
+  Eigen::Vector3i cellOf(const Eigen::Vector3d& p) const {
+    return Eigen::Vector3i(int(std::floor(p.x() / cell_)), int(std::floor(p.y() / cell_)), int(std::floor(p.z() / cell_)));
+  }
+  static uint64_t key(const Eigen::Vector3i& c) {
+    return (uint64_t(uint32_t(c.x()) & 0x1FFFFF) << 42) | (uint64_t(uint32_t(c.y()) & 0x1FFFFF) << 21) |
+           uint64_t(uint32_t(c.z()) & 0x1FFFFF);
+  }
+  const std::vector<Eigen::Vector3d>& points_;
+  double cell_;
+  std::unordered_map<uint64_t, std::vector<uint32_t>> buckets_;
+};
+
+void checkPositive(double v, const std::string& field) {
+  if (!(v > 0) || !std::isfinite(v))
+    throw InputError("structural options: " + field + " = " + formatNumber(v) + " must be a positive number");
+}
+
+void validate(const StructuralOptions& o) {
+  checkPositive(o.t_min_mm, "t_min_mm");
+  checkPositive(o.t_max_mm, "t_max_mm");
+  checkPositive(o.delta_t_mm, "delta_t_mm");
+  if (o.t_min_mm > o.t_max_mm)
+    throw InputError("structural options: t_min_mm = " + formatNumber(o.t_min_mm) + " is above t_max_mm = " +
+                     formatNumber(o.t_max_mm));
+  checkPositive(o.yield_stress_mpa, "yield_stress_mpa");
+  checkPositive(o.safety_factor, "safety_factor");
+  if (o.sigma_bar_mpa) checkPositive(*o.sigma_bar_mpa, "sigma_bar_mpa");
+  if (o.max_iterations < 1)
+    throw InputError("structural options: max_iterations = " + std::to_string(o.max_iterations) + " must be at least 1");
+  checkPositive(o.analysis.voxel_size_mm, "analysis.voxel_size_mm");
+  if (!(o.risk_radius_mm >= 0) || !std::isfinite(o.risk_radius_mm))
+    throw InputError("structural options: risk_radius_mm = " + formatNumber(o.risk_radius_mm) + " must be >= 0");
+  if (!(o.analysis.contact_zone_mm >= 0))
+    throw InputError("structural options: analysis.contact_zone_mm = " + formatNumber(o.analysis.contact_zone_mm) +
+                     " must be >= 0");
+}
+
+Eigen::Vector3d voxelCentre(const fea::HexLevel& level, std::size_t e) {
+  const fea::IntCoord& c = level.element_coords[e];
+  return level.origin_mm + level.element_size_mm * (Eigen::Vector3d(c[0], c[1], c[2]) + Eigen::Vector3d::Constant(0.5));
+}
+
+}  // namespace
+
+CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOptions& options) {
+  CastAnalysis a;
+  auto t = Clock::now();
+  fea::VoxelGrid grid = fea::voxelizeSolid(solid, options.voxel_size_mm, options.max_dimension);
+  a.level = fea::buildHexLevel(grid);
+  fea::LoadCaseSpec spec;
+  spec.source = "3-point bending preset";
+  spec.three_point = options.three_point;
+  fea::LoadCase load = fea::buildLoadCase(a.level, spec);
+  fea::SupportCheck check = fea::findUnsupportedComponents(a.level, load);
+  if (!check.ok()) {
+    // Loose crumbs of the voxelization (a strut thinner than a voxel cut through) carry no load; a
+    // loaded or partly held piece is a real problem of the design.
+    for (const auto& c : check.unsupported)
+      if (c.force_n.squaredNorm() > 0 || c.held_dofs > 0 || check.unsupported.size() >= check.components)
+        throw InputError("cast solid under 3-point bending: " + check.message());
+    std::vector<char> drop(grid.voxels.size(), 0);
+    for (const auto& c : check.unsupported)
+      for (const uint32_t e : c.elements) drop[e] = 1, ++a.dropped_voxels;
+    fea::VoxelGrid kept;
+    kept.origin_mm = grid.origin_mm;
+    kept.voxel_size_mm = grid.voxel_size_mm;
+    for (std::size_t e = 0; e < grid.voxels.size(); ++e)
+      if (!drop[e]) kept.voxels.push_back(grid.voxels[e]);  // level elements are the grid's voxels, in order
+    grid = std::move(kept);
+    a.level = fea::buildHexLevel(grid);
+    load = fea::buildLoadCase(a.level, spec);
+    check = fea::findUnsupportedComponents(a.level, load);
+    if (!check.ok()) throw InputError("cast solid under 3-point bending: " + check.message());
+  }
+  a.voxels = grid.voxels.size();
+  a.voxelize_ms = msSince(t);
+
+  t = Clock::now();
+  fea::ElasticitySolver solver(grid, options.material, options.solver);
+  const fea::ElasticityResult r = solver.solve(load);
+  a.solve_ms = msSince(t);
+  a.dofs = r.dofs;
+  a.fea_iterations = r.iterations;
+  a.final_residual = r.final_residual;
+  a.peak_displacement_mm = r.peak_displacement_mm;
+  a.stiffness_n_per_mm = r.peak_displacement_mm > 0 ? options.three_point.load_n / r.peak_displacement_mm : 0.0;
+  a.compliance_nmm = r.compliance_nmm;
+  a.von_mises_mpa = r.von_mises_mpa;
+  a.displacement_mm = r.displacement_mm;
+  a.contact_zone = fea::patchNeighbourhood(a.level, load, options.contact_zone_mm);
+  std::vector<double> away;
+  for (std::size_t e = 0; e < a.von_mises_mpa.size(); ++e) {
+    a.peak_von_mises_all_mpa = std::max(a.peak_von_mises_all_mpa, a.von_mises_mpa[e]);
+    if (!a.contact_zone[e]) away.push_back(a.von_mises_mpa[e]);
+  }
+  if (!away.empty()) {
+    a.peak_von_mises_mpa = *std::max_element(away.begin(), away.end());
+    a.p999_von_mises_mpa = fea::quantile(std::move(away), 0.999);
+  }
+  return a;
+}
+
+std::vector<uint8_t> castEndVertices(const mesh::TriangleMesh& band) {
+  const std::size_t V = band.vertexCount();
+  std::vector<uint8_t> boundary(V, 0);
+  {
+    // Boundary edges: used by one triangle.
+    std::unordered_map<uint64_t, int> edges;
+    edges.reserve(3 * band.faceCount());
+    for (const auto& f : band.triangles)
+      for (int k = 0; k < 3; ++k) {
+        const uint32_t a = f[k], b = f[(k + 1) % 3];
+        ++edges[(uint64_t(std::min(a, b)) << 32) | std::max(a, b)];
+      }
+    for (const auto& [key, count] : edges)
+      if (count == 1) boundary[key >> 32] = 1, boundary[key & 0xFFFFFFFFu] = 1;
+  }
+  std::vector<uint8_t> ends(V, 0);
+  const auto it = band.vertex_properties.find("distance");
+  if (it != band.vertex_properties.end() && it->second.size() == V) {
+    const double largest = *std::max_element(it->second.begin(), it->second.end());
+    for (std::size_t v = 0; v < V; ++v) ends[v] = boundary[v] && it->second[v] <= 1e-6 * largest;
+    return ends;
+  }
+  // No distance property: the principal axis of the vertices, and the boundary near its extremes.
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : band.positions) mean += p;
+  mean /= double(std::max<std::size_t>(V, 1));
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& p : band.positions) cov += (p - mean) * (p - mean).transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  const Eigen::Vector3d axis = eig.eigenvectors().col(2);
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (std::size_t v = 0; v < V; ++v)
+    if (boundary[v]) lo = std::min(lo, axis.dot(band.positions[v])), hi = std::max(hi, axis.dot(band.positions[v]));
+  for (std::size_t v = 0; v < V; ++v) {
+    const double s = axis.dot(band.positions[v]);
+    ends[v] = boundary[v] && (s <= lo + 1.0 || s >= hi - 1.0);
+  }
+  return ends;
+}
+
+std::vector<double> harmonicThickness(const mesh::TriangleMesh& band, const std::vector<double>& values,
+                                      const std::vector<uint8_t>& constrained, double lo, double hi) {
+  const std::size_t V = band.vertexCount();
+  if (values.size() != V || constrained.size() != V)
+    throw InputError("harmonic thickness: " + std::to_string(values.size()) + " values and " +
+                     std::to_string(constrained.size()) + " constraint flags for " + std::to_string(V) + " vertices");
+  // Cotangent Laplacian (the P1 finite-element stiffness: positive semi-definite on any triangulation,
+  // so the constrained system is definite wherever a constraint reaches).
+  std::vector<Eigen::Triplet<double>> entries;
+  entries.reserve(12 * band.faceCount());
+  std::vector<double> diagonal(V, 0.0);
+  for (const auto& f : band.triangles) {
+    for (int k = 0; k < 3; ++k) {
+      const uint32_t i = f[k], j = f[(k + 1) % 3], o = f[(k + 2) % 3];
+      const Eigen::Vector3d u = band.positions[i] - band.positions[o], w = band.positions[j] - band.positions[o];
+      const double cross = u.cross(w).norm();
+      if (!(cross > 1e-300)) continue;  // degenerate triangle: no coupling
+      const double cot = 0.5 * u.dot(w) / cross;
+      entries.emplace_back(int(i), int(j), -cot);
+      entries.emplace_back(int(j), int(i), -cot);
+      diagonal[i] += cot, diagonal[j] += cot;
+    }
+  }
+  // Parts of the band no constraint reaches: a tiny screening term towards `lo` keeps the system
+  // definite there and changes the constrained parts by ~1e-9 relative.
+  double mean_diagonal = 0;
+  for (const double d : diagonal) mean_diagonal += std::abs(d);
+  mean_diagonal = V ? mean_diagonal / double(V) : 1.0;
+  const double screen = 1e-9 * (mean_diagonal > 0 ? mean_diagonal : 1.0);
+  for (std::size_t v = 0; v < V; ++v) entries.emplace_back(int(v), int(v), diagonal[v] + screen);
+  const int n = int(V);
+  Eigen::SparseMatrix<double> L(n, n);
+  L.setFromTriplets(entries.begin(), entries.end());
+
+  // Eliminate the constrained vertices: L_ff t_f = screen lo - L_fc t_c.
+  std::vector<int> free_index(V, -1);
+  int free_count = 0;
+  for (std::size_t v = 0; v < V; ++v)
+    if (!constrained[v]) free_index[v] = free_count++;
+  std::vector<double> t(V, lo);
+  for (std::size_t v = 0; v < V; ++v)
+    if (constrained[v]) t[v] = values[v];
+  if (free_count > 0) {
+    std::vector<Eigen::Triplet<double>> ff;
+    Eigen::VectorXd rhs = Eigen::VectorXd::Constant(free_count, screen * lo);
+    for (int col = 0; col < L.outerSize(); ++col)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(L, col); it; ++it) {
+        const int row = int(it.row());
+        if (free_index[row] < 0) continue;
+        if (free_index[col] >= 0)
+          ff.emplace_back(free_index[row], free_index[col], it.value());
+        else
+          rhs[free_index[row]] -= it.value() * values[col];
+      }
+    Eigen::SparseMatrix<double> A(free_count, free_count);
+    A.setFromTriplets(ff.begin(), ff.end());
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(A);
+    if (ldlt.info() != Eigen::Success) throw Error("harmonic thickness: the cotangent Laplacian could not be factorized");
+    const Eigen::VectorXd x = ldlt.solve(rhs);
+    for (std::size_t v = 0; v < V; ++v)
+      if (free_index[v] >= 0) t[v] = x[free_index[v]];
+  }
+  for (double& x : t) x = std::clamp(std::isfinite(x) ? x : lo, lo, hi);
+  return t;
+}
+
+StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const StructuralOptions& options) {
+  validate(options);
+  const std::size_t V = band.vertexCount();
+  if (V == 0 || band.faceCount() == 0) throw InputError("structural enhancement: the band surface is empty");
+  StructuralResult result;
+  result.sigma_bar_mpa = options.sigmaBar();
+  const double eps = 1e-9 * options.t_max_mm;
+  const std::vector<uint8_t> ends = castEndVertices(band);
+  std::vector<double> t(V, options.t_min_mm);
+  // R accumulates: a vertex once risky keeps its raised thickness as a constraint (Eq. 8 with R the
+  // union of the risky sets so far). With only the current R constrained, a region thickened in one
+  // iteration would relax back towards t_min in the next, become risky again and oscillate.
+  std::vector<uint8_t> ever_risky(V, 0);
+  NearestVertex nearest(band.positions, 2.0);
+  const int rings = int(std::ceil((options.t_max_mm + options.solid.clearance_mm + 2 * options.analysis.voxel_size_mm) / 2.0)) + 1;
+
+  for (int it = 1; it <= options.max_iterations; ++it) {
+    reportProgress(options.progress, "structural enhancement", double(it - 1) / double(options.max_iterations));
+    StructuralIteration h;
+    h.iteration = it;
+    h.t_min_mm = *std::min_element(t.begin(), t.end());
+    h.t_max_mm = *std::max_element(t.begin(), t.end());
+    for (const double x : t) h.t_mean_mm += x / double(V);
+    auto clock = Clock::now();
+    CastSolidResult q = buildCastSolid(band, t, options.solid);
+    h.solid_ms = msSince(clock);
+    h.weight_g = q.weight_g;
+    h.volume_mm3 = q.volume_mm3;
+    clock = Clock::now();
+    CastAnalysis a = analyzeCast(q.solid, options.analysis);
+    h.fea_ms = msSince(clock);
+    h.peak_von_mises_mpa = a.peak_von_mises_mpa;
+    h.stiffness_n_per_mm = a.stiffness_n_per_mm;
+    h.fea_iterations = a.fea_iterations;
+
+    // R: the closest band vertex of every voxel above sigma_bar outside the contact zone; and the
+    // stress seen by each band vertex (max over the voxels it is closest to).
+    const std::size_t M = a.von_mises_mpa.size();
+    std::vector<uint32_t> closest(M, fea::kNone);
+    tbb::parallel_for(std::size_t(0), M, [&](std::size_t e) { closest[e] = nearest.find(voxelCentre(a.level, e), rings); });
+    std::vector<double> surface_stress(V, 0.0);
+    std::vector<uint8_t> risky(V, 0);
+    for (std::size_t e = 0; e < M; ++e) {
+      const uint32_t v = closest[e];
+      if (v == fea::kNone) continue;
+      surface_stress[v] = std::max(surface_stress[v], a.von_mises_mpa[e]);
+      if (!a.contact_zone[e] && a.von_mises_mpa[e] > result.sigma_bar_mpa) {
+        ++h.risky_voxels;
+        risky[v] = 1;
+      }
+    }
+    if (options.risk_radius_mm > 0) {
+      // Dilate the closest points into patches: every band vertex within risk_radius of one.
+      std::vector<Eigen::Vector3d> seeds;
+      for (std::size_t v = 0; v < V; ++v)
+        if (risky[v]) seeds.push_back(band.positions[v]);
+      if (!seeds.empty()) {
+        const NearestVertex near_seed(seeds, options.risk_radius_mm);
+        tbb::parallel_for(std::size_t(0), V, [&](std::size_t v) {
+          if (risky[v]) return;
+          const uint32_t s = near_seed.find(band.positions[v], 1);
+          if (s != fea::kNone && (seeds[s] - band.positions[v]).norm() <= options.risk_radius_mm) risky[v] = 2;
+        });
+      }
+    }
+    for (std::size_t v = 0; v < V; ++v)
+      if (risky[v]) {
+        ++h.risky_vertices;
+        if (t[v] >= options.t_max_mm - eps) ++h.risky_at_t_max;
+      }
+
+    const bool empty = h.risky_vertices == 0;
+    const bool stuck = !empty && h.risky_at_t_max == h.risky_vertices;
+    result.thickness_mm = t;
+    result.solid = std::move(q);
+    result.analysis = std::move(a);
+    result.surface_von_mises_mpa = std::move(surface_stress);
+    if (empty) {
+      result.history.push_back(h);
+      result.risky_set_empty = true;
+      result.stop_reason = "risky set empty";
+      break;
+    }
+    if (stuck) {
+      result.history.push_back(h);
+      result.stop_reason = "t_max reached: " + std::to_string(h.risky_vertices) + " band vertices are at t_max = " +
+                           formatNumber(options.t_max_mm) + " mm with von Mises stress up to " +
+                           formatNumber(h.peak_von_mises_mpa) + " MPa, above sigma_bar = " +
+                           formatNumber(result.sigma_bar_mpa) + " MPa";
+      break;
+    }
+    if (it == options.max_iterations) {
+      result.history.push_back(h);
+      result.stop_reason = "max_iterations reached (" + std::to_string(options.max_iterations) + ") with " +
+                           std::to_string(h.risky_vertices) + " risky band vertices";
+      break;
+    }
+    // Eq. 8: t = t_prev + delta_t on R, t_min on dM \ R, harmonic elsewhere.
+    clock = Clock::now();
+    std::vector<uint8_t> constrained(V, 0);
+    std::vector<double> values(V, options.t_min_mm);
+    for (std::size_t v = 0; v < V; ++v) {
+      if (risky[v]) {
+        ever_risky[v] = 1;
+        constrained[v] = 1;
+        values[v] = std::min(t[v] + options.delta_t_mm, options.t_max_mm);
+      } else if (ever_risky[v]) {
+        constrained[v] = 1;
+        values[v] = t[v];
+      } else if (ends[v]) {
+        constrained[v] = 1;
+        values[v] = options.t_min_mm;
+      }
+    }
+    t = harmonicThickness(band, values, constrained, options.t_min_mm, options.t_max_mm);
+    h.harmonic_ms = msSince(clock);
+    result.history.push_back(h);
+  }
+  reportProgress(options.progress, "structural enhancement", 1.0);
+  return result;
+}
+
+UniformThicknessCast uniformThicknessAtWeight(const mesh::TriangleMesh& band, double target_weight_g,
+                                              const StructuralOptions& options, double initial_thickness_mm) {
+  validate(options);
+  checkPositive(target_weight_g, "target_weight_g");
+  UniformThicknessCast u;
+  // The search's solids are compared, not printed: the costly self-intersection test is skipped.
+  CastSolidOptions solid_options = options.solid;
+  solid_options.check_self_intersections = false;
+  auto build = [&](double thickness) {
+    ++u.solid_builds;
+    return buildCastSolid(band, std::vector<double>(band.vertexCount(), thickness), solid_options);
+  };
+  // The weight is nearly proportional to t (faces ~ t, rims ~ t^2, small): a proportional step from
+  // the guess, then secant steps.
+  double t0 = initial_thickness_mm > 0 ? initial_thickness_mm : 0.5 * (options.t_min_mm + options.t_max_mm);
+  CastSolidResult q0 = build(t0);
+  auto close = [&](const CastSolidResult& q) { return std::abs(q.weight_g - target_weight_g) <= 0.005 * target_weight_g; };
+  double t1 = t0;
+  CastSolidResult q1 = q0;
+  if (!close(q0)) {
+    const double floor_mm = 2.5 * options.solid.voxel_size_mm;
+    t1 = std::max(t0 * target_weight_g / q0.weight_g, floor_mm);
+    q1 = build(t1);
+    for (int k = 0; k < 3 && !close(q1); ++k) {
+      const double slope = (q1.weight_g - q0.weight_g) / (t1 - t0);
+      if (!(slope > 0) || !std::isfinite(slope)) break;
+      const double t2 = std::clamp(t1 + (target_weight_g - q1.weight_g) / slope, floor_mm, 4 * options.t_max_mm);
+      t0 = t1, q0 = std::move(q1);
+      t1 = t2, q1 = build(t2);
+    }
+  }
+  const bool first = std::abs(q0.weight_g - target_weight_g) < std::abs(q1.weight_g - target_weight_g);
+  u.thickness_mm = first ? t0 : t1;
+  u.solid = first ? std::move(q0) : std::move(q1);
+  u.weight_error = (u.solid.weight_g - target_weight_g) / target_weight_g;
+  u.analysis = analyzeCast(u.solid.solid, options.analysis);
+  return u;
+}
+
+}  // namespace castforge::solid

@@ -1,0 +1,143 @@
+#pragma once
+// @brief Structural enhancement of the thermal-comfort paper (Eq. 8): the cast solid Q is analysed by
+// the voxel FEA under the 3-point bending preset, the points of P under over-stressed voxels form the
+// risky set R, and the thickness t(x) on P is updated as a harmonic field that rises by delta_t on R
+// and stays t_min at the cut ends of the cast, until R is empty or t_max cannot carry the load.
+//
+//   using namespace castforge::solid;
+//   StructuralResult s = enhanceStructure(band);                     // t_min 4, t_max 6, delta_t 0.5 mm
+//   s.thickness_mm;       // per band vertex; s.solid.solid is the final Q, s.analysis its FEA
+//   UniformThicknessCast u = uniformThicknessAtWeight(band, s.solid.weight_g, {});  // Fig. 7b / Fig. 17
+//
+// Units: mm, N, MPa, g. Method, choices and limits: docs/structural.md.
+
+#include <Eigen/Core>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/progress.h"
+#include "fea/elasticity_solver.h"
+#include "fea/load_case.h"
+#include "fea/voxel_grid.h"
+#include "mesh/triangle_mesh.h"
+#include "solid/cast_solid.h"
+
+namespace castforge::solid {
+
+/// How one solid is analysed: voxelized, loaded by the 3-point bending preset, solved.
+struct CastAnalysisOptions {
+  fea::Material material;                  ///< PLA (E 3500 MPa, nu 0.36) by default
+  fea::ThreePointBending three_point;      ///< 200 N at mid-length on +y, supports at 15 % from the ends
+  double voxel_size_mm = 1.0;              ///< FEA voxels (the paper: 1 mm in a 256^3 grid)
+  int max_dimension = 256;                 ///< most voxels along an axis
+  /// Voxels within this distance of a support or load patch are left out of the peak stress and of R:
+  /// the contact stress there grows without bound as the voxels get finer (docs/fea.md).
+  double contact_zone_mm = 5.0;
+  fea::ElasticitySolverOptions solver;     ///< tolerance 1e-6, backend auto, ...
+};
+
+struct CastAnalysis {
+  std::size_t voxels = 0;           ///< active voxels analysed
+  std::size_t dropped_voxels = 0;   ///< voxels of loose pieces no support holds and no load touches (removed)
+  std::size_t dofs = 0;
+  int fea_iterations = 0;
+  double final_residual = 0;
+  double peak_von_mises_mpa = 0;        ///< max outside the contact zone: the figure R and the reports use
+  double peak_von_mises_all_mpa = 0;    ///< max over all voxels (contact patches included)
+  double p999_von_mises_mpa = 0;        ///< 99.9th percentile outside the contact zone
+  double peak_displacement_mm = 0;
+  double stiffness_n_per_mm = 0;        ///< load / peak displacement
+  double compliance_nmm = 0;
+  fea::HexLevel level;                  ///< the voxels' numbering
+  std::vector<double> von_mises_mpa;    ///< #M
+  std::vector<Eigen::Vector3d> displacement_mm;  ///< #N
+  std::vector<char> contact_zone;       ///< #M: within contact_zone_mm of a patch
+  double voxelize_ms = 0, solve_ms = 0;
+};
+
+/// Voxelizes the closed solid, applies the 3-point preset, drops loose unloaded pieces, solves. Throws
+/// InputError when the solid is not closed or a loaded / held part is not held against rigid motion,
+/// fea::NonConvergence when the solver fails.
+CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOptions& options = {});
+
+struct StructuralOptions {
+  double t_min_mm = 4.0;        ///< starting and smallest thickness (the paper: 4 mm)
+  double t_max_mm = 6.0;        ///< largest thickness (the paper: 6 mm)
+  double delta_t_mm = 0.5;      ///< rise per iteration on R (the paper: 0.5 mm)
+  double yield_stress_mpa = 25; ///< PLA
+  double safety_factor = 2;     ///< sigma_bar = yield_stress / safety_factor unless sigma_bar_mpa is set
+  std::optional<double> sigma_bar_mpa;  ///< the stress criterion, MPa (overrides yield / safety)
+  /// R is the band vertices within this distance of the closest points of the over-stressed voxels,
+  /// mm (0: those closest points alone). A harmonic field pinned at isolated points is a spike one
+  /// edge wide (a point has no capacity in 2D), far below the voxel size, so a thickening that the
+  /// FEA can see needs R to be a patch; 5 mm is half the width of the rig's contact patches.
+  double risk_radius_mm = 5.0;
+  int max_iterations = 10;      ///< FEA runs at most (each: build Q, voxelize, solve)
+  CastSolidOptions solid;       ///< level-set resolution 0.5 mm, clearance, density, ...
+  CastAnalysisOptions analysis;
+  Progress progress;            ///< stage "structural enhancement", fraction = iteration / max_iterations
+
+  double sigmaBar() const { return sigma_bar_mpa ? *sigma_bar_mpa : yield_stress_mpa / safety_factor; }
+};
+
+struct StructuralIteration {
+  int iteration = 0;             ///< 1, 2, ...
+  double t_min_mm = 0, t_max_mm = 0, t_mean_mm = 0;  ///< of the thickness analysed in this iteration
+  double weight_g = 0, volume_mm3 = 0;
+  double peak_von_mises_mpa = 0;   ///< outside the contact zone
+  double stiffness_n_per_mm = 0;
+  std::size_t risky_voxels = 0;    ///< voxels above sigma_bar outside the contact zone
+  std::size_t risky_vertices = 0;  ///< |R|: band vertices within risk_radius_mm of their closest band vertices
+  std::size_t risky_at_t_max = 0;  ///< of those, vertices already at t_max (cannot rise)
+  int fea_iterations = 0;
+  double solid_ms = 0, fea_ms = 0, harmonic_ms = 0;
+};
+
+struct StructuralResult {
+  std::vector<double> thickness_mm;  ///< #V of the band: the thickness of the returned solid
+  CastSolidResult solid;             ///< Q of the last iteration
+  CastAnalysis analysis;             ///< its FEA
+  std::vector<double> surface_von_mises_mpa;  ///< #V of the band: max von Mises of the voxels whose closest band vertex it is (0 where none)
+  std::vector<StructuralIteration> history;
+  double sigma_bar_mpa = 0;
+  bool risky_set_empty = false;      ///< true: every voxel outside the contact zone is below sigma_bar
+  /// "risky set empty", "t_max reached: ... still above sigma_bar", or "max_iterations reached".
+  std::string stop_reason;
+};
+
+/// Runs the loop from t = t_min. Throws InputError naming the field for invalid options (t_min > t_max,
+/// non-positive delta_t, sigma_bar or safety factor, ...) and what buildCastSolid / analyzeCast throw.
+/// Ending at t_max with stress above sigma_bar is a result (risky_set_empty = false, stop_reason says
+/// so), not an error: the caller reports it.
+StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const StructuralOptions& options = {});
+
+/// Eq. 8: the harmonic field (cotangent Laplacian of the band, Neumann at the hole rims) with t =
+/// `values` at the vertices where `constrained` is non-zero, clamped to [lo, hi]. Vertices of a part of
+/// the band without a constraint get `lo`. #V inputs and output.
+std::vector<double> harmonicThickness(const mesh::TriangleMesh& band, const std::vector<double>& values,
+                                      const std::vector<uint8_t>& constrained, double lo, double hi);
+
+/// The band vertices on the cut ends of the cast (the boundary of the scan region, dM in Eq. 8), as
+/// opposed to the hole rims: boundary vertices whose "distance" property (cutBandSurface: geodesic
+/// distance to the cell boundary, 0 on the mesh boundary) is below 1e-6 of its largest value; without
+/// that property, boundary vertices within 1 mm of either end along the band's principal axis.
+std::vector<uint8_t> castEndVertices(const mesh::TriangleMesh& band);
+
+/// The comparison of Fig. 7b / Fig. 17: a cast of uniform thickness with the same weight.
+struct UniformThicknessCast {
+  double thickness_mm = 0;
+  CastSolidResult solid;
+  CastAnalysis analysis;
+  int solid_builds = 0;            ///< builds the weight search needed
+  double weight_error = 0;         ///< (weight - target) / target
+};
+/// Searches the uniform thickness whose solid weighs `target_weight_g` (from `initial_thickness_mm`,
+/// 0 = (t_min + t_max) / 2: a proportional step, then secant steps, until within 0.5 % or 5 builds),
+/// then analyses it like the loop does. The search skips the self-intersection test of its solids.
+UniformThicknessCast uniformThicknessAtWeight(const mesh::TriangleMesh& band, double target_weight_g,
+                                              const StructuralOptions& options = {}, double initial_thickness_mm = 0);
+
+}  // namespace castforge::solid

@@ -1,0 +1,115 @@
+// castforge design, run as a user would: the whole pipeline on a small forearm sample, and the job
+// file's refusals (each before any work, naming the field).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <nlohmann/json.hpp>
+
+#include "mesh/mesh_io.h"
+#include "mesh/mesh_repair.h"
+#include "mesh/three_mf.h"
+#include "support/test_support.h"
+
+using castforge::test::readFile;
+using castforge::test::runCommand;
+using castforge::test::scratchDir;
+namespace fs = std::filesystem;
+using namespace castforge;
+
+namespace {
+std::string exe() { return CASTFORGE_EXE; }
+
+void expectClosedManifold(const mesh::TriangleMesh& m, const std::string& what) {
+  mesh::InspectOptions options;
+  options.self_intersections = false;  // checked by the split itself; the costly test is not repeated here
+  const auto report = mesh::inspectMesh(m, options);
+  EXPECT_TRUE(report.closed) << what << " is not closed";
+  EXPECT_TRUE(report.manifold) << what << " is not manifold";
+}
+}  // namespace
+
+TEST(CliDesign, forearm_sample_gives_two_closed_halves_a_3mf_and_better_than_both_baselines) {
+  const fs::path dir = scratchDir("cli_design_forearm");
+  const fs::path out = dir / "out";
+  // A coarser sample and pattern than the demo (same physical size), 2 mm FEA voxels, and a stress
+  // criterion the 4 mm cast exceeds, so that the thickness loop has to work.
+  const auto r = runCommand(exe() + " design --sample forearm --triangles 24000 --cells 200 --fea-voxel 2 --sigma-bar 6 -o " +
+                            out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("optimized"), std::string::npos) << r.output;
+
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  for (const char* key : {"coverage", "E_T", "weight_g", "volume_mm3", "peak_von_mises_mpa", "stiffness_n_per_mm"})
+    EXPECT_TRUE(m["optimized"].contains(key)) << key;
+  for (const char* key : {"coverage", "E_T"}) EXPECT_TRUE(m["uniform_pattern"].contains(key)) << key;
+  for (const char* key : {"weight_g", "volume_mm3", "peak_von_mises_mpa", "stiffness_n_per_mm"})
+    EXPECT_TRUE(m["uniform_thickness"].contains(key)) << key;
+  for (const char* key : {"thermal", "pattern", "uniform_pattern", "structural", "uniform_thickness", "split", "total"})
+    EXPECT_TRUE(m["timings_s"].contains(key)) << key;
+
+  // The pattern: lower E_T than the uniformly-sparse one at matched coverage (within 1 %).
+  EXPECT_NEAR(m["uniform_pattern"]["coverage"].get<double>(), m["optimized"]["coverage"].get<double>(),
+              0.01 * m["optimized"]["coverage"].get<double>());
+  EXPECT_LT(m["optimized"]["E_T"].get<double>(), m["uniform_pattern"]["E_T"].get<double>());
+  // The thickness: the loop ran at least twice and ended with R empty; at equal weight the uniform
+  // cast has the higher peak stress.
+  EXPECT_GE(m["structural"]["iterations"].get<int>(), 2);
+  EXPECT_TRUE(m["structural"]["risky_set_empty"].get<bool>()) << m["structural"]["stop_reason"];
+  EXPECT_LE(m["optimized"]["peak_von_mises_mpa"].get<double>(), 6.0);
+  EXPECT_NEAR(m["uniform_thickness"]["weight_g"].get<double>(), m["optimized"]["weight_g"].get<double>(),
+              0.005 * m["optimized"]["weight_g"].get<double>());
+  EXPECT_LT(m["optimized"]["peak_von_mises_mpa"].get<double>(), m["uniform_thickness"]["peak_von_mises_mpa"].get<double>());
+  EXPECT_GT(m["optimized"]["thickness_mm"]["max"].get<double>(), m["optimized"]["thickness_mm"]["min"].get<double>());
+
+  // Two closed manifold halves, in STL and in one 3MF with two objects.
+  const mesh::TriangleMesh a = mesh::readMesh(out / "half_a.stl"), b = mesh::readMesh(out / "half_b.stl");
+  expectClosedManifold(a, "half_a.stl");
+  expectClosedManifold(b, "half_b.stl");
+  const auto objects = mesh::read3mf(out / "cast.3mf");
+  ASSERT_EQ(objects.size(), 2u);
+  EXPECT_EQ(objects[0].name, "half_a");
+  EXPECT_EQ(objects[1].name, "half_b");
+  EXPECT_EQ(objects[0].mesh.faceCount(), a.faceCount());
+  EXPECT_GT(m["halves"]["pins"].get<int>(), 0);
+  // The pattern PLY carries the fields the viewer shows.
+  const mesh::TriangleMesh p = mesh::readMesh(out / "pattern.ply");
+  for (const char* key : {"T", "tau", "C", "thickness_mm", "von_mises_mpa"}) EXPECT_TRUE(p.vertex_properties.count(key)) << key;
+  EXPECT_TRUE(p.face_properties.count("cell"));
+  EXPECT_TRUE(fs::exists(out / "stress.vdb"));
+  EXPECT_TRUE(fs::exists(out / "solid.stl"));
+}
+
+TEST(CliDesign, bad_job_fields_are_rejected_before_any_work_naming_the_field) {
+  const fs::path dir = scratchDir("cli_design_bad_jobs");
+  struct Case {
+    const char* job;
+    const char* expect;
+  };
+  const Case cases[] = {
+      {R"({"input": {"sample": "forearm"}, "pattern": {"cels": 10}})", "pattern.cels"},
+      {R"({"input": {"sample": "forearm"}, "pattern": {"lambda": "high"}})", "pattern.lambda must be a number"},
+      {R"({"input": {"sample": "forearm"}, "pattern": {"lambda": -1}})", "pattern.lambda"},
+      {R"({"input": {"sample": "forearm"}, "thickness": {"t_min_mm": 7, "t_max_mm": 6}})", "thickness.t_min_mm"},
+      {R"({"input": {"sample": "forearm"}, "pattern": {"r_mm": 6}})", "pattern.r_mm"},
+      {R"({"input": {"sample": "elbow"}})", "elbow"},
+      {R"({"input": {"mesh": "x.stl"}})", "input.body_part"},
+      {R"({"input": {"sample": "forearm"}, "solid": {"voxel_size_mm": 1}})", "solid.voxel_size_mm"},
+      {R"([1, 2])", "must be an object"},
+  };
+  int k = 0;
+  for (const Case& c : cases) {
+    const fs::path job = dir / ("job" + std::to_string(k) + ".json");
+    const fs::path out = dir / ("out" + std::to_string(k++));
+    std::ofstream(job) << c.job;
+    const auto r = runCommand(exe() + " design " + job.string() + " -o " + out.string());
+    EXPECT_EQ(r.exit_code, 2) << c.job << "\n" << r.output;
+    EXPECT_NE(r.output.find(c.expect), std::string::npos) << c.job << "\n" << r.output;
+    EXPECT_FALSE(fs::exists(out)) << c.job;  // nothing written
+  }
+  // A flag overrides the job file (here: makes it valid up to the output folder check).
+  const auto r = runCommand(exe() + " design --sample forearm --t-min 5 --t-max 4 -o " + (dir / "o").string());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.output.find("thickness.t_min_mm"), std::string::npos) << r.output;
+}
