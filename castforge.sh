@@ -73,6 +73,9 @@ run_demo() {
   # Thermal stage from images: a synthetic 2 x 4-view capture of the forearm, mapped back onto it.
   "$cf" sample forearm -o "$out/forearm.ply" --thermal "$out/forearm-capture"
   "$cf" thermal "$out/forearm-cast-region.ply" --capture "$out/forearm-capture/capture/capture.json" -o "$out/thermal"
+  # The whole pipeline on the forearm sample (docs/design-job.md). Safety factor 4: sigma_bar 6.25 MPa,
+  # which the 4 mm cast exceeds, so the thickness loop works (docs/structural.md).
+  "$cf" design --sample forearm --safety-factor 4 -o "$out/cast"
   log "demo results are in $PWD/$out"
 }
 

@@ -10,6 +10,11 @@ target_link_libraries(castforge_bench_reassignment PRIVATE castforge_pattern cas
 add_executable(castforge_bench_pattern pattern_bench.cpp)
 target_link_libraries(castforge_bench_pattern PRIVATE castforge_pattern castforge_thermal castforge_sample benchmark::benchmark)
 add_executable(castforge_bench_fea fea_bench.cpp)
-target_link_libraries(castforge_bench_fea PRIVATE castforge_fea benchmark::benchmark)
+target_link_libraries(castforge_bench_fea PRIVATE castforge_fea castforge_sample benchmark::benchmark)
 add_executable(castforge_bench_fea_kernels fea_kernels_bench.cpp)
 target_link_libraries(castforge_bench_fea_kernels PRIVATE castforge_fea benchmark::benchmark)
+# Runs the castforge binary itself (the design pipeline lives in host/).
+add_executable(castforge_bench_design design_bench.cpp)
+target_link_libraries(castforge_bench_design PRIVATE nlohmann_json::nlohmann_json)
+add_dependencies(castforge_bench_design castforge)
+target_compile_definitions(castforge_bench_design PRIVATE CASTFORGE_EXE="$<TARGET_FILE:castforge>")

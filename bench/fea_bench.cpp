@@ -1,7 +1,7 @@
-// The voxel elasticity solver (engine/fea/elasticity_solver.h) on a forearm-like 3 mm shell: an
-// elliptic tube 250 mm long whose semi-axes grow from 26 x 20.8 mm (wrist) to 46 x 36.8 mm (elbow),
-// 3 mm wall, at 1 mm voxels (a 250 x 98 x 98 box in a 256^3 grid) and at 2 mm (the same shape in a
-// 128^3 grid), clamped at the elbow end, 100 N down on a patch at the wrist end.
+// The voxel elasticity solver (engine/fea/elasticity_solver.h) on the forearm sample's 3 mm shell
+// (engine/sample, 120k triangles, 250 mm long; fea::voxelizeShell) at 1 mm voxels (a 256^3 grid) and
+// at 2 mm (the same shape in a 128^3 grid), under the 3-point bending preset (200 N at mid-length on
+// +y, pinned and roller supports at 15 % from the ends, 10 mm contact patches).
 //   - solveMultigrid/h: the solver from the voxel grid (hierarchy, Galerkin operators, PCG to 1e-6);
 //   - solveEigenCG/h: the same system assembled (Eigen::SparseMatrix) and solved by Eigen's
 //     ConjugateGradient with IncompleteCholesky to the same tolerance (assembly not timed);
@@ -34,9 +34,11 @@
 #include <string>
 #include <vector>
 
-#include "../tests/fea/fea_test_grids.h"
 #include "fea/elasticity_operator.h"
 #include "fea/elasticity_solver.h"
+#include "fea/load_case.h"
+#include "fea/voxelize.h"
+#include "sample/body_part.h"
 #include "gpu/context.h"
 
 using namespace castforge;
@@ -50,22 +52,19 @@ struct Scene {
   LoadCase load;
 };
 
-/// The forearm shell at voxel size h and its load case.
+/// The forearm sample's 3 mm shell at voxel size h under the 3-point bending preset (the figure of
+/// the issue and of tests/fea/forearm_shell_test.cpp).
 const Scene& scene(double h) {
   static std::map<double, std::unique_ptr<Scene>> cache;
   auto& s = cache[h];
   if (!s) {
     s = std::make_unique<Scene>();
-    s->grid = test::forearmShell(26, 46, 3, 250, h);
+    static const mesh::TriangleMesh arm = sample::generateSample(sample::BodyPart::Forearm, {});
+    s->grid = voxelizeShell(arm, 3.0, h, h < 1.5 ? 256 : 128);
     s->level = buildHexLevel(s->grid);
-    s->load = test::emptyLoad(s->level);
-    const double L = 250;
-    for (const uint32_t n : test::nodesWhere(s->level, [&](const Eigen::Vector3d& p) { return p.x() > L - 0.5 * h; }))
-      s->load.fixed_mask[n] = 7;
-    const auto patch = test::nodesWhere(s->level, [&](const Eigen::Vector3d& p) {
-      return p.x() < 10 + 1e-9 && p.z() > 15 && std::abs(p.y()) < 8 + 1e-9;
-    });
-    for (const uint32_t n : patch) s->load.nodal_force_n[n] = Eigen::Vector3d(0, 0, -100.0 / double(patch.size()));
+    LoadCaseSpec spec;
+    spec.three_point = ThreePointBending{};  // 200 N at mid-length on +y, supports at 15 % from the ends
+    s->load = buildLoadCase(s->level, spec);
   }
   return *s;
 }
@@ -227,7 +226,7 @@ BENCHMARK(triad)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 int main(int argc, char** argv) {
   return castforge::bench::runBenchmarks(argc, argv, [](const std::map<std::string, double>& ms) {
-    std::printf("\nvoxel elasticity, forearm-like 3 mm shell (250 mm, semi-axes 26 -> 46 mm), PLA, 100 N, to 1e-6:\n");
+    std::printf("\nvoxel elasticity, the forearm sample's 3 mm shell, PLA, 3-point bending 200 N, to 1e-6:\n");
     for (const char* arg : {"2", "1"}) {
       const std::string mg = std::string("solveMultigrid/") + arg, eg = std::string("solveEigenCG/") + arg;
       if (!ms.count(mg) && !vulkan_figures.count(arg)) continue;
