@@ -113,3 +113,21 @@ TEST(CliDesign, bad_job_fields_are_rejected_before_any_work_naming_the_field) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("thickness.t_min_mm"), std::string::npos) << r.output;
 }
+
+TEST(CliDesign, a_real_lower_leg_scan_with_a_synthetic_capture_gives_a_cast) {
+  CASTFORGE_SKIP_WITHOUT_SHARED_DATA();
+  const fs::path scan = CASTFORGE_SHARED_MESH("lower-leg-ampscan.stl");  // scan noise, closed at one end
+  const fs::path out = scratchDir("cli_design_ampscan") / "out";
+  const auto r = runCommand(exe() + " design --mesh " + scan.string() +
+                            " --body-part lower-leg --thermal synthetic --cells 300 --fea-voxel 2 -o " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("region auto"), std::string::npos) << r.output;  // says what it cut
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  EXPECT_EQ(m["input"]["body_part"], "lower-leg");
+  EXPECT_GT(m["input"]["triangles"].get<int>(), 10000);  // the auto region keeps most of the 15k-triangle scan
+  EXPECT_GT(m["optimized"]["weight_g"].get<double>(), 0);
+  const auto objects = mesh::read3mf(out / "cast.3mf");
+  ASSERT_EQ(objects.size(), 2u);
+  expectClosedManifold(objects[0].mesh, "half_a of the scan");
+  expectClosedManifold(objects[1].mesh, "half_b of the scan");
+}
