@@ -5,6 +5,9 @@
 
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
+#include <string>
+
+#include "mesh/trim.h"
 
 namespace castforge::cli {
 
@@ -16,6 +19,10 @@ void addThermalCommand(CLI::App& app);
 void addPatternCommand(CLI::App& app);
 void addFeaCommand(CLI::App& app);
 void addDesignCommand(CLI::App& app);
+
+/// "px,py,pz,nx,ny,nz" (mm) -> a cutting plane keeping the side the normal points to (normalized);
+/// InputError naming the text for anything else.
+mesh::CuttingPlane parsePlane(const std::string& text);
 
 /// Prints `figures` as one JSON object when --json was given, else the human-readable `text`.
 void printResult(bool json, const nlohmann::json& figures, const std::string& text);

@@ -23,6 +23,7 @@
 #include "fea/fea_output.h"
 #include "gpu/backend.h"
 #include "mesh/mesh_io.h"
+#include "mesh/mesh_repair.h"
 #include "mesh/mesh_topology.h"
 #include "mesh/three_mf.h"
 #include "mesh/trim.h"
@@ -57,7 +58,8 @@ struct DesignJob {
   std::string mesh, body_part, capture;
   std::string thermal = "synthetic";    ///< "synthetic" or "capture"
   uint64_t thermal_seed = 0;
-  std::string region = "auto";          ///< "auto" or "none" (the scan is the cast region already)
+  std::string region = "auto";          ///< "auto", "none" (the scan is the cast region already) or planes
+  std::vector<std::string> region_planes;  ///< "px,py,pz,nx,ny,nz" each, when region is "planes"
   double region_margin_fraction = 0.08; ///< auto: cut this fraction of the length off each end
   std::string units = "mm";
   // pattern
@@ -117,6 +119,30 @@ class Fields {
     if (!it->is_string()) fail(name(key), "must be a string, not " + std::string(it->type_name()));
     out = it->get<std::string>();
   }
+  /// "auto" | "none" | [[px, py, pz, nx, ny, nz], ...] (the last as region = "planes").
+  void region(std::string& mode, std::vector<std::string>& planes) {
+    known_.insert("region");
+    const auto it = object_.find("region");
+    if (it == object_.end() || it->is_null()) return;
+    if (it->is_string()) {
+      mode = it->get<std::string>();
+      return;
+    }
+    if (!it->is_array()) fail(name("region"), "must be \"auto\", \"none\" or an array of planes [px, py, pz, nx, ny, nz]");
+    mode = "planes";
+    planes.clear();
+    for (std::size_t k = 0; k < it->size(); ++k) {
+      const json& p = (*it)[k];
+      if (!p.is_array() || p.size() != 6)
+        fail(name("region") + "[" + std::to_string(k) + "]", "must be 6 numbers px, py, pz, nx, ny, nz (mm)");
+      std::string text;
+      for (std::size_t i = 0; i < 6; ++i) {
+        if (!p[i].is_number()) fail(name("region") + "[" + std::to_string(k) + "]", "must hold numbers only");
+        text += (i ? "," : "") + formatNumber(p[i].get<double>());
+      }
+      planes.push_back(text);
+    }
+  }
   std::optional<Fields> object(const char* key) {
     known_.insert(key);
     const auto it = object_.find(key);
@@ -156,7 +182,7 @@ void readJobFile(const fs::path& path, DesignJob& job) {
     in_fields->string("thermal", job.thermal);
     in_fields->string("capture", job.capture);
     in_fields->number("thermal_seed", job.thermal_seed);
-    in_fields->string("region", job.region);
+    in_fields->region(job.region, job.region_planes);
     in_fields->number("region_margin_fraction", job.region_margin_fraction);
     in_fields->finish();
   }
@@ -218,7 +244,10 @@ void validateJob(const DesignJob& job) {
     thermal::alphaForBodyPart(job.body_part);
     if (job.thermal != "synthetic" && job.thermal != "capture") fail("input.thermal", "= " + job.thermal + " must be synthetic or capture");
     if (job.thermal == "capture" && job.capture.empty()) fail("input.capture", "is required with input.thermal = capture");
-    if (job.region != "auto" && job.region != "none") fail("input.region", "= " + job.region + " must be auto or none");
+    if (job.region != "auto" && job.region != "none" && job.region != "planes")
+      fail("input.region", "= " + job.region + " must be auto, none or a list of planes");
+    if (job.region == "planes" && job.region_planes.empty()) fail("input.region", "needs at least one plane");
+    for (const auto& p : job.region_planes) parsePlane(p);
     if (!(job.region_margin_fraction >= 0 && job.region_margin_fraction < 0.4))
       fail("input.region_margin_fraction", "= " + formatNumber(job.region_margin_fraction) + " must be in [0, 0.4)");
   }
@@ -380,28 +409,49 @@ void runDesign(const DesignJob& job) {
     region = sample::generateSample(part, {.target_triangles = job.sample_triangles, .seed = job.sample_seed});
     body_part = job.sample;
     lap("input");
-    printer.report("synthetic capture", 0);
-    const thermal::ThermalFields truth = thermal::syntheticThermalFields(region, {.part = part, .seed = job.thermal_seed});
-    capture = thermal::renderSyntheticCapture(region, truth, {.seed = job.thermal_seed, .body_part = body_part, .progress = progress});
   } else {
     printer.report("read scan", 0);
     mesh::ReadOptions read;
     read.scale = job.units == "mm" ? 1.0 : job.units == "cm" ? 10.0 : job.units == "m" ? 1000.0 : job.units == "in" ? 25.4 : -1.0;
     if (read.scale < 0) throw InputError(job.source + ": input.units = " + job.units + " must be mm, cm, m or in");
-    const mesh::TriangleMesh scan = mesh::readMesh(job.mesh, read);
-    region = job.region == "auto" ? autoRegion(scan, job.region_margin_fraction, region_report) : scan;
-    if (job.region == "none") mesh::requireOpenTube(region, job.mesh + " (input.region = none)");
-    lap("input");
-    if (job.thermal == "capture") {
-      capture = thermal::loadCapture(job.capture, region);
+    mesh::TriangleMesh scan = mesh::readMesh(job.mesh, read);
+    // Scans come with flipped faces, duplicates and loose fragments: repaired before cutting, as
+    // castforge trim does, so the region's orientation and components are those of the limb.
+    mesh::repairMesh(scan, {.keep_largest_component = true});
+    if (job.region == "auto") {
+      region = autoRegion(scan, job.region_margin_fraction, region_report);
+    } else if (job.region == "planes") {
+      std::vector<mesh::CuttingPlane> planes;
+      for (const auto& p : job.region_planes) planes.push_back(parsePlane(p));
+      region = mesh::trimByPlanes(scan, planes, mesh::TrimCheck::kOpenTube);
+      region_report = "region: " + std::to_string(planes.size()) + " planes; kept " + std::to_string(region.faceCount()) +
+                      " of " + std::to_string(scan.faceCount()) + " triangles";
     } else {
-      printer.report("synthetic capture", 0);
-      const thermal::ThermalFields truth =
-          thermal::syntheticThermalFields(region, {.part = sample::parseBodyPart(body_part), .seed = job.thermal_seed});
-      capture = thermal::renderSyntheticCapture(region, truth, {.seed = job.thermal_seed, .body_part = body_part, .progress = progress});
+      region = std::move(scan);
+      mesh::requireOpenTube(region, job.mesh + " (input.region = none)");
     }
+    lap("input");
+    if (job.thermal == "capture") capture = thermal::loadCapture(job.capture, region);
   }
   if (!region_report.empty()) std::fprintf(stderr, "castforge design: %s\n", region_report.c_str());
+  // What depends on the region's size is checked before the thermal and pattern work starts.
+  if (job.cells * 4 > region.faceCount())
+    throw InputError(job.source + ": pattern.cells = " + std::to_string(job.cells) + " must be at most " +
+                     std::to_string(region.faceCount() / 4) + " (" + std::to_string(region.faceCount()) + " triangles, 4 per cell)");
+  {
+    // A band of half-width r fills a cell whose typical size sqrt(A / n) is at most 2 r: no hole left.
+    const double cell_mm = std::sqrt(mesh::totalArea(region) / double(job.cells));
+    if (2 * job.r_mm >= cell_mm)
+      throw InputError(job.source + ": pattern.r_mm = " + formatNumber(job.r_mm) + " is too large for " +
+                       std::to_string(job.cells) + " cells on " + formatNumber(mesh::totalArea(region)) +
+                       " mm^2: cells are about " + formatNumber(cell_mm) + " mm across, so 2 r must stay below that");
+  }
+  if (!job.sample.empty() || job.thermal == "synthetic") {
+    printer.report("synthetic capture", 0);
+    const thermal::ThermalFields truth =
+        thermal::syntheticThermalFields(region, {.part = sample::parseBodyPart(body_part), .seed = job.thermal_seed});
+    capture = thermal::renderSyntheticCapture(region, truth, {.seed = job.thermal_seed, .body_part = body_part, .progress = progress});
+  }
   printer.report("thermal mapping", 0);
   thermal::MappingOptions mapping;
   mapping.progress = progress;
@@ -424,17 +474,6 @@ void runDesign(const DesignJob& job) {
   po.seed = job.seed;
   po.max_iterations = job.pattern_max_iterations;
   po.progress = progress;
-  if (job.cells * 4 > region.faceCount())
-    throw InputError(job.source + ": pattern.cells = " + std::to_string(job.cells) + " must be at most " +
-                     std::to_string(region.faceCount() / 4) + " (" + std::to_string(region.faceCount()) + " triangles, 4 per cell)");
-  {
-    // A band of half-width r fills a cell whose typical size sqrt(A / n) is at most 2 r: no hole left.
-    const double cell_mm = std::sqrt(mesh::totalArea(region) / double(job.cells));
-    if (2 * job.r_mm >= cell_mm)
-      throw InputError(job.source + ": pattern.r_mm = " + formatNumber(job.r_mm) + " is too large for " +
-                       std::to_string(job.cells) + " cells on " + formatNumber(mesh::totalArea(region)) +
-                       " mm^2: cells are about " + formatNumber(cell_mm) + " mm across, so 2 r must stay below that");
-  }
   const std::vector<double> uniform_rho(region.vertexCount(), 1.0);  // paper 1: uniform CVT density
   const pattern::PatternResult optimized = pattern::optimizePattern(region, sensitivity.C, uniform_rho, po);
   pattern::GeodesicVoronoiOptions geodesic;
@@ -603,7 +642,10 @@ void addDesignCommand(CLI::App& app) {
   cmd->add_option("--body-part", args->body_part, "--mesh: forearm, lower-leg or neck (alpha of Eq. 2)");
   cmd->add_option("--capture", args->capture, "--mesh: capture.json of the thermal images (docs/capture-format.md)");
   cmd->add_option("--thermal", args->thermal, "--mesh: 'synthetic' to generate a plausible capture instead of --capture");
-  cmd->add_option("--region", args->region, "--mesh: auto (trim to the tube along the principal axis) or none");
+  cmd->add_option("--region", args->region,
+                  "--mesh: auto (trim to the tube along the principal axis, cutting input.region_margin_fraction of the "
+                  "length off each end), none, or cutting planes 'px,py,pz,nx,ny,nz;px,py,pz,nx,ny,nz' (mm, the side the "
+                  "normal points to is kept)");
   cmd->add_option("-o,--out,--output", args->output, "Output folder (created if missing)");
   cmd->add_option("--cells", args->cells, "pattern.cells: generators at the start (default 1000)");
   cmd->add_option("-r,--r", args->r, "pattern.r_mm: band half-width, mm (default 1.5)");
@@ -633,7 +675,18 @@ void addDesignCommand(CLI::App& app) {
     set(job.body_part, args->body_part);
     if (args->capture) job.capture = *args->capture, job.thermal = "capture";
     set(job.thermal, args->thermal);
-    set(job.region, args->region);
+    if (args->region) {
+      job.region_planes.clear();
+      if (*args->region == "auto" || *args->region == "none") {
+        job.region = *args->region;
+      } else {
+        job.region = "planes";
+        std::stringstream list(*args->region);
+        std::string plane;
+        while (std::getline(list, plane, ';'))
+          if (!plane.empty()) job.region_planes.push_back(plane);
+      }
+    }
     set(job.output, args->output);
     set(job.cells, args->cells);
     set(job.r_mm, args->r);

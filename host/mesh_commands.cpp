@@ -74,6 +74,8 @@ std::string reportText(const std::string& name, const mesh::MeshReport& r, const
 }
 
 /// "px,py,pz,nx,ny,nz" -> plane keeping the side the normal points to.
+}  // namespace
+
 mesh::CuttingPlane parsePlane(const std::string& text) {
   std::vector<double> v;
   std::stringstream in(text);
@@ -94,8 +96,6 @@ mesh::CuttingPlane parsePlane(const std::string& text) {
   plane.normal.normalize();
   return plane;
 }
-
-}  // namespace
 
 void addInfoCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand("info", "Counts, bounding box (mm), area (mm^2), genus, boundary loops and every validation "
