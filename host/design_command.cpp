@@ -380,7 +380,8 @@ json castFigures(double coverage, double E_T, const solid::CastSolidResult& q, c
   j["peak_displacement_mm"] = a.peak_displacement_mm;
   j["stiffness_n_per_mm"] = a.stiffness_n_per_mm;
   j["fea"] = {{"voxels", a.voxels}, {"dropped_voxels", a.dropped_voxels}, {"dofs", a.dofs},
-              {"iterations", a.fea_iterations}, {"final_relative_residual", a.final_residual}};
+              {"iterations", a.fea_iterations}, {"final_relative_residual", a.final_residual},
+              {"backend", a.backend}, {"voxelize_s", a.voxelize_ms / 1000}, {"solve_s", a.solve_ms / 1000}};
   return j;
 }
 

@@ -140,6 +140,7 @@ CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOpti
   a.dofs = r.dofs;
   a.fea_iterations = r.iterations;
   a.final_residual = r.final_residual;
+  a.backend = r.backend;
   a.peak_displacement_mm = r.peak_displacement_mm;
   a.stiffness_n_per_mm = r.peak_displacement_mm > 0 ? options.three_point.load_n / r.peak_displacement_mm : 0.0;
   a.compliance_nmm = r.compliance_nmm;

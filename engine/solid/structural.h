@@ -55,6 +55,7 @@ struct CastAnalysis {
   std::vector<double> von_mises_mpa;    ///< #M
   std::vector<Eigen::Vector3d> displacement_mm;  ///< #N
   std::vector<char> contact_zone;       ///< #M: within contact_zone_mm of a patch
+  std::string backend;                  ///< of the solve: "native" or "vulkan"
   double voxelize_ms = 0, solve_ms = 0;
 };
 
