@@ -4,6 +4,8 @@
 #include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <openvdb/tree/LeafManager.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
@@ -27,6 +29,8 @@ namespace {
 
 using Vec3 = Eigen::Vector3d;
 using Clock = std::chrono::steady_clock;
+using IndexWriter = openvdb::tree::ValueAccessor<openvdb::Int32Tree>;
+using IndexReader = openvdb::tree::ValueAccessor<const openvdb::Int32Tree>;
 
 double msSince(Clock::time_point start) {
   return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
@@ -249,6 +253,148 @@ std::pair<std::size_t, double> dropCrumbs(mesh::TriangleMesh& m, double min_volu
   return {removed, removed_volume};
 }
 
+/// Squared distance (mm^2) from x to triangle f of (points, triangles), and its barycentric weights.
+double squaredDistance(const Vec3& x, const std::vector<Vec3>& points, const std::array<uint32_t, 3>& tri, Vec3* weights) {
+  const Vec3 w = closestBarycentric(x, points[tri[0]], points[tri[1]], points[tri[2]]);
+  if (weights) *weights = w;
+  return (x - (w[0] * points[tri[0]] + w[1] * points[tri[1]] + w[2] * points[tri[2]])).squaredNorm();
+}
+
+/// The closest triangle of every voxel (size h, voxel ijk at h * ijk) within `limit` mm of the mesh
+/// (points, triangles): active voxels of the returned tree, the value the triangle index (inactive
+/// -2: visited, farther than limit).
+///
+/// Why not OpenVDB's meshToVolume: its narrow-band expansion computes, for every new voxel, the
+/// distance to every triangle found anywhere in the surrounding 10^3 block (deduplicated only when
+/// consecutive), so its cost grows with the triangle density (P's 105k triangles are ~1 per voxel),
+/// and it was ~85 % of the build. Here the band grows one voxel layer at a time and a new voxel only
+/// tries the closest triangles of its 26 already-known neighbours (closest-feature propagation, the
+/// vector distance transform): the Voronoi cell of a triangle is connected and, across a band
+/// thinner than the curvature radius, grows straight out of the triangle, so the closest triangle of
+/// a voxel is almost always the closest of one of its neighbours, and a short descent over the faces
+/// around the closest point's vertices repairs most of the rest. Seeds are the voxels within one voxel
+/// of each triangle, computed exactly. Not exact everywhere (neither is OpenVDB's expansion): on the
+/// 120k forearm band a brute-force check of every 4000th voxel found 3 of 1022 with a triangle up to
+/// 0.29 mm farther than the closest, 2-4 mm from S; the solid was unchanged (genus, volume to 0.1 cm^3,
+/// crumbs). Deterministic: each layer is computed from the previous ones only, ties go to the smaller
+/// triangle index, and the layers are written serially in a fixed order.
+openvdb::Int32Tree::Ptr closestTriangles(const std::vector<Vec3>& points, const std::vector<std::array<uint32_t, 3>>& triangles,
+                                         double h, double limit) {
+  constexpr int32_t kUnvisited = -1, kVisited = -2;
+  auto index = std::make_shared<openvdb::Int32Tree>(kUnvisited);
+  openvdb::DoubleTree dist(std::numeric_limits<double>::infinity());
+  const double limit2 = limit * limit;
+  std::vector<openvdb::Coord> frontier;
+  {
+    IndexWriter at(*index);
+    openvdb::tree::ValueAccessor<openvdb::DoubleTree> dist_at(dist);
+    // Seeds: voxels within one voxel (the 26-neighbour spacing is up to sqrt(3) h, so the seed
+    // shell is at least two voxels thick and has no gaps the layers could not cross).
+    const double seed = std::min(h, limit), seed2 = seed * seed;
+    for (std::size_t f = 0; f < triangles.size(); ++f) {
+      const auto& tri = triangles[f];
+      Vec3 lo = points[tri[0]], hi = lo;
+      for (int k = 1; k < 3; ++k) lo = lo.cwiseMin(points[tri[k]]), hi = hi.cwiseMax(points[tri[k]]);
+      const openvdb::Coord a(int(std::floor((lo.x() - seed) / h)), int(std::floor((lo.y() - seed) / h)),
+                             int(std::floor((lo.z() - seed) / h)));
+      const openvdb::Coord b(int(std::ceil((hi.x() + seed) / h)), int(std::ceil((hi.y() + seed) / h)),
+                             int(std::ceil((hi.z() + seed) / h)));
+      openvdb::Coord ijk;
+      for (ijk[0] = a[0]; ijk[0] <= b[0]; ++ijk[0])
+        for (ijk[1] = a[1]; ijk[1] <= b[1]; ++ijk[1])
+          for (ijk[2] = a[2]; ijk[2] <= b[2]; ++ijk[2]) {
+            const double d2 = squaredDistance(h * Vec3(ijk[0], ijk[1], ijk[2]), points, tri, nullptr);
+            if (d2 > seed2) continue;
+            // Triangles in index order and a strict comparison: ties keep the smaller index.
+            if (at.isValueOn(ijk) && !(d2 < dist_at.getValue(ijk))) continue;
+            at.setValue(ijk, int32_t(f));
+            dist_at.setValue(ijk, d2);
+          }
+    }
+    for (auto it = index->cbeginValueOn(); it; ++it) frontier.push_back(it.getCoord());
+  }
+  // Faces around each vertex: a voxel whose closest point lies on an edge or a vertex of its best
+  // candidate also tries the faces around it (repeatedly while that improves), which repairs the
+  // rare voxel where no neighbour carries the true closest triangle (thin or sliver triangles,
+  // rims turning sharply).
+  std::vector<uint32_t> ring_offsets(points.size() + 1, 0), ring;
+  for (const auto& tri : triangles)
+    for (uint32_t v : tri) ++ring_offsets[v + 1];
+  for (std::size_t v = 0; v < points.size(); ++v) ring_offsets[v + 1] += ring_offsets[v];
+  ring.resize(ring_offsets.back());
+  {
+    std::vector<uint32_t> fill(ring_offsets.begin(), ring_offsets.end() - 1);
+    for (std::size_t f = 0; f < triangles.size(); ++f)
+      for (uint32_t v : triangles[f]) ring[fill[v]++] = uint32_t(f);
+  }
+  std::vector<openvdb::Coord> candidates;
+  std::vector<int32_t> best_face;
+  std::vector<double> best_d2;
+  while (!frontier.empty()) {
+    // The next layer: the unvisited face neighbours of the last one, in the frontier's order.
+    candidates.clear();
+    {
+      IndexWriter at(*index);
+      for (const openvdb::Coord& c : frontier)
+        for (int k = 0; k < 6; ++k) {
+          const openvdb::Coord n = c + openvdb::util::COORD_OFFSETS[k];
+          if (at.getValue(n) != kUnvisited) continue;
+          at.setValueOff(n, kVisited);
+          candidates.push_back(n);
+        }
+    }
+    best_face.assign(candidates.size(), kVisited);
+    best_d2.assign(candidates.size(), 0.0);
+    // Read-only here: every voxel tries the closest triangles of its known neighbours.
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, candidates.size(), 1024), [&](const tbb::blocked_range<std::size_t>& r) {
+      IndexReader at(*index);
+      for (std::size_t i = r.begin(); i < r.end(); ++i) {
+        const openvdb::Coord& c = candidates[i];
+        const Vec3 x = h * Vec3(c[0], c[1], c[2]);
+        std::array<int32_t, 26> tried;
+        int n_tried = 0;
+        int32_t face = kVisited;
+        double d2 = std::numeric_limits<double>::infinity();
+        for (int k = 0; k < 26; ++k) {
+          int32_t f;
+          if (!at.probeValue(c + openvdb::util::COORD_OFFSETS[k], f)) continue;
+          if (std::find(tried.begin(), tried.begin() + n_tried, f) != tried.begin() + n_tried) continue;
+          tried[n_tried++] = f;
+          const double e2 = squaredDistance(x, points, triangles[std::size_t(f)], nullptr);
+          if (e2 < d2 || (e2 == d2 && f < face)) d2 = e2, face = f;
+        }
+        for (int step = 0; face >= 0 && step < 4; ++step) {
+          Vec3 w;
+          squaredDistance(x, points, triangles[std::size_t(face)], &w);
+          if (w[0] > 0 && w[1] > 0 && w[2] > 0) break;  // interior: a local minimum
+          const int32_t from = face;
+          for (int k = 0; k < 3; ++k) {
+            if (w[k] == 0) continue;
+            const uint32_t v = triangles[std::size_t(from)][std::size_t(k)];
+            for (uint32_t j = ring_offsets[v]; j < ring_offsets[v + 1]; ++j) {
+              const int32_t g = int32_t(ring[j]);
+              if (g == from) continue;
+              const double e2 = squaredDistance(x, points, triangles[std::size_t(g)], nullptr);
+              if (e2 < d2 || (e2 == d2 && g < face)) d2 = e2, face = g;
+            }
+          }
+          if (face == from) break;
+        }
+        best_face[i] = face;
+        best_d2[i] = d2;
+      }
+    });
+    frontier.clear();
+    IndexWriter at(*index);
+    for (std::size_t i = 0; i < candidates.size(); ++i) {
+      if (best_face[i] < 0 || best_d2[i] > limit2) continue;
+      at.setValueOn(candidates[i], best_face[i]);
+      frontier.push_back(candidates[i]);
+    }
+  }
+  return index;
+}
+
 }  // namespace
 
 std::string CastSolidResult::summary() const {
@@ -292,18 +438,7 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
   // Narrow band of the distance to S: everything within t_max/2 (all of Q) plus 3 voxels outside it,
   // the band the polygonizer and a later offset need. Memory ~ area(P) * (t + 6h) / h^3.
   const double band_mm = result.thickness_max_mm / 2 + 3 * h;
-  const float band_voxels = float(band_mm / h);
-  const auto mid_points = indexSpace(mid, h);
-  std::vector<openvdb::Vec3I> mid_triangles(band.faceCount());
-  for (std::size_t f = 0; f < band.faceCount(); ++f)
-    mid_triangles[f] = openvdb::Vec3I(band.triangles[f][0], band.triangles[f][1], band.triangles[f][2]);
-  openvdb::Int32Grid::Ptr closest = openvdb::Int32Grid::create(int32_t(openvdb::util::INVALID_IDX));
-  openvdb::FloatGrid::Ptr distance;
-  {
-    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> adapter(mid_points, mid_triangles);
-    distance = openvdb::tools::meshToVolume<openvdb::FloatGrid>(adapter, *transform, band_voxels, band_voxels,
-                                                                openvdb::tools::UNSIGNED_DISTANCE_FIELD, closest.get());
-  }
+  const openvdb::Int32Tree::Ptr closest = closestTriangles(mid, band.triangles, h, band_mm);
   result.distance_ms = msSince(start);
   reportProgress(options.progress, stage, 0.3);
 
@@ -364,11 +499,11 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
   openvdb::FloatGrid::Ptr phi = openvdb::FloatGrid::create(background);
   phi->setTransform(transform);
   phi->setGridClass(openvdb::GRID_LEVEL_SET);
-  phi->tree().topologyUnion(distance->tree());
+  phi->tree().topologyUnion(*closest);
   {
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(phi->tree());
     leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
-      auto closest_at = closest->getConstAccessor();
+      IndexReader closest_at(*closest);
       std::optional<openvdb::FloatGrid::ConstAccessor> prism_at;
       if (prism) prism_at.emplace(prism->getConstAccessor());
       for (auto it = leaf.beginValueOn(); it; ++it) {
@@ -398,8 +533,6 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
     });
   }
   result.active_voxels = std::size_t(phi->activeVoxelCount());
-  distance.reset();
-  closest.reset();
   prism.reset();
   result.level_set_ms = msSince(start);
   reportProgress(options.progress, stage, 0.6);
