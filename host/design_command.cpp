@@ -498,6 +498,8 @@ void runDesign(const DesignJob& job) {
   so.solid.progress = nullptr;
   const solid::StructuralResult structural = solid::enhanceStructure(band.surface, so);
   if (!structural.risky_set_empty) warnings.push_back("structural enhancement: " + structural.stop_reason);
+  if (structural.solid.self_intersecting)
+    warnings.push_back("cast solid: the final solid has self-intersecting faces (a slicer may repair them; see docs/cast-solid.md)");
   lap("structural");
   printer.report("uniform thickness", 0);
   double mean_thickness = 0;
@@ -542,6 +544,10 @@ void runDesign(const DesignJob& job) {
                         {"split_angle_deg", job.split_angle_deg}};
   metrics["optimized"] = castFigures(coverage, optimized.energies.E_T, structural.solid, structural.analysis);
   metrics["optimized"]["cells"] = optimized.cells_end;
+  metrics["optimized"]["solid"] = {{"closed", structural.solid.closed}, {"manifold", structural.solid.manifold},
+                                   {"self_intersections_checked", structural.solid.self_intersections_checked},
+                                   {"self_intersecting", structural.solid.self_intersecting},
+                                   {"genus", structural.solid.genus}, {"triangles", structural.solid.solid.faceCount()}};
   metrics["optimized"]["thickness_mm"] = {
       {"min", *std::min_element(structural.thickness_mm.begin(), structural.thickness_mm.end())},
       {"max", *std::max_element(structural.thickness_mm.begin(), structural.thickness_mm.end())}};

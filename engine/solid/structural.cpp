@@ -16,6 +16,7 @@
 #include "core/text.h"
 #include "fea/fea_output.h"
 #include "fea/voxelize.h"
+#include "mesh/mesh_repair.h"
 
 namespace castforge::solid {
 
@@ -279,6 +280,9 @@ StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const Structur
   // iteration would relax back towards t_min in the next, become risky again and oscillate.
   std::vector<uint8_t> ever_risky(V, 0);
   NearestVertex nearest(band.positions, 2.0);
+  // The self-intersection test (a third of a build) runs once, on the solid the loop returns.
+  CastSolidOptions solid_options = options.solid;
+  solid_options.check_self_intersections = false;
   const int rings = int(std::ceil((options.t_max_mm + options.solid.clearance_mm + 2 * options.analysis.voxel_size_mm) / 2.0)) + 1;
 
   for (int it = 1; it <= options.max_iterations; ++it) {
@@ -289,7 +293,7 @@ StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const Structur
     h.t_max_mm = *std::max_element(t.begin(), t.end());
     for (const double x : t) h.t_mean_mm += x / double(V);
     auto clock = Clock::now();
-    CastSolidResult q = buildCastSolid(band, t, options.solid);
+    CastSolidResult q = buildCastSolid(band, t, solid_options);
     h.solid_ms = msSince(clock);
     h.weight_g = q.weight_g;
     h.volume_mm3 = q.volume_mm3;
@@ -382,6 +386,15 @@ StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const Structur
     t = harmonicThickness(band, values, constrained, options.t_min_mm, options.t_max_mm);
     h.harmonic_ms = msSince(clock);
     result.history.push_back(h);
+  }
+  if (options.solid.check_self_intersections) {
+    const auto clock = Clock::now();
+    mesh::InspectOptions inspect;
+    inspect.self_intersections = true;
+    const mesh::MeshReport report = mesh::inspectMesh(result.solid.solid, inspect);
+    result.solid.self_intersections_checked = report.self_intersections_checked;
+    result.solid.self_intersecting = !report.self_intersecting_pairs.empty();
+    result.solid.inspect_ms += msSince(clock);
   }
   reportProgress(options.progress, "structural enhancement", 1.0);
   return result;
