@@ -79,6 +79,12 @@ double totalArea(const TriangleMesh& mesh);
 /// 1e-12 times its longest edge squared, i.e. its corners are collinear to rounding.
 bool isDegenerateFace(const TriangleMesh& mesh, std::size_t f);
 
+/// Closest point to p on the triangle (a, b, c) (Ericson, Real-Time Collision Detection 5.1.5), as
+/// barycentric weights of a, b, c. Weights of features the point does not lie on are exactly 0 and a
+/// vertex's weight is exactly 1 (callers tell vertex, edge and face regions apart by that).
+Eigen::Vector3d closestBarycentric(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                                   const Eigen::Vector3d& c);
+
 /// Vertex-connected components (faces sharing a vertex are connected).
 struct Components {
   std::vector<uint32_t> face_component;  ///< #F, component id; ids numbered by their lowest face index
