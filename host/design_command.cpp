@@ -496,7 +496,10 @@ void runDesign(const DesignJob& job) {
   so.analysis.material = job.material == "pla" ? fea::Material{3500, 0.36, "PLA"} : fea::Material{1500, 0.42, "PP"};
   so.progress = progress;
   so.solid.progress = nullptr;
-  const solid::StructuralResult structural = solid::enhanceStructure(band.surface, so);
+  so.solid.keep_level_set = true;  // the split cuts the halves from Q's own level set
+  // One builder for both: the rim walls of P, about half of every solid build, are computed once.
+  solid::CastSolidBuilder builder(band.surface, so.t_max_mm);
+  const solid::StructuralResult structural = solid::enhanceStructure(builder, so);
   if (!structural.risky_set_empty) warnings.push_back("structural enhancement: " + structural.stop_reason);
   if (structural.solid.self_intersecting)
     warnings.push_back("cast solid: the final solid has self-intersecting faces (a slicer may repair them; see docs/cast-solid.md)");
@@ -505,7 +508,7 @@ void runDesign(const DesignJob& job) {
   double mean_thickness = 0;
   for (const double t : structural.thickness_mm) mean_thickness += t / double(structural.thickness_mm.size());
   const solid::UniformThicknessCast uniform =
-      solid::uniformThicknessAtWeight(band.surface, structural.solid.weight_g, so, mean_thickness);
+      solid::uniformThicknessAtWeight(builder, structural.solid.weight_g, so, mean_thickness);
   lap("uniform_thickness");
 
   // 4. Two halves.
@@ -514,7 +517,7 @@ void runDesign(const DesignJob& job) {
   split.angle_deg = job.split_angle_deg;
   split.voxel_size_mm = job.split_voxel_mm;
   split.progress = progress;
-  const solid::SplitResult halves = solid::splitCast(structural.solid.solid, solid::limbAxis(region), split);
+  const solid::SplitResult halves = solid::splitCast(structural.solid, solid::limbAxis(region), split);
   for (const auto& w : halves.warnings) warnings.push_back("split: " + w);
   lap("split");
   printer.finishLine();

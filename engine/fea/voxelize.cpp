@@ -69,9 +69,11 @@ std::vector<openvdb::Vec3I> triangleIndices(const mesh::TriangleMesh& m) {
   return triangles;
 }
 
-/// Sorts by (k, j, i), shifts to a zero minimum per axis and sets the origin (corner of voxel 0).
-/// Throws when the active voxels span more than max_dimension along an axis.
-VoxelGrid makeGrid(std::vector<IntCoord> coords, double h, int max_dimension, const char* what) {
+}  // namespace
+
+VoxelGrid voxelGridFromCentres(std::vector<IntCoord> coords, double h, int max_dimension, const char* what) {
+  if (coords.empty()) throw InputError(std::string(what) + ": no voxel centre lies inside");
+  requirePositive(h, "voxel size");
   IntCoord lo = coords.front(), hi = coords.front();
   for (const auto& c : coords)
     for (int a = 0; a < 3; ++a) {
@@ -92,8 +94,6 @@ VoxelGrid makeGrid(std::vector<IntCoord> coords, double h, int max_dimension, co
   grid.voxels = std::move(coords);
   return grid;
 }
-
-}  // namespace
 
 VoxelGrid voxelizeSolid(const mesh::TriangleMesh& closed_mesh, double voxel_size_mm, int max_dimension) {
   requirePositive(voxel_size_mm, "voxel size");
@@ -127,7 +127,7 @@ VoxelGrid voxelizeSolid(const mesh::TriangleMesh& closed_mesh, double voxel_size
   if (coords.empty())
     throw InputError("voxel size = " + formatNumber(h) +
                      " mm: no voxel centre lies inside the solid (it is thinner than a voxel)");
-  return makeGrid(std::move(coords), h, max_dimension, "solid");
+  return voxelGridFromCentres(std::move(coords), h, max_dimension, "solid");
 }
 
 VoxelGrid voxelizeShell(const mesh::TriangleMesh& open_surface, double thickness_mm, double voxel_size_mm,
@@ -138,7 +138,7 @@ VoxelGrid voxelizeShell(const mesh::TriangleMesh& open_surface, double thickness
   if (open_surface.empty()) throw InputError("voxelizeShell: the surface mesh has no triangles");
   const mesh::MeshTopology topo = mesh::buildTopology(open_surface);
   // Before any voxel work: the box of the surface and of each face moved by the thickness along its
-  // normal (the shell's extent up to the small excess at convex edges; makeGrid checks the result).
+  // normal (the shell's extent up to the small excess at convex edges; voxelGridFromCentres checks the result).
   mesh::BoundingBox box = mesh::boundingBox(open_surface);
   for (std::size_t f = 0; f < open_surface.faceCount(); ++f) {
     const Vec3 offset = thickness_mm * mesh::faceNormal(open_surface, f);
@@ -211,7 +211,7 @@ VoxelGrid voxelizeShell(const mesh::TriangleMesh& open_surface, double thickness
   if (coords.empty())
     throw InputError("shell thickness = " + formatNumber(thickness_mm) + " mm at voxel size = " + formatNumber(h) +
                      " mm: no voxel centre lies in the shell (make the voxels smaller than the shell is thick)");
-  return makeGrid(std::move(coords), h, max_dimension, "shell");
+  return voxelGridFromCentres(std::move(coords), h, max_dimension, "shell");
 }
 
 }  // namespace castforge::fea

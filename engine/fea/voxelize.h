@@ -41,4 +41,11 @@ VoxelGrid voxelizeSolid(const mesh::TriangleMesh& closed_mesh, double voxel_size
 VoxelGrid voxelizeShell(const mesh::TriangleMesh& open_surface, double thickness_mm, double voxel_size_mm,
                         int max_dimension = 256);
 
+/// The grid of voxels whose centres are voxel_size_mm * `centres` (world lattice, as the voxelizers
+/// use): duplicates removed, sorted by (k, j, i), shifted so the lowest voxel on each axis is 0, origin
+/// set to match. For voxelizers outside this module (e.g. a level set sampled at the centres). Throws
+/// InputError for no centres, a non-positive voxel size, or more than max_dimension voxels along an
+/// axis (the message names `what`).
+VoxelGrid voxelGridFromCentres(std::vector<IntCoord> centres, double voxel_size_mm, int max_dimension, const char* what);
+
 }  // namespace castforge::fea

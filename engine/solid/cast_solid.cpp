@@ -1,6 +1,7 @@
 #include "solid/cast_solid.h"
 
 #include <openvdb/openvdb.h>
+#include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <openvdb/tree/LeafManager.h>
@@ -16,12 +17,15 @@
 #include <limits>
 #include <optional>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "core/error.h"
 #include "core/text.h"
+#include "fea/voxelize.h"
 #include "mesh/mesh_repair.h"
 #include "mesh/mesh_topology.h"
+#include "solid/detail/solid_level_set.h"
 
 namespace castforge::solid {
 
@@ -363,6 +367,128 @@ openvdb::Int32Tree::Ptr closestTriangles(const std::vector<Vec3>& points, const 
   return index;
 }
 
+
+/// Voxels of the rim-wall field's band inside the walls: the rounding needs the distance to the wall
+/// up to rim_radius, plus the polygonizer's 3 voxels.
+double rimWallInsideBand(double rim_radius, double h) { return float(rim_radius / h + 3); }
+
+/// The rim walls' field: the signed distance (mm, negative inside) to the prism E, P extruded along
+/// its vertex normals from clearance - margin to clearance + bound + margin and closed by the rim walls
+/// (each boundary edge of P swept along its vertices' normals). The walls lie on the lines P_v + s n_v
+/// whatever t is, so one prism built to the largest thickness `bound` serves every field t <= bound;
+/// its inner and outer faces stay at least `margin` from Q's. The side comes from OpenVDB's
+/// inside/outside classification of a closed mesh, not from the kind of closest feature on S: near a
+/// rim where S bends or the rim turns, a point beyond the wall can have its closest point of S on an
+/// interior edge, and classifying by that leaves specks of material in the holes (seen on the forearm
+/// pattern).
+openvdb::FloatGrid::Ptr rimWallField(const mesh::TriangleMesh& band, const mesh::MeshTopology& topo, const std::vector<Vec3>& normals,
+                                     const openvdb::math::Transform& transform, double h, double clearance, double bound,
+                                     double rim_radius) {
+  // The margin keeps E's inner and outer faces farther than the rounding and the band from Q's faces,
+  // so only the rim walls shape phi.
+  const double margin = rim_radius + 4 * h;
+  const uint32_t nv = uint32_t(band.vertexCount());
+  std::vector<Vec3> points(2 * std::size_t(nv));
+  for (uint32_t v = 0; v < nv; ++v) {
+    points[v] = band.positions[v] + (clearance - margin) * normals[v];               // below: v
+    points[nv + v] = band.positions[v] + (clearance + bound + margin) * normals[v];  // above: nv + v
+  }
+  std::vector<openvdb::Vec3I> triangles;
+  triangles.reserve(2 * band.faceCount() + topo.boundary_edges.size());
+  for (const auto& tri : band.triangles) {
+    triangles.emplace_back(tri[0], tri[2], tri[1]);  // reversed: faces away from the cast
+    triangles.emplace_back(nv + tri[0], nv + tri[1], nv + tri[2]);
+  }
+  for (std::size_t k = 0; k + 1 < topo.boundary_edges.size(); k += 2) {
+    // (a, b) as its face traverses it, the face on its left seen from outside: the quad
+    // (a, b, b', a') faces away from the face.
+    const uint32_t a = topo.boundary_edges[k], b = topo.boundary_edges[k + 1];
+    triangles.emplace_back(a, b, nv + b);
+    triangles.emplace_back(a, nv + b, nv + a);
+  }
+  const auto index_points = indexSpace(points, h);
+  openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> adapter(index_points, triangles);
+  // Outside, 2 voxels are enough (beyond them phi is positive through e alone).
+  return openvdb::tools::meshToVolume<openvdb::FloatGrid>(adapter, transform, 2.0f, float(rimWallInsideBand(rim_radius, h)));
+}
+
+/// The FEA voxels of Q: centres H * c (world lattice) where phi, trilinearly interpolated, is below
+/// zero. Candidates are the centres within one level-set voxel of an inside sample (an inside point
+/// has an inside corner in its cell); face-and-corner-connected pieces of fewer than 8 voxels are
+/// left out and counted in `crumb_voxels`.
+std::vector<fea::IntCoord> sampleInside(const openvdb::FloatGrid& phi, double h, double H, std::size_t& crumb_voxels) {
+  const double ratio = h / H;
+  openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(phi.tree());
+  std::vector<std::vector<fea::IntCoord>> per_leaf(leaves.leafCount());
+  leaves.foreach([&](const openvdb::FloatTree::LeafNodeType& leaf, std::size_t n) {
+    std::vector<fea::IntCoord>& out = per_leaf[n];
+    for (auto it = leaf.cbeginValueOn(); it; ++it) {
+      if (!(*it < 0)) continue;
+      const openvdb::Coord p = it.getCoord();
+      std::array<int32_t, 3> lo, hi;
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = int32_t(std::ceil((p[a] - 1) * ratio - 1e-9));
+        hi[a] = int32_t(std::floor((p[a] + 1) * ratio + 1e-9));
+      }
+      for (int32_t z = lo[2]; z <= hi[2]; ++z)
+        for (int32_t y = lo[1]; y <= hi[1]; ++y)
+          for (int32_t x = lo[0]; x <= hi[0]; ++x) out.push_back({x, y, z});
+    }
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+  });
+  std::vector<fea::IntCoord> candidates;
+  for (const auto& v : per_leaf) candidates.insert(candidates.end(), v.begin(), v.end());
+  per_leaf = {};
+  std::sort(candidates.begin(), candidates.end());
+  candidates.erase(std::unique(candidates.begin(), candidates.end()), candidates.end());
+  std::vector<char> inside(candidates.size(), 0);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, candidates.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+    const openvdb::FloatGrid::ConstAccessor at = phi.getConstAccessor();
+    for (std::size_t i = r.begin(); i < r.end(); ++i) {
+      const fea::IntCoord& c = candidates[i];
+      const openvdb::Vec3d x(c[0] / ratio, c[1] / ratio, c[2] / ratio);  // index space of phi
+      inside[i] = openvdb::tools::BoxSampler::sample(at, x) < 0;
+    }
+  });
+  std::vector<fea::IntCoord> voxels;
+  for (std::size_t i = 0; i < candidates.size(); ++i)
+    if (inside[i]) voxels.push_back(candidates[i]);
+  // Pieces: union-find over the 26 neighbours (voxels sharing a node share FEA degrees of freedom).
+  auto key = [](const fea::IntCoord& c) {
+    return (uint64_t(uint32_t(c[0]) & 0x1FFFFF) << 42) | (uint64_t(uint32_t(c[1]) & 0x1FFFFF) << 21) | uint64_t(uint32_t(c[2]) & 0x1FFFFF);
+  };
+  std::unordered_map<uint64_t, uint32_t> index;
+  index.reserve(voxels.size());
+  for (uint32_t i = 0; i < voxels.size(); ++i) index.emplace(key(voxels[i]), i);
+  std::vector<uint32_t> parent(voxels.size());
+  for (uint32_t i = 0; i < parent.size(); ++i) parent[i] = i;
+  auto find = [&](uint32_t v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];
+    return v;
+  };
+  for (uint32_t i = 0; i < voxels.size(); ++i)
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          if (dx == 0 && dy == 0 && dz == 0) continue;
+          const auto it = index.find(key({voxels[i][0] + dx, voxels[i][1] + dy, voxels[i][2] + dz}));
+          if (it != index.end()) parent[find(it->second)] = find(i);
+        }
+  std::vector<uint32_t> size(voxels.size(), 0);
+  for (uint32_t i = 0; i < voxels.size(); ++i) ++size[find(i)];
+  std::vector<fea::IntCoord> kept;
+  kept.reserve(voxels.size());
+  crumb_voxels = 0;
+  for (uint32_t i = 0; i < voxels.size(); ++i) {
+    if (size[find(i)] >= 8)
+      kept.push_back(voxels[i]);
+    else
+      ++crumb_voxels;
+  }
+  return kept;
+}
+
 }  // namespace
 
 std::string CastSolidResult::summary() const {
@@ -381,12 +507,57 @@ std::string CastSolidResult::summary() const {
   return line;
 }
 
-CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const double> thickness_mm,
-                               const CastSolidOptions& options) {
+struct CastSolidBuilder::Impl {
+  const mesh::TriangleMesh& band;
+  mesh::MeshTopology topo;
+  std::vector<Vec3> normals;
+  bool has_walls = false;           // band has a rim (boundary edges)
+  double requested_bound = 0;       // constructor's thickness bound, mm (0: the first build's)
+  // The cached wall field and what it was built for.
+  openvdb::FloatGrid::Ptr prism;
+  double prism_h = 0, prism_clearance = 0, prism_rim_option = 0, prism_bound = 0;
+  double prism_inside_mm = 0;       // depth of its interior band, mm
+
+  explicit Impl(const mesh::TriangleMesh& m, double bound) : band(m), requested_bound(bound) {
+    mesh::requireValidMesh(band, "cast solid: band");
+    if (band.empty()) throw InputError("cast solid: the band surface has no triangles");
+    if (!(bound >= 0) || !std::isfinite(bound))
+      throw InputError("cast solid: thickness_bound_mm = " + formatNumber(bound) + ": must be a finite number of mm, >= 0 (0: the first build's)");
+    topo = mesh::buildTopology(band);
+    normals = vertexNormals(band);
+    has_walls = !topo.boundary_edges.empty();
+  }
+
+  /// The wall field for a build with these options and largest thickness; recomputed only when it
+  /// does not cover them. Returns the time spent, ms.
+  double ensureWalls(const CastSolidOptions& o, double t_max, const openvdb::math::Transform& transform, bool& reused) {
+    reused = false;
+    if (!has_walls) return 0;
+    const double h = o.voxel_size_mm;
+    if (prism && prism_h == h && prism_clearance == o.clearance_mm && prism_rim_option == o.rim_radius_mm && t_max <= prism_bound) {
+      reused = true;
+      return 0;
+    }
+    const auto start = Clock::now();
+    const double bound = std::max(t_max, requested_bound);
+    // The prism's margin and inner band are sized for the largest rounding any t <= bound asks for.
+    const double rim_radius = std::min(o.rim_radius_mm, bound / 2);
+    prism.reset();
+    prism = rimWallField(band, topo, normals, transform, h, o.clearance_mm, bound, rim_radius);
+    prism_inside_mm = rimWallInsideBand(rim_radius, h) * h;
+    prism_h = h, prism_clearance = o.clearance_mm, prism_rim_option = o.rim_radius_mm, prism_bound = bound;
+    return msSince(start);
+  }
+
+  CastSolidResult build(std::span<const double> thickness_mm, const CastSolidOptions& options);
+};
+
+CastSolidResult CastSolidBuilder::Impl::build(std::span<const double> thickness_mm, const CastSolidOptions& options) {
   const auto start = Clock::now();
   validateOptions(options);
-  mesh::requireValidMesh(band, "cast solid: band");
-  if (band.empty()) throw InputError("cast solid: the band surface has no triangles");
+  if (!(options.analysis_voxel_size_mm >= 0) || !std::isfinite(options.analysis_voxel_size_mm))
+    throw InputError("cast solid: analysis_voxel_size_mm = " + formatNumber(options.analysis_voxel_size_mm) +
+                     ": must be a finite number of mm, >= 0 (0: no FEA voxels)");
   const double h = options.voxel_size_mm;
   CastSolidResult result;
   std::tie(result.thickness_min_mm, result.thickness_max_mm) = validateThickness(thickness_mm, band.vertexCount(), h);
@@ -395,8 +566,6 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
 
   // --- The mid-surface S: every vertex of P moved along its normal by clearance + t/2. Q is the set of
   // points within t/2 of S (measured across the wall), cut off at P's rim walls.
-  const mesh::MeshTopology topo = mesh::buildTopology(band);
-  const std::vector<Vec3> normals = vertexNormals(band);
   const CubicThickness thickness(band, topo, normals, thickness_mm);
   std::vector<Vec3> mid(band.vertexCount());
   for (std::size_t v = 0; v < band.vertexCount(); ++v)
@@ -410,47 +579,13 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
   result.distance_ms = msSince(start);
   reportProgress(options.progress, stage, 0.3);
 
-  // --- The prism E: P extruded along its vertex normals from below the inner face to beyond the outer
-  // face by a margin, closed by the rim walls (each boundary edge of P swept along its vertices'
-  // normals). Its signed distance e says on which side of the rim walls a point lies and how far from
-  // the nearest wall. The side comes from OpenVDB's inside/outside classification of a closed mesh,
-  // not from the kind of closest feature on S: near a rim where S bends or the rim turns, a point
-  // beyond the wall can have its closest point of S on an interior edge, and classifying by that
-  // leaves specks of material in the holes (seen on the forearm pattern).
+  // --- The rim walls' signed distance e (rimWallField): on which side of the rim walls a point lies
+  // and how far from the nearest wall.
   const double rim_radius = std::min(options.rim_radius_mm, result.thickness_max_mm / 2);
   result.rim_radius_mm = rim_radius;
-  // The margin keeps E's inner and outer faces farther than the rounding and the band from Q's faces,
-  // so only the rim walls shape phi.
-  const double margin = rim_radius + 4 * h;
-  openvdb::FloatGrid::Ptr prism;
-  if (!topo.boundary_edges.empty()) {
-    const uint32_t nv = uint32_t(band.vertexCount());
-    std::vector<Vec3> points(2 * std::size_t(nv));
-    for (uint32_t v = 0; v < nv; ++v) {
-      const Vec3 up = (thickness_mm[v] / 2 + margin) * normals[v];
-      points[v] = mid[v] - up;       // below: v
-      points[nv + v] = mid[v] + up;  // above: nv + v
-    }
-    std::vector<openvdb::Vec3I> triangles;
-    triangles.reserve(2 * band.faceCount() + topo.boundary_edges.size());
-    for (const auto& tri : band.triangles) {
-      triangles.emplace_back(tri[0], tri[2], tri[1]);  // reversed: faces away from the cast
-      triangles.emplace_back(nv + tri[0], nv + tri[1], nv + tri[2]);
-    }
-    for (std::size_t k = 0; k + 1 < topo.boundary_edges.size(); k += 2) {
-      // (a, b) as its face traverses it, the face on its left seen from outside: the quad
-      // (a, b, b', a') faces away from the face.
-      const uint32_t a = topo.boundary_edges[k], b = topo.boundary_edges[k + 1];
-      triangles.emplace_back(a, b, nv + b);
-      triangles.emplace_back(a, nv + b, nv + a);
-    }
-    const auto index_points = indexSpace(points, h);
-    openvdb::tools::QuadAndTriangleDataAdapter<openvdb::Vec3s, openvdb::Vec3I> adapter(index_points, triangles);
-    // Outside, 2 voxels are enough (beyond them phi is positive through e alone); inside, the rounding
-    // needs the distance to the wall up to rim_radius, plus the polygonizer's 3 voxels.
-    prism = openvdb::tools::meshToVolume<openvdb::FloatGrid>(adapter, *transform, 2.0f, float(rim_radius / h + 3));
-  }
-  result.walls_ms = msSince(start) - result.distance_ms;
+  result.walls_ms = ensureWalls(options, result.thickness_max_mm, *transform, result.walls_reused);
+  const openvdb::FloatGrid::Ptr prism = has_walls ? this->prism : nullptr;
+  const double wall_depth_mm = prism_inside_mm;
   reportProgress(options.progress, stage, 0.45);
 
   // --- The field phi (mm, negative inside Q) on the voxels of S's narrow band:
@@ -487,9 +622,16 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
         const Vec3 w = closestBarycentric(x, mid[tri[0]], mid[tri[1]], mid[tri[2]]);
         const double d = (x - (w[0] * mid[tri[0]] + w[1] * mid[tri[1]] + w[2] * mid[tri[2]])).norm();
         const double t = thickness(f, w);
-        // Beyond E's band a point is deep inside the walls (e = -rim_radius - 3 voxels, too deep to
-        // matter) or beyond one (e > 0). A band with no rim has no walls: e = -infinity.
-        const double e = prism_at ? double(prism_at->getValue(ijk)) : -std::numeric_limits<double>::infinity();
+        // Beyond E's band a point is deep inside the walls or beyond one. OpenVDB gives both the
+        // exterior background magnitude; inside, the band's depth is used instead: at least that far
+        // from every wall, so phi stays a lower bound on the depth in Q (which the halves' pin test
+        // reads) and never affects the zero level (the band is deeper than the rounding). A band with
+        // no rim has no walls: e = -infinity.
+        double e = -std::numeric_limits<double>::infinity();
+        if (prism_at) {
+          float value = 0;
+          e = prism_at->probeValue(ijk, value) ? double(value) : value < 0 ? -wall_depth_mm : double(value);
+        }
         double value = std::clamp(roundedProfile(e, d - t / 2, std::min(rim_radius, t / 2)), -band_mm, band_mm);
         // A sample on (or within float rounding of) the zero level puts the polygonizer's edge crossings
         // on the voxel itself, and the points of all cells around it coincide: zero-area triangles and
@@ -501,9 +643,19 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
     });
   }
   result.active_voxels = std::size_t(phi->activeVoxelCount());
-  prism.reset();
   result.level_set_ms = msSince(start);
   reportProgress(options.progress, stage, 0.6);
+
+  if (options.analysis_voxel_size_mm > 0) {
+    const auto sampling_start = Clock::now();
+    std::vector<fea::IntCoord> centres = sampleInside(*phi, h, options.analysis_voxel_size_mm, result.analysis_crumb_voxels);
+    if (centres.empty())
+      throw InputError("cast solid: analysis_voxel_size_mm = " + formatNumber(options.analysis_voxel_size_mm) +
+                       " mm: no FEA voxel centre lies inside the solid (it is thinner than a voxel)");
+    result.analysis_grid =
+        fea::voxelGridFromCentres(std::move(centres), options.analysis_voxel_size_mm, options.analysis_max_dimension, "cast solid");
+    result.sampling_ms = msSince(sampling_start);
+  }
 
   // --- Polygonize the zero level (OpenVDB's dual marching cubes, adaptivity 0: all quads, welded,
   // manifold), split each quad along its shorter diagonal, and orient outward by the sign of the
@@ -514,6 +666,12 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
     std::vector<openvdb::Vec3I> triangles;
     std::vector<openvdb::Vec4I> quads;
     openvdb::tools::volumeToMesh(*phi, points, triangles, quads, 0.0, 0.0, false);
+    if (options.keep_level_set) {
+      auto kept = std::make_shared<SolidLevelSet>();
+      kept->grid = phi;
+      kept->voxel_size_mm = h;
+      result.level_set = std::move(kept);
+    }
     phi.reset();
     mesh::TriangleMesh& q = result.solid;
     q.positions.resize(points.size());
@@ -568,6 +726,24 @@ CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const d
   result.build_ms = msSince(start);
   reportProgress(options.progress, stage, 1.0);
   return result;
+}
+
+
+CastSolidBuilder::CastSolidBuilder(const mesh::TriangleMesh& band, double thickness_bound_mm)
+    : impl_(std::make_unique<Impl>(band, thickness_bound_mm)) {}
+CastSolidBuilder::~CastSolidBuilder() = default;
+CastSolidBuilder::CastSolidBuilder(CastSolidBuilder&&) noexcept = default;
+CastSolidBuilder& CastSolidBuilder::operator=(CastSolidBuilder&&) noexcept = default;
+CastSolidResult CastSolidBuilder::build(std::span<const double> thickness_mm, const CastSolidOptions& options) {
+  return impl_->build(thickness_mm, options);
+}
+const mesh::TriangleMesh& CastSolidBuilder::band() const { return impl_->band; }
+
+CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const double> thickness_mm,
+                               const CastSolidOptions& options) {
+  validateOptions(options);
+  CastSolidBuilder builder(band);
+  return builder.build(thickness_mm, options);
 }
 
 }  // namespace castforge::solid

@@ -8,19 +8,26 @@
 //   castforge::solid::CastSolidResult q = castforge::solid::buildCastSolid(band, t, {.voxel_size_mm = 0.5});
 //   // q.solid: closed, manifold, outward; q.volume_mm3, q.weight_g
 //
+//   castforge::solid::CastSolidBuilder builder(band, 6.0);  // many thickness fields on one band, t <= 6 mm
+//   q = builder.build(t, {.analysis_voxel_size_mm = 1.0});  // q.analysis_grid: Q's 1 mm FEA voxels
+//
 // Shape: Q is the extrusion of P along its normals from clearance to clearance + t(x). The rim walls
 // (hole rims and cut ends) follow the normal of P, so the holes keep the size they have on P (the
 // paper: "extrusion ... along the surface normals ... can keep the dimension of holes"); their two
 // edges are rounded with radius rim_radius_mm. Method, accuracy and limits: docs/cast-solid.md.
 
 #include <cstddef>
+#include <memory>
 #include <span>
 #include <string>
 
 #include "core/progress.h"
+#include "fea/voxel_grid.h"
 #include "mesh/triangle_mesh.h"
 
 namespace castforge::solid {
+
+struct SolidLevelSet;  // OpenVDB's grid, opaque here (solid/detail/solid_level_set.h)
 
 struct CastSolidOptions {
   /// Level-set resolution, mm (the issue asks for at most 0.5). The thinnest t must span 2 voxels.
@@ -35,6 +42,14 @@ struct CastSolidOptions {
   double density_g_per_cm3 = 1.25;
   /// Run the CGAL self-intersection test on the result (the costliest check, ~1/3 of the build).
   bool check_self_intersections = true;
+  /// Also return Q as FEA voxels of this size, mm (0: none): the voxels whose centres (the world
+  /// lattice voxel size x integers, as fea::voxelizeSolid) have the level set below zero, sampled
+  /// trilinearly from the field itself instead of voxelizing the polygonized mesh again.
+  double analysis_voxel_size_mm = 0;
+  int analysis_max_dimension = 256;  ///< most FEA voxels along an axis (fea::voxelizeSolid's limit)
+  /// Keep the level set in the result (CastSolidResult::level_set) so splitCast can cut the halves
+  /// from it instead of computing Q's distance field again from the mesh.
+  bool keep_level_set = false;
   /// Called as stage "cast solid" with the fraction done; returning false throws castforge::Cancelled.
   Progress progress = nullptr;
 };
@@ -55,9 +70,17 @@ struct CastSolidResult {
   std::size_t dropped_crumbs = 0;
   double dropped_crumb_volume_mm3 = 0;
   std::size_t active_voxels = 0;   ///< voxels of the narrow band the level set was evaluated on
+  /// With options.analysis_voxel_size_mm > 0: Q's FEA voxels, less face-and-corner-connected pieces
+  /// of fewer than 8 voxels (the FEA-size crumbs, as the mesh drops its own).
+  fea::VoxelGrid analysis_grid;
+  std::size_t analysis_crumb_voxels = 0;  ///< FEA voxels of those pieces, left out
+  /// With options.keep_level_set: Q's level set (shared, read-only; splitCast uses it).
+  std::shared_ptr<const SolidLevelSet> level_set;
+  bool walls_reused = false;       ///< the rim-wall field came from an earlier build of the same builder
   double level_set_ms = 0;         ///< distance fields and the thickness-scaled field, in all
   double distance_ms = 0;          ///< of which: the distance to the mid-surface (OpenVDB meshToVolume)
-  double walls_ms = 0;             ///< of which: the signed distance to the extruded rim walls
+  double walls_ms = 0;             ///< of which: the signed distance to the extruded rim walls (0 when reused)
+  double sampling_ms = 0;          ///< FEA voxels from the level set (analysis_voxel_size_mm > 0)
   double meshing_ms = 0;           ///< polygonization and orientation
   double inspect_ms = 0;           ///< inspectMesh (closed, manifold, self-intersections)
   double build_ms = 0;             ///< total wall time of buildCastSolid
@@ -76,5 +99,30 @@ struct CastSolidResult {
 /// construction, for any input, so that is a bug); Cancelled from the progress callback.
 CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const double> thickness_mm,
                                const CastSolidOptions& options = {});
+
+/// Builds Q from many thickness fields on one band P (the structural loop, the uniform-thickness
+/// search): keeps what does not depend on t -- P's topology and normals, and the signed distance to
+/// the rim walls, which lie on P's rim lines swept along the normals whatever t is, so one field
+/// extruded to the largest thickness serves every t below it. That field is about half of a build.
+/// build(t, options) gives the same solid as buildCastSolid(band, t, options) (the walls' extent
+/// differs, their shape does not); it recomputes the walls when t exceeds the thickness they cover
+/// or the voxel size, clearance or rim radius changed. Not thread-safe: one build at a time.
+class CastSolidBuilder {
+ public:
+  /// @param band                as for buildCastSolid; kept by reference: it must outlive the builder
+  /// @param thickness_bound_mm  the largest thickness the wall field is built for (0: that of the first build)
+  explicit CastSolidBuilder(const mesh::TriangleMesh& band, double thickness_bound_mm = 0);
+  ~CastSolidBuilder();
+  CastSolidBuilder(CastSolidBuilder&&) noexcept;
+  CastSolidBuilder& operator=(CastSolidBuilder&&) noexcept;
+
+  /// Throws as buildCastSolid.
+  CastSolidResult build(std::span<const double> thickness_mm, const CastSolidOptions& options = {});
+  const mesh::TriangleMesh& band() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 }  // namespace castforge::solid

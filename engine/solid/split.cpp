@@ -19,6 +19,7 @@
 #include "core/error.h"
 #include "core/text.h"
 #include "mesh/mesh_repair.h"
+#include "solid/detail/solid_level_set.h"
 
 namespace castforge::solid {
 namespace {
@@ -278,7 +279,7 @@ std::size_t dropSpecks(mesh::TriangleMesh& m, double min_volume) {
 
 /// The half's level set from Q's (already densified near the tools), meshed at 0.
 mesh::TriangleMesh meshHalf(const openvdb::FloatGrid& q_grid, const Tools& tools, double h, double ex, double in,
-                            std::size_t& specks) {
+                            double speck_volume, std::size_t& specks) {
   openvdb::FloatGrid::Ptr grid = q_grid.deepCopy();
   const double reach = in + ex + h;
   // Every voxel of every leaf, active or not: inactive voxels next to the band carry only a sign in
@@ -331,7 +332,7 @@ mesh::TriangleMesh meshHalf(const openvdb::FloatGrid& q_grid, const Tools& tools
       m.triangles.push_back({q[1], q[2], q[3]});
     }
   }
-  specks += dropSpecks(m, h * h * h);
+  specks += dropSpecks(m, speck_volume);
   // OpenVDB's polygon winding is consistent over the whole surface; make it outward (CCW seen from
   // outside, positive volume) as every castforge mesh is.
   if (signedVolume(m) < 0)
@@ -439,7 +440,75 @@ LimbAxis limbAxis(const mesh::TriangleMesh& surface) {
   return {mean, d};
 }
 
-SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis_in, const SplitOptions& options) {
+namespace {
+
+/// Q's level set (buildCastSolid's phi) in the form the split works on: values clamped to the band
+/// [-in, ex], voxels beyond it inactive with only their sign kept.
+openvdb::FloatGrid::Ptr splitBand(const openvdb::FloatGrid& phi, double ex, double in) {
+  openvdb::FloatGrid::Ptr grid = phi.deepCopy();
+  openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
+  leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
+    for (openvdb::Index i = 0; i < openvdb::FloatTree::LeafNodeType::SIZE; ++i) {
+      if (!leaf.isValueOn(i)) continue;
+      const double v = leaf.getValue(i);
+      if (v >= ex)
+        leaf.setValueOff(i, float(ex));
+      else if (v <= -in)
+        leaf.setValueOff(i, float(-in));
+    }
+  });
+  return grid;
+}
+
+/// Q's signed distance near the cutting plane, where pins and slots are placed (|n . (x - o)| <=
+/// slab): the unsigned distance to the polygonized solid (its triangles within slab + in of the
+/// plane) signed by the level set; elsewhere the level set as it is. The level set itself is no
+/// distance deep inside Q: its value is the depth below the faces or the distance to the nearest rim
+/// wall, whichever is less, and the walls of a hole too narrow to open at the level set's resolution
+/// still count although the solid has no hole there -- on the forearm demo that cost 3 of 6 pins.
+openvdb::FloatGrid::Ptr placementField(const mesh::TriangleMesh& solid, const openvdb::FloatGrid& band, const Vec3& n, const Vec3& o,
+                                       double slab, double h, double ex, double in, const openvdb::math::Transform& transform) {
+  const double reach = slab + in + h;
+  std::vector<uint32_t> index(solid.vertexCount(), UINT32_MAX);
+  std::vector<openvdb::Vec3s> points;
+  std::vector<openvdb::Vec3I> triangles;
+  auto vertex = [&](uint32_t v) {
+    if (index[v] == UINT32_MAX) {
+      index[v] = uint32_t(points.size());
+      const Vec3& p = solid.positions[v];
+      points.emplace_back(float(p.x()), float(p.y()), float(p.z()));
+    }
+    return index[v];
+  };
+  for (const auto& t : solid.triangles) {
+    bool near = false;
+    for (uint32_t v : t) near |= std::abs(n.dot(solid.positions[v] - o)) <= reach;
+    if (near) triangles.emplace_back(vertex(t[0]), vertex(t[1]), vertex(t[2]));
+  }
+  openvdb::FloatGrid::Ptr out = band.deepCopy();
+  if (triangles.empty()) return out;
+  const openvdb::FloatGrid::Ptr udf = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(
+      transform, points, triangles, std::vector<openvdb::Vec4I>(), float(in / h));
+  openvdb::tree::LeafManager<openvdb::FloatTree> leaves(out->tree());
+  leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, std::size_t) {
+    const openvdb::FloatGrid::ConstAccessor distance = udf->getConstAccessor();
+    for (openvdb::Index i = 0; i < openvdb::FloatTree::LeafNodeType::SIZE; ++i) {
+      const openvdb::Coord c = leaf.offsetToGlobalCoord(i);
+      if (std::abs(n.dot(h * Vec3(c.x(), c.y(), c.z()) - o)) > slab) continue;
+      const double sign = leaf.getValue(i) < 0 ? -1.0 : 1.0;
+      float u = 0;
+      const double value = distance.probeValue(c, u) ? sign * double(u) : sign < 0 ? -in : ex;
+      if (value > -in && value < ex)
+        leaf.setValueOn(i, float(value));
+      else
+        leaf.setValueOff(i, float(std::clamp(value, -in, ex)));
+    }
+  });
+  return out;
+}
+
+SplitResult splitImpl(const mesh::TriangleMesh& solid, const SolidLevelSet* level_set, bool known_closed, const LimbAxis& axis_in,
+                      const SplitOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   validate(options);
   mesh::requireValidMesh(solid, "splitCast");
@@ -448,7 +517,7 @@ SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis_in, 
     throw InputError("splitCast: the limb axis needs a finite point and a non-zero direction (direction = (" +
                      formatNumber(axis_in.direction.x()) + ", " + formatNumber(axis_in.direction.y()) + ", " +
                      formatNumber(axis_in.direction.z()) + "))");
-  {
+  if (!known_closed) {
     const mesh::MeshReport report = mesh::inspectMesh(solid, {.self_intersections = false});
     if (!report.closed)
       throw InputError("splitCast: the solid is not closed: it has " + std::to_string(report.boundary_edges) +
@@ -501,21 +570,36 @@ SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis_in, 
   const float in_voxels = float(std::ceil(pin_depth / h) + 3);
   const double ex = ex_voxels * h, in = in_voxels * h;
   const auto transform = openvdb::math::Transform::createLinearTransform(h);
-  std::vector<openvdb::Vec3s> points(solid.vertexCount());
-  for (std::size_t v = 0; v < points.size(); ++v)
-    points[v] = openvdb::Vec3s(float(solid.positions[v].x()), float(solid.positions[v].y()), float(solid.positions[v].z()));
-  std::vector<openvdb::Vec3I> triangles(solid.faceCount());
-  for (std::size_t f = 0; f < triangles.size(); ++f)
-    triangles[f] = openvdb::Vec3I(solid.triangles[f][0], solid.triangles[f][1], solid.triangles[f][2]);
-  openvdb::FloatGrid::Ptr q_grid = openvdb::tools::meshToSignedDistanceField<openvdb::FloatGrid>(
-      *transform, points, triangles, std::vector<openvdb::Vec4I>(), ex_voxels, in_voxels);
-  points.clear();
-  triangles.clear();
+  // From the level set Q was polygonized from when there is one at this resolution; else Q's signed
+  // distance from the mesh. The level set still holds the crumbs the mesh dropped (pieces below 8
+  // voxels of volume), so the halves drop specks by the same rule; from a mesh only sub-voxel specks.
+  const bool from_level_set = level_set && level_set->grid && level_set->voxel_size_mm == h;
+  const double speck_volume = (from_level_set ? 8 : 1) * h * h * h;
+  openvdb::FloatGrid::Ptr q_grid;
+  if (from_level_set) {
+    q_grid = splitBand(*level_set->grid, ex, in);
+  } else {
+    std::vector<openvdb::Vec3s> points(solid.vertexCount());
+    for (std::size_t v = 0; v < points.size(); ++v)
+      points[v] = openvdb::Vec3s(float(solid.positions[v].x()), float(solid.positions[v].y()), float(solid.positions[v].z()));
+    std::vector<openvdb::Vec3I> triangles(solid.faceCount());
+    for (std::size_t f = 0; f < triangles.size(); ++f)
+      triangles[f] = openvdb::Vec3I(solid.triangles[f][0], solid.triangles[f][1], solid.triangles[f][2]);
+    q_grid = openvdb::tools::meshToSignedDistanceField<openvdb::FloatGrid>(
+        *transform, points, triangles, std::vector<openvdb::Vec4I>(), ex_voxels, in_voxels);
+    points.clear();
+    triangles.clear();
+  }
   reportProgress(options.progress, kStage, 0.25);
   // The sampler holds an accessor on Q's tree: it lives only through placement, before the tree is
   // densified.
   std::optional<SolidField> phi_holder;
-  phi_holder.emplace(q_grid, h, ex, in);
+  if (from_level_set) {
+    const double slab = std::max(L + c, options.slot_seam_distance_mm + options.slot_height_mm / 2 + options.slot_rim_mm) + 2 * h;
+    phi_holder.emplace(placementField(solid, *q_grid, n, o, slab, h, ex, in, *transform), h, ex, in);
+  } else {
+    phi_holder.emplace(q_grid, h, ex, in);
+  }
   const SolidField& phi = *phi_holder;
   const double step = h / 2;
   const double ray_range = rho_max + 2 * h;
@@ -660,9 +744,9 @@ SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis_in, 
   }
   reportProgress(options.progress, kStage, 0.5);
 
-  result.half_a = meshHalf(*q_grid, tools_a, h, ex, in, result.dropped_specks);
+  result.half_a = meshHalf(*q_grid, tools_a, h, ex, in, speck_volume, result.dropped_specks);
   reportProgress(options.progress, kStage, 0.6);
-  result.half_b = meshHalf(*q_grid, tools_b, h, ex, in, result.dropped_specks);
+  result.half_b = meshHalf(*q_grid, tools_b, h, ex, in, speck_volume, result.dropped_specks);
   reportProgress(options.progress, kStage, 0.7);
   q_grid.reset();
 
@@ -676,6 +760,17 @@ SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis_in, 
   reportProgress(options.progress, kStage, 1.0);
   result.build_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return result;
+}
+
+}  // namespace
+
+SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis, const SplitOptions& options) {
+  return splitImpl(solid, nullptr, false, axis, options);
+}
+
+SplitResult splitCast(const CastSolidResult& q, const LimbAxis& axis, const SplitOptions& options) {
+  // buildCastSolid verified closed and manifold (it throws otherwise).
+  return splitImpl(q.solid, q.level_set.get(), q.closed && q.manifold, axis, options);
 }
 
 }  // namespace castforge::solid

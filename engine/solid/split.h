@@ -24,6 +24,7 @@
 
 #include "core/progress.h"
 #include "mesh/triangle_mesh.h"
+#include "solid/cast_solid.h"
 
 namespace castforge::solid {
 
@@ -118,5 +119,11 @@ struct SplitResult {
 /// comes out empty, not closed, not manifold, self-intersecting or inside out (a bug or a resolution
 /// too coarse for the solid's features); Cancelled from the progress callback.
 SplitResult splitCast(const mesh::TriangleMesh& solid, const LimbAxis& axis, const SplitOptions& options = {});
+
+/// The same for a cast solid from buildCastSolid / CastSolidBuilder: when it kept its level set
+/// (CastSolidOptions::keep_level_set) at options.voxel_size_mm, the halves are cut from that field
+/// (no second distance field of the 10^6-triangle mesh, and the halves follow the very field Q was
+/// polygonized from); otherwise from q.solid as above.
+SplitResult splitCast(const CastSolidResult& q, const LimbAxis& axis, const SplitOptions& options = {});
 
 }  // namespace castforge::solid

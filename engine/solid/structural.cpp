@@ -102,9 +102,17 @@ Eigen::Vector3d voxelCentre(const fea::HexLevel& level, std::size_t e) {
 }  // namespace
 
 CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOptions& options) {
+  const auto t = Clock::now();
+  fea::VoxelGrid grid = fea::voxelizeSolid(solid, options.voxel_size_mm, options.max_dimension);
+  const double voxelize_ms = msSince(t);
+  CastAnalysis a = analyzeCast(std::move(grid), options);
+  a.voxelize_ms += voxelize_ms;
+  return a;
+}
+
+CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options) {
   CastAnalysis a;
   auto t = Clock::now();
-  fea::VoxelGrid grid = fea::voxelizeSolid(solid, options.voxel_size_mm, options.max_dimension);
   a.level = fea::buildHexLevel(grid);
   fea::LoadCaseSpec spec;
   spec.source = "3-point bending preset";
@@ -268,6 +276,13 @@ std::vector<double> harmonicThickness(const mesh::TriangleMesh& band, const std:
 
 StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const StructuralOptions& options) {
   validate(options);
+  CastSolidBuilder builder(band, options.t_max_mm);
+  return enhanceStructure(builder, options);
+}
+
+StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOptions& options) {
+  validate(options);
+  const mesh::TriangleMesh& band = builder.band();
   const std::size_t V = band.vertexCount();
   if (V == 0 || band.faceCount() == 0) throw InputError("structural enhancement: the band surface is empty");
   StructuralResult result;
@@ -283,6 +298,8 @@ StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const Structur
   // The self-intersection test (a third of a build) runs once, on the solid the loop returns.
   CastSolidOptions solid_options = options.solid;
   solid_options.check_self_intersections = false;
+  solid_options.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
+  solid_options.analysis_max_dimension = options.analysis.max_dimension;
   const int rings = int(std::ceil((options.t_max_mm + options.solid.clearance_mm + 2 * options.analysis.voxel_size_mm) / 2.0)) + 1;
 
   for (int it = 1; it <= options.max_iterations; ++it) {
@@ -293,12 +310,13 @@ StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const Structur
     h.t_max_mm = *std::max_element(t.begin(), t.end());
     for (const double x : t) h.t_mean_mm += x / double(V);
     auto clock = Clock::now();
-    CastSolidResult q = buildCastSolid(band, t, solid_options);
+    CastSolidResult q = builder.build(t, solid_options);
     h.solid_ms = msSince(clock);
     h.weight_g = q.weight_g;
     h.volume_mm3 = q.volume_mm3;
     clock = Clock::now();
-    CastAnalysis a = analyzeCast(q.solid, options.analysis);
+    CastAnalysis a = analyzeCast(std::move(q.analysis_grid), options.analysis);
+    a.voxelize_ms += q.sampling_ms;
     h.fea_ms = msSince(clock);
     h.peak_von_mises_mpa = a.peak_von_mises_mpa;
     h.stiffness_n_per_mm = a.stiffness_n_per_mm;
@@ -403,14 +421,25 @@ StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const Structur
 UniformThicknessCast uniformThicknessAtWeight(const mesh::TriangleMesh& band, double target_weight_g,
                                               const StructuralOptions& options, double initial_thickness_mm) {
   validate(options);
+  CastSolidBuilder builder(band, options.t_max_mm);
+  return uniformThicknessAtWeight(builder, target_weight_g, options, initial_thickness_mm);
+}
+
+UniformThicknessCast uniformThicknessAtWeight(CastSolidBuilder& builder, double target_weight_g,
+                                              const StructuralOptions& options, double initial_thickness_mm) {
+  validate(options);
   checkPositive(target_weight_g, "target_weight_g");
+  const mesh::TriangleMesh& band = builder.band();
   UniformThicknessCast u;
   // The search's solids are compared, not printed: the costly self-intersection test is skipped.
   CastSolidOptions solid_options = options.solid;
   solid_options.check_self_intersections = false;
+  solid_options.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
+  solid_options.analysis_max_dimension = options.analysis.max_dimension;
+  solid_options.keep_level_set = false;
   auto build = [&](double thickness) {
     ++u.solid_builds;
-    return buildCastSolid(band, std::vector<double>(band.vertexCount(), thickness), solid_options);
+    return builder.build(std::vector<double>(band.vertexCount(), thickness), solid_options);
   };
   // The weight is nearly proportional to t (faces ~ t, rims ~ t^2, small): a proportional step from
   // the guess, then secant steps.
@@ -435,7 +464,9 @@ UniformThicknessCast uniformThicknessAtWeight(const mesh::TriangleMesh& band, do
   u.thickness_mm = first ? t0 : t1;
   u.solid = first ? std::move(q0) : std::move(q1);
   u.weight_error = (u.solid.weight_g - target_weight_g) / target_weight_g;
-  u.analysis = analyzeCast(u.solid.solid, options.analysis);
+  const double sampling_ms = u.solid.sampling_ms;
+  u.analysis = analyzeCast(std::move(u.solid.analysis_grid), options.analysis);
+  u.analysis.voxelize_ms += sampling_ms;
   return u;
 }
 

@@ -8,6 +8,8 @@
 //   StructuralResult s = enhanceStructure(band);                     // t_min 4, t_max 6, delta_t 0.5 mm
 //   s.thickness_mm;       // per band vertex; s.solid.solid is the final Q, s.analysis its FEA
 //   UniformThicknessCast u = uniformThicknessAtWeight(band, s.solid.weight_g, {});  // Fig. 7b / Fig. 17
+//   CastSolidBuilder builder(band, 6.0);  // or both on one builder: the rim walls are computed once
+//   s = enhanceStructure(builder); u = uniformThicknessAtWeight(builder, s.solid.weight_g);
 //
 // Units: mm, N, MPa, g. Method, choices and limits: docs/structural.md.
 
@@ -63,6 +65,9 @@ struct CastAnalysis {
 /// InputError when the solid is not closed or a loaded / held part is not held against rigid motion,
 /// fea::NonConvergence when the solver fails.
 CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOptions& options = {});
+/// The same on voxels already made (e.g. CastSolidResult::analysis_grid, sampled from Q's level set at
+/// options.voxel_size_mm); voxelize_ms is then the load case and the support check only.
+CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options = {});
 
 struct StructuralOptions {
   double t_min_mm = 4.0;        ///< starting and smallest thickness (the paper: 4 mm)
@@ -114,6 +119,9 @@ struct StructuralResult {
 /// Ending at t_max with stress above sigma_bar is a result (risky_set_empty = false, stop_reason says
 /// so), not an error: the caller reports it.
 StructuralResult enhanceStructure(const mesh::TriangleMesh& band, const StructuralOptions& options = {});
+/// The same with a builder of Q over the band (its rim walls reused by every iteration and by a later
+/// uniformThicknessAtWeight on the same builder). The FEA voxels come from each Q's level set.
+StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOptions& options = {});
 
 /// Eq. 8: the harmonic field (cotangent Laplacian of the band, Neumann at the hole rims) with t =
 /// `values` at the vertices where `constrained` is non-zero, clamped to [lo, hi]. Vertices of a part of
@@ -139,6 +147,8 @@ struct UniformThicknessCast {
 /// 0 = (t_min + t_max) / 2: a proportional step, then secant steps, until within 0.5 % or 5 builds),
 /// then analyses it like the loop does. The search skips the self-intersection test of its solids.
 UniformThicknessCast uniformThicknessAtWeight(const mesh::TriangleMesh& band, double target_weight_g,
+                                              const StructuralOptions& options = {}, double initial_thickness_mm = 0);
+UniformThicknessCast uniformThicknessAtWeight(CastSolidBuilder& builder, double target_weight_g,
                                               const StructuralOptions& options = {}, double initial_thickness_mm = 0);
 
 }  // namespace castforge::solid

@@ -137,8 +137,12 @@ TEST(StructuralEnhancement, thickens_where_the_stress_is_high_until_the_risky_se
   // loop must thicken at least once, and stop with every voxel outside the contact zone below sigma_bar.
   const mesh::TriangleMesh band = tube(16, 120, 72, 60);
   StructuralOptions o = fastOptions();
-  const CastSolidResult first = buildCastSolid(band, std::vector<double>(band.vertexCount(), o.t_min_mm), o.solid);
-  const CastAnalysis a = analyzeCast(first.solid, o.analysis);
+  // Analysed as the loop analyses (FEA voxels sampled from the level set), so the loop's first
+  // iteration must reproduce it exactly.
+  CastSolidOptions first_options = o.solid;
+  first_options.analysis_voxel_size_mm = o.analysis.voxel_size_mm;
+  CastSolidResult first = buildCastSolid(band, std::vector<double>(band.vertexCount(), o.t_min_mm), first_options);
+  const CastAnalysis a = analyzeCast(std::move(first.analysis_grid), o.analysis);
   ASSERT_GT(a.peak_von_mises_mpa, 0);
   o.sigma_bar_mpa = 0.85 * a.peak_von_mises_mpa;
   const StructuralResult s = enhanceStructure(band, o);
