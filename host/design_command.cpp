@@ -5,6 +5,8 @@
 #include <unistd.h>
 
 #include <Eigen/Eigenvalues>
+#include <tbb/parallel_invoke.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -476,21 +478,25 @@ void runDesign(const DesignJob& job) {
   po.max_iterations = job.pattern_max_iterations;
   po.progress = progress;
   const std::vector<double> uniform_rho(region.vertexCount(), 1.0);  // paper 1: uniform CVT density
-  const pattern::PatternResult optimized = pattern::optimizePattern(region, sensitivity.C, uniform_rho, po);
+  // One preparation (band neighbourhoods, geodesic solver, colouring) for the optimized pattern and
+  // every trial of the baseline's search.
+  pattern::PatternOptimizer optimizer(region, sensitivity.C, uniform_rho, po.band_width_mm, po.backend);
+  const pattern::PatternResult optimized = optimizer.run(po);
   pattern::GeodesicVoronoiOptions geodesic;
   pattern::GeodesicVoronoiSolver solver(region, geodesic);
   Band band = makeBand(solver, region, optimized.tessellation, job.r_mm);
   lap("pattern");
+
   printer.report("uniform pattern", 0);
   std::optional<pattern::UniformBaselineResult> baseline;
   try {
-    baseline = pattern::uniformBaseline(region, sensitivity.C, uniform_rho, po, optimized.energies.covered_area);
+    baseline = pattern::uniformBaseline(optimizer, po, optimized.energies.covered_area);
   } catch (const InputError& e) {
     warnings.push_back(std::string("no uniform pattern baseline: ") + e.what());
   }
   lap("uniform_pattern");
 
-  // 3. Structural enhancement (Eq. 8) and the uniform-thickness cast of the same weight.
+  // 3. Structural enhancement (Eq. 8) and the uniform-thickness cast of the same weight; 4. the halves.
   solid::StructuralOptions so = job.structural;
   so.solid.density_g_per_cm3 = job.material == "pla" ? 1.25 : 0.946;
   so.analysis.material = job.material == "pla" ? fea::Material{3500, 0.36, "PLA"} : fea::Material{1500, 0.42, "PP"};
@@ -499,27 +505,43 @@ void runDesign(const DesignJob& job) {
   so.solid.keep_level_set = true;  // the split cuts the halves from Q's own level set
   // One builder for both: the rim walls of P, about half of every solid build, are computed once.
   solid::CastSolidBuilder builder(band.surface, so.t_max_mm);
-  const solid::StructuralResult structural = solid::enhanceStructure(builder, so);
-  if (!structural.risky_set_empty) warnings.push_back("structural enhancement: " + structural.stop_reason);
-  if (structural.solid.self_intersecting)
-    warnings.push_back("cast solid: the final solid has self-intersecting faces (a slicer may repair them; see docs/cast-solid.md)");
-  lap("structural");
-  printer.report("uniform thickness", 0);
-  double mean_thickness = 0;
-  for (const double t : structural.thickness_mm) mean_thickness += t / double(structural.thickness_mm.size());
-  const solid::UniformThicknessCast uniform =
-      solid::uniformThicknessAtWeight(builder, structural.solid.weight_g, so, mean_thickness);
-  lap("uniform_thickness");
+  // The final solid's checks (closed, manifold, and CGAL's self-intersection test, mostly serial,
+  // ~3-4 s on the demo) run beside the uniform-thickness comparison instead of at the end of the loop.
+  so.verify_final_solid = false;
+  solid::StructuralResult structural;
+  std::optional<solid::UniformThicknessCast> uniform_cast;
+  std::optional<solid::SplitResult> halves_result;
+  double self_intersection_s = 0;
+  {
+    structural = solid::enhanceStructure(builder, so);
+    if (!structural.risky_set_empty) warnings.push_back("structural enhancement: " + structural.stop_reason);
+    lap("structural");
+    printer.report("uniform thickness", 0);
+    double mean_thickness = 0;
+    for (const double t : structural.thickness_mm) mean_thickness += t / double(structural.thickness_mm.size());
+    tbb::parallel_invoke(
+        [&] {
+          const auto clock = Clock::now();
+          solid::verifyCastSolid(structural.solid, so.solid.check_self_intersections);
+          self_intersection_s = secondsSince(clock);
+        },
+        [&] { uniform_cast = solid::uniformThicknessAtWeight(builder, structural.solid.weight_g, so, mean_thickness); });
+    if (structural.solid.self_intersecting)
+      warnings.push_back("cast solid: the final solid has self-intersecting faces (a slicer may repair them; see docs/cast-solid.md)");
+    lap("uniform_thickness");
+    timings["solid_check"] = self_intersection_s;  // within uniform_thickness's wall time
 
-  // 4. Two halves.
-  printer.report("split", 0);
-  solid::SplitOptions split;
-  split.angle_deg = job.split_angle_deg;
-  split.voxel_size_mm = job.split_voxel_mm;
-  split.progress = progress;
-  const solid::SplitResult halves = solid::splitCast(structural.solid, solid::limbAxis(region), split);
-  for (const auto& w : halves.warnings) warnings.push_back("split: " + w);
-  lap("split");
+    printer.report("split", 0);
+    solid::SplitOptions split;
+    split.angle_deg = job.split_angle_deg;
+    split.voxel_size_mm = job.split_voxel_mm;
+    split.progress = progress;
+    halves_result = solid::splitCast(structural.solid, solid::limbAxis(region), split);
+    for (const auto& w : halves_result->warnings) warnings.push_back("split: " + w);
+    lap("split");
+  }
+  const solid::UniformThicknessCast& uniform = *uniform_cast;
+  const solid::SplitResult& halves = *halves_result;
   printer.finishLine();
 
   // 5. Outputs: computed first, then written (temporary names + renames), metrics.json last.
@@ -554,11 +576,18 @@ void runDesign(const DesignJob& job) {
   metrics["optimized"]["thickness_mm"] = {
       {"min", *std::min_element(structural.thickness_mm.begin(), structural.thickness_mm.end())},
       {"max", *std::max_element(structural.thickness_mm.begin(), structural.thickness_mm.end())}};
+  json baseline_trials = json::array();
+  if (baseline)
+    for (const auto& trial : baseline->history)
+      baseline_trials.push_back({{"cells", trial.cells}, {"max_iterations", trial.max_iterations},
+                                 {"covered_area_mm2", std::isnan(trial.covered_area_mm2) ? json(nullptr) : json(trial.covered_area_mm2)}});
   metrics["uniform_pattern"] = baseline ? json{{"coverage", baseline->pattern.energies.coveredFraction()},
                                                {"E_T", baseline->pattern.energies.E_T},
                                                {"cells", baseline->pattern.cells_end},
+                                               {"initial_cells", baseline->cells},
                                                {"lambda", 0},
-                                               {"tolerance_met", baseline->tolerance_met}}
+                                               {"tolerance_met", baseline->tolerance_met},
+                                               {"trials", baseline_trials}}
                                         : json(nullptr);
   metrics["uniform_thickness"] = castFigures(-1, -1, uniform.solid, uniform.analysis);
   metrics["uniform_thickness"]["thickness_mm"] = uniform.thickness_mm;
@@ -590,13 +619,16 @@ void runDesign(const DesignJob& job) {
 
   const auto write_start = Clock::now();
   fs::create_directories(out);
-  mesh::writeMesh(out / "half_a.stl", halves.half_a);
-  mesh::writeMesh(out / "half_b.stl", halves.half_b);
-  mesh::write3mf(out / "cast.3mf", {{"half_a", &halves.half_a}, {"half_b", &halves.half_b}});
-  mesh::writeMesh(out / "solid.stl", structural.solid.solid);
-  mesh::writeMesh(out / "pattern.ply", pattern_surface);
-  fea::writeFieldsVdb(out / "stress.vdb", structural.analysis.level, structural.analysis.von_mises_mpa,
-                      structural.analysis.displacement_mm);
+  // Independent files, each written to a temporary name and renamed: side by side.
+  tbb::parallel_invoke([&] { mesh::writeMesh(out / "half_a.stl", halves.half_a); },
+                       [&] { mesh::writeMesh(out / "half_b.stl", halves.half_b); },
+                       [&] { mesh::write3mf(out / "cast.3mf", {{"half_a", &halves.half_a}, {"half_b", &halves.half_b}}); },
+                       [&] { mesh::writeMesh(out / "solid.stl", structural.solid.solid); },
+                       [&] { mesh::writeMesh(out / "pattern.ply", pattern_surface); },
+                       [&] {
+                         fea::writeFieldsVdb(out / "stress.vdb", structural.analysis.level, structural.analysis.von_mises_mpa,
+                                             structural.analysis.displacement_mm);
+                       });
   timings["write"] = secondsSince(write_start);
   timings["total"] = secondsSince(start);
   metrics["timings_s"] = timings;

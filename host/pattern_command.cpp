@@ -135,7 +135,7 @@ void addPatternCommand(CLI::App& app) {
         uniform = patternFigures(baseline->pattern, *uniform_band, args->lambda);
         nlohmann::json search = nlohmann::json::array();
         for (const auto& trial : baseline->history)
-          search.push_back({{"cells", trial.cells}, {"covered_area_mm2", std::isnan(trial.covered_area_mm2) ? nlohmann::json(nullptr) : nlohmann::json(trial.covered_area_mm2)}});
+          search.push_back({{"cells", trial.cells}, {"max_iterations", trial.max_iterations}, {"covered_area_mm2", std::isnan(trial.covered_area_mm2) ? nlohmann::json(nullptr) : nlohmann::json(trial.covered_area_mm2)}});
         uniform["lambda"] = 0;
         uniform["target_covered_area_mm2"] = baseline->target_covered_area_mm2;
         uniform["relative_error"] = baseline->relativeError();

@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <unordered_map>
 
@@ -499,32 +500,78 @@ std::vector<GeodesicSource> projectOntoCells(const mesh::TriangleMesh& mesh, con
 
 }  // namespace
 
-PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
-                              const PatternOptions& options) {
-  const std::size_t V = mesh.vertexCount(), F = mesh.faceCount();
+struct PatternOptimizer::Impl {
+  const mesh::TriangleMesh& mesh;
+  std::vector<double> C, rho;
+  double band_width_mm;
+  gpu::Backend backend;
+  HollowedVoronoi hvt;
+  GeodesicVoronoiSolver solver;
+  std::vector<double> face_C, face_rho;
+  std::optional<EnergyReassignment> reassignment;
+
+  Impl(const mesh::TriangleMesh& m, const std::vector<double>& c, const std::vector<double>& r, double width, gpu::Backend b)
+      : mesh(m), C(c), rho(r), band_width_mm(width), backend(b), hvt(m, width), solver(m, {.backend = b}) {
+    const std::size_t F = mesh.faceCount();
+    face_C.resize(F);
+    face_rho.resize(F);
+    for (std::size_t f = 0; f < F; ++f) {
+      const auto& t = mesh.triangles[f];
+      face_C[f] = (C[t[0]] + C[t[1]] + C[t[2]]) / 3.0;
+      face_rho[f] = (rho[t[0]] + rho[t[1]] + rho[t[2]]) / 3.0;
+    }
+    reassignment.emplace(hvt, face_C, face_rho, backend);
+  }
+};
+
+namespace {
+const mesh::TriangleMesh& checkedInputs(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho) {
+  const std::size_t V = mesh.vertexCount();
   if (C.size() != V || rho.size() != V)
     throw InputError("pattern: C has " + std::to_string(C.size()) + " and rho " + std::to_string(rho.size()) + " values for " +
                      std::to_string(V) + " vertices");
+  return mesh;
+}
+}  // namespace
+
+PatternOptimizer::PatternOptimizer(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
+                                   double band_width_mm, gpu::Backend backend)
+    : impl_(std::make_unique<Impl>(checkedInputs(mesh, C, rho), C, rho, band_width_mm, backend)) {}
+PatternOptimizer::~PatternOptimizer() = default;
+const mesh::TriangleMesh& PatternOptimizer::mesh() const { return impl_->mesh; }
+double PatternOptimizer::bandWidth() const { return impl_->band_width_mm; }
+
+PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
+                              const PatternOptions& options) {
+  PatternOptimizer optimizer(mesh, C, rho, options.band_width_mm, options.backend);
+  return optimizer.run(options);
+}
+
+PatternResult PatternOptimizer::run(const PatternOptions& options) {
+  const mesh::TriangleMesh& mesh = impl_->mesh;
+  const std::vector<double>& C = impl_->C;
+  const std::vector<double>& rho = impl_->rho;
+  const std::size_t F = mesh.faceCount();
+  if (options.band_width_mm != impl_->band_width_mm || options.backend != impl_->backend)
+    throw InputError("pattern: band_width_mm = " + std::to_string(options.band_width_mm) +
+                     " and the backend must be those the optimizer was prepared for (band_width_mm = " +
+                     std::to_string(impl_->band_width_mm) + ")");
   if (options.initial_cells < 1 || options.initial_cells * 4 > F)
     throw InputError("pattern: " + std::to_string(options.initial_cells) + " cells need at least 4 triangles each; the mesh has " +
                      std::to_string(F));
   if (!(options.lambda >= 0)) throw InputError("pattern: lambda = " + std::to_string(options.lambda) + " must be >= 0");
-  HollowedVoronoi hvt(mesh, options.band_width_mm);
+  const HollowedVoronoi& hvt = impl_->hvt;
   const auto& m = hvt.impl();
-  GeodesicVoronoiSolver solver(mesh, {.backend = options.backend});
+  GeodesicVoronoiSolver& solver = impl_->solver;
 
   // Step 0: n generators on distinct triangles, random from the seed (see initialGenerators).
   std::vector<GeodesicSource> generators = initialGenerators(m, options.initial_cells, options.initial_candidates, options.seed);
 
   PatternResult result;
   result.cells_start = generators.size();
-  std::vector<double> face_C(F), face_rho(F);
-  for (std::size_t f = 0; f < F; ++f) {
-    const auto& t = mesh.triangles[f];
-    face_C[f] = (C[t[0]] + C[t[1]] + C[t[2]]) / 3.0;
-    face_rho[f] = (rho[t[0]] + rho[t[1]] + rho[t[2]]) / 3.0;
-  }
-  EnergyReassignment reassignment(hvt, face_C, face_rho, options.backend);
+  const std::vector<double>& face_C = impl_->face_C;
+  const std::vector<double>& face_rho = impl_->face_rho;
+  EnergyReassignment& reassignment = *impl_->reassignment;
 
   // Step 1 runs once: the geodesic Voronoi membership of the initial generators. Later iterations
   // go back to step 2 (as in the paper): cells then change only by energy-driven reassignment and by

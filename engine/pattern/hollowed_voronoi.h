@@ -134,4 +134,26 @@ class HollowedVoronoi {
 PatternResult optimizePattern(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
                               const PatternOptions& options);
 
+/// optimizePattern's preparation kept for many runs on one mesh, C, rho and r (the uniform baseline's
+/// trials, the optimized pattern and its baseline in `castforge design`, a designer re-running with
+/// another lambda or n): the band neighbourhoods (HollowedVoronoi), the geodesic solver and the
+/// reassignment's face colouring, about 0.9 s of every run on the 120k forearm. Runs do not affect
+/// each other: run(options) gives what optimizePattern(mesh, C, rho, options) gives.
+class PatternOptimizer {
+ public:
+  /// `mesh` must outlive the optimizer. Throws InputError for C or rho of the wrong size or r <= 0.
+  PatternOptimizer(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
+                   double band_width_mm, gpu::Backend backend = gpu::Backend::Auto);
+  ~PatternOptimizer();
+  /// Throws InputError when options.band_width_mm or options.backend differ from the constructor's,
+  /// and as optimizePattern.
+  PatternResult run(const PatternOptions& options);
+  const mesh::TriangleMesh& mesh() const;
+  double bandWidth() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 }  // namespace castforge::pattern

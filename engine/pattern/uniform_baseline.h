@@ -12,7 +12,10 @@
 // A(P) is PatternEnergies::covered_area (the per-triangle band of Eq. 3, mm^2), the figure the
 // optimization itself reports. It grows roughly like sqrt(n) (the band's length grows like the total
 // cell perimeter), so the search runs the secant method on sqrt(n), then bracketing and bisection on
-// integer n. Every trial is a full optimizePattern run with the same seed.
+// integer n. Every trial is an optimizePattern run with the same seed: first short ones
+// (search_iterations Lloyd iterations: A(P) has settled to a few tenths of a percent by then) aimed
+// at half the tolerance, then full-length ones from the n they found (usually one); only a
+// full-length trial is returned.
 
 #include <cstddef>
 #include <vector>
@@ -25,6 +28,7 @@ namespace castforge::pattern {
 struct UniformBaselineTrial {
   std::size_t cells = 0;          ///< initial cells n of the trial
   double covered_area_mm2 = 0;    ///< its A(P), mm^2; NaN when n cells left no hollowable cell
+  int max_iterations = 0;         ///< Lloyd iterations it ran at most (short search trial or full length)
 };
 
 struct UniformBaselineResult {
@@ -42,14 +46,21 @@ struct UniformBaselineResult {
 
 /// Searches the initial cell count n in 1..F/4, starting from options.initial_cells (clamped to that
 /// range), with options.lambda set to 0; the other options (r, seed, iterations, backend, progress)
-/// are used as given. At most 24 trials.
+/// are used as given. At most 24 trials per phase.
 /// @param C, rho                  #V per-vertex sensitivity and density, as for optimizePattern
 /// @param target_covered_area_mm2 A(P) to reach, mm^2
 /// @param tolerance               relative, > 0
+/// @param search_iterations       Lloyd iterations of the short search trials, >= 0; 0 or at least
+///                                options.max_iterations: full-length trials only
 /// Throws InputError for a non-positive target or tolerance, a target not below A(M), or one outside
 /// what 1..F/4 cells reach (A(P) of one cell is above it, or that of the most cells that still leave
 /// hollowable cells is below it), and whatever optimizePattern throws for its inputs.
 UniformBaselineResult uniformBaseline(const mesh::TriangleMesh& mesh, const std::vector<double>& C, const std::vector<double>& rho,
-                                      PatternOptions options, double target_covered_area_mm2, double tolerance = 0.01);
+                                      PatternOptions options, double target_covered_area_mm2, double tolerance = 0.01,
+                                      int search_iterations = 12);
+/// The same on a prepared optimizer (its mesh, C, rho, r and backend; options.band_width_mm and
+/// options.backend must match it): every trial reuses its preparation.
+UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOptions options, double target_covered_area_mm2,
+                                      double tolerance = 0.01, int search_iterations = 12);
 
 }  // namespace castforge::pattern

@@ -7,6 +7,7 @@
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
@@ -17,6 +18,7 @@
 #include <limits>
 #include <optional>
 #include <string>
+#include <tuple>
 #include <unordered_map>
 #include <vector>
 
@@ -254,35 +256,50 @@ openvdb::Int32Tree::Ptr closestTriangles(const std::vector<Vec3>& points, const 
                                          double h, double limit) {
   constexpr int32_t kUnvisited = -1, kVisited = -2;
   auto index = std::make_shared<openvdb::Int32Tree>(kUnvisited);
-  openvdb::DoubleTree dist(std::numeric_limits<double>::infinity());
   const double limit2 = limit * limit;
   std::vector<openvdb::Coord> frontier;
   {
-    IndexWriter at(*index);
-    openvdb::tree::ValueAccessor<openvdb::DoubleTree> dist_at(dist);
     // Seeds: voxels within one voxel (the 26-neighbour spacing is up to sqrt(3) h, so the seed
-    // shell is at least two voxels thick and has no gaps the layers could not cross).
-    const double seed = std::min(h, limit), seed2 = seed * seed;
-    for (std::size_t f = 0; f < triangles.size(); ++f) {
-      const auto& tri = triangles[f];
-      Vec3 lo = points[tri[0]], hi = lo;
-      for (int k = 1; k < 3; ++k) lo = lo.cwiseMin(points[tri[k]]), hi = hi.cwiseMax(points[tri[k]]);
-      const openvdb::Coord a(int(std::floor((lo.x() - seed) / h)), int(std::floor((lo.y() - seed) / h)),
-                             int(std::floor((lo.z() - seed) / h)));
-      const openvdb::Coord b(int(std::ceil((hi.x() + seed) / h)), int(std::ceil((hi.y() + seed) / h)),
-                             int(std::ceil((hi.z() + seed) / h)));
+    // shell is at least two voxels thick and has no gaps the layers could not cross). Found per block
+    // of triangles in parallel, then sorted by (voxel, d2, triangle): the first of each voxel is its
+    // closest triangle, ties to the smaller index, whatever the schedule.
+    struct Seed {
       openvdb::Coord ijk;
-      for (ijk[0] = a[0]; ijk[0] <= b[0]; ++ijk[0])
-        for (ijk[1] = a[1]; ijk[1] <= b[1]; ++ijk[1])
-          for (ijk[2] = a[2]; ijk[2] <= b[2]; ++ijk[2]) {
-            const double d2 = squaredDistance(h * Vec3(ijk[0], ijk[1], ijk[2]), points, tri, nullptr);
-            if (d2 > seed2) continue;
-            // Triangles in index order and a strict comparison: ties keep the smaller index.
-            if (at.isValueOn(ijk) && !(d2 < dist_at.getValue(ijk))) continue;
-            at.setValue(ijk, int32_t(f));
-            dist_at.setValue(ijk, d2);
-          }
-    }
+      double d2;
+      int32_t face;
+    };
+    const double seed = std::min(h, limit), seed2 = seed * seed;
+    constexpr std::size_t kBlock = 1024;
+    std::vector<std::vector<Seed>> found((triangles.size() + kBlock - 1) / kBlock);
+    tbb::parallel_for(std::size_t(0), found.size(), [&](std::size_t block) {
+      std::vector<Seed>& out = found[block];
+      for (std::size_t f = block * kBlock; f < std::min(triangles.size(), (block + 1) * kBlock); ++f) {
+        const auto& tri = triangles[f];
+        Vec3 lo = points[tri[0]], hi = lo;
+        for (int k = 1; k < 3; ++k) lo = lo.cwiseMin(points[tri[k]]), hi = hi.cwiseMax(points[tri[k]]);
+        const openvdb::Coord a(int(std::floor((lo.x() - seed) / h)), int(std::floor((lo.y() - seed) / h)),
+                               int(std::floor((lo.z() - seed) / h)));
+        const openvdb::Coord b(int(std::ceil((hi.x() + seed) / h)), int(std::ceil((hi.y() + seed) / h)),
+                               int(std::ceil((hi.z() + seed) / h)));
+        openvdb::Coord ijk;
+        for (ijk[0] = a[0]; ijk[0] <= b[0]; ++ijk[0])
+          for (ijk[1] = a[1]; ijk[1] <= b[1]; ++ijk[1])
+            for (ijk[2] = a[2]; ijk[2] <= b[2]; ++ijk[2]) {
+              const double d2 = squaredDistance(h * Vec3(ijk[0], ijk[1], ijk[2]), points, tri, nullptr);
+              if (d2 <= seed2) out.push_back({ijk, d2, int32_t(f)});
+            }
+      }
+    });
+    std::vector<Seed> seeds;
+    for (const auto& block : found) seeds.insert(seeds.end(), block.begin(), block.end());
+    found = {};
+    tbb::parallel_sort(seeds.begin(), seeds.end(), [](const Seed& x, const Seed& y) {
+      if (x.ijk != y.ijk) return x.ijk < y.ijk;  // lexicographic
+      return std::tie(x.d2, x.face) < std::tie(y.d2, y.face);
+    });
+    IndexWriter at(*index);
+    for (std::size_t i = 0; i < seeds.size(); ++i)
+      if (i == 0 || seeds[i].ijk != seeds[i - 1].ijk) at.setValue(seeds[i].ijk, seeds[i].face);
     for (auto it = index->cbeginValueOn(); it; ++it) frontier.push_back(it.getCoord());
   }
   // Faces around each vertex: a voxel whose closest point lies on an edge or a vertex of its best
@@ -705,13 +722,22 @@ CastSolidResult CastSolidBuilder::Impl::build(std::span<const double> thickness_
                 "-" + formatNumber(result.thickness_max_mm) + " mm at voxel size " + formatNumber(h) + " mm)");
   reportProgress(options.progress, stage, 0.7);
 
-  // --- Verify. Dual marching cubes on a level set that is positive outside a bounded band gives a
-  // closed, manifold mesh; anything else is a bug, reported as such.
+  if (options.verify_mesh) verifyCastSolid(result, options.check_self_intersections);
+  result.build_ms = msSince(start);
+  reportProgress(options.progress, stage, 1.0);
+  return result;
+}
+
+
+void verifyCastSolid(CastSolidResult& result, bool self_intersections) {
+  // Dual marching cubes on a level set that is positive outside a bounded band gives a closed,
+  // manifold mesh; anything else is a bug, reported as such.
   const auto inspect_start = Clock::now();
   mesh::InspectOptions inspect;
-  inspect.self_intersections = options.check_self_intersections;
+  inspect.self_intersections = self_intersections;
   const mesh::MeshReport report = mesh::inspectMesh(result.solid, inspect);
-  result.inspect_ms = msSince(inspect_start);
+  result.inspect_ms += msSince(inspect_start);
+  result.inspected = true;
   result.closed = report.closed;
   result.manifold = report.manifold;
   result.self_intersections_checked = report.self_intersections_checked;
@@ -723,11 +749,7 @@ CastSolidResult CastSolidBuilder::Impl::build(std::span<const double> thickness_
     for (const std::string& line : report.findings()) findings += (findings.empty() ? "" : "; ") + line;
     throw Error("cast solid: the polygonized solid is not a closed manifold (" + findings + ")");
   }
-  result.build_ms = msSince(start);
-  reportProgress(options.progress, stage, 1.0);
-  return result;
 }
-
 
 CastSolidBuilder::CastSolidBuilder(const mesh::TriangleMesh& band, double thickness_bound_mm)
     : impl_(std::make_unique<Impl>(band, thickness_bound_mm)) {}

@@ -40,7 +40,11 @@ struct CastSolidOptions {
   double rim_radius_mm = 1.0;
   /// Printing material, g/cm^3: PLA 1.25, polypropylene 0.946.
   double density_g_per_cm3 = 1.25;
-  /// Run the CGAL self-intersection test on the result (the costliest check, ~1/3 of the build).
+  /// Inspect the polygonized solid (verifyCastSolid: closed, manifold, components, genus; ~1 s on
+  /// the forearm demo's 1.3 M triangles). The structural loop and the uniform-thickness search turn
+  /// it off for the solids they only weigh and verify the one they return.
+  bool verify_mesh = true;
+  /// With verify_mesh: also run the CGAL self-intersection test (the costliest check).
   bool check_self_intersections = true;
   /// Also return Q as FEA voxels of this size, mm (0: none): the voxels whose centres (the world
   /// lattice voxel size x integers, as fea::voxelizeSolid) have the level set below zero, sampled
@@ -58,6 +62,7 @@ struct CastSolidResult {
   mesh::TriangleMesh solid;   ///< closed, manifold, outward-oriented (CCW seen from outside), mm
   double volume_mm3 = 0;      ///< enclosed volume (divergence theorem)
   double weight_g = 0;        ///< volume * density
+  bool inspected = false;     ///< closed, manifold, components and genus below are known (verifyCastSolid ran)
   bool closed = false, manifold = false;
   bool self_intersections_checked = false;
   bool self_intersecting = false;  ///< meaningful when self_intersections_checked
@@ -99,6 +104,12 @@ struct CastSolidResult {
 /// construction, for any input, so that is a bug); Cancelled from the progress callback.
 CastSolidResult buildCastSolid(const mesh::TriangleMesh& band, std::span<const double> thickness_mm,
                                const CastSolidOptions& options = {});
+
+/// Inspects q.solid (closed, manifold, components, genus, and with `self_intersections` the CGAL
+/// self-intersection test) and fills those fields; throws Error when it is not a closed manifold
+/// (a bug: the polygonization makes one by construction). buildCastSolid runs it unless
+/// options.verify_mesh is false.
+void verifyCastSolid(CastSolidResult& q, bool self_intersections);
 
 /// Builds Q from many thickness fields on one band P (the structural loop, the uniform-thickness
 /// search): keeps what does not depend on t -- P's topology and normals, and the signed distance to

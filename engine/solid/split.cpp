@@ -4,6 +4,7 @@
 #include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <openvdb/tree/LeafManager.h>
+#include <tbb/parallel_invoke.h>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
@@ -744,15 +745,23 @@ SplitResult splitImpl(const mesh::TriangleMesh& solid, const SolidLevelSet* leve
   }
   reportProgress(options.progress, kStage, 0.5);
 
-  result.half_a = meshHalf(*q_grid, tools_a, h, ex, in, speck_volume, result.dropped_specks);
-  reportProgress(options.progress, kStage, 0.6);
-  result.half_b = meshHalf(*q_grid, tools_b, h, ex, in, speck_volume, result.dropped_specks);
-  reportProgress(options.progress, kStage, 0.7);
+  // The halves are independent: each is meshed and checked (the CGAL self-intersection test is
+  // serial) beside the other. The checks report no progress from there (two threads would race on
+  // the callback); cancelling takes effect after them.
+  std::size_t specks_a = 0, specks_b = 0, unfolded_a = 0, unfolded_b = 0;
+  tbb::parallel_invoke(
+      [&] {
+        result.half_a = meshHalf(*q_grid, tools_a, h, ex, in, speck_volume, specks_a);
+        requireGoodHalf(result.half_a, "A", result.volume_a, result.components_a, unfolded_a, nullptr);
+      },
+      [&] {
+        result.half_b = meshHalf(*q_grid, tools_b, h, ex, in, speck_volume, specks_b);
+        requireGoodHalf(result.half_b, "B", result.volume_b, result.components_b, unfolded_b, nullptr);
+      });
   q_grid.reset();
-
-  requireGoodHalf(result.half_a, "A", result.volume_a, result.components_a, result.unfolded_pairs, options.progress);
-  reportProgress(options.progress, kStage, 0.85);
-  requireGoodHalf(result.half_b, "B", result.volume_b, result.components_b, result.unfolded_pairs, options.progress);
+  result.dropped_specks += specks_a + specks_b;
+  result.unfolded_pairs += unfolded_a + unfolded_b;
+  reportProgress(options.progress, kStage, 0.95);
   if (result.components_a > 1)
     result.warnings.push_back("half A is in " + std::to_string(result.components_a) + " pieces");
   if (result.components_b > 1)

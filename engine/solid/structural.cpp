@@ -295,8 +295,10 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
   // iteration would relax back towards t_min in the next, become risky again and oscillate.
   std::vector<uint8_t> ever_risky(V, 0);
   NearestVertex nearest(band.positions, 2.0);
-  // The self-intersection test (a third of a build) runs once, on the solid the loop returns.
+  // The solids in between are only weighed and analysed (from their level sets): the mesh checks
+  // run once, on the solid the loop returns.
   CastSolidOptions solid_options = options.solid;
+  solid_options.verify_mesh = false;
   solid_options.check_self_intersections = false;
   solid_options.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
   solid_options.analysis_max_dimension = options.analysis.max_dimension;
@@ -405,15 +407,7 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
     h.harmonic_ms = msSince(clock);
     result.history.push_back(h);
   }
-  if (options.solid.check_self_intersections) {
-    const auto clock = Clock::now();
-    mesh::InspectOptions inspect;
-    inspect.self_intersections = true;
-    const mesh::MeshReport report = mesh::inspectMesh(result.solid.solid, inspect);
-    result.solid.self_intersections_checked = report.self_intersections_checked;
-    result.solid.self_intersecting = !report.self_intersecting_pairs.empty();
-    result.solid.inspect_ms += msSince(clock);
-  }
+  if (options.verify_final_solid) verifyCastSolid(result.solid, options.solid.check_self_intersections);
   reportProgress(options.progress, "structural enhancement", 1.0);
   return result;
 }
@@ -431,8 +425,10 @@ UniformThicknessCast uniformThicknessAtWeight(CastSolidBuilder& builder, double 
   checkPositive(target_weight_g, "target_weight_g");
   const mesh::TriangleMesh& band = builder.band();
   UniformThicknessCast u;
-  // The search's solids are compared, not printed: the costly self-intersection test is skipped.
+  // The search's solids are weighed, not printed: the one returned gets the mesh checks without the
+  // costly self-intersection test.
   CastSolidOptions solid_options = options.solid;
+  solid_options.verify_mesh = false;
   solid_options.check_self_intersections = false;
   solid_options.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
   solid_options.analysis_max_dimension = options.analysis.max_dimension;
@@ -464,6 +460,7 @@ UniformThicknessCast uniformThicknessAtWeight(CastSolidBuilder& builder, double 
   u.thickness_mm = first ? t0 : t1;
   u.solid = first ? std::move(q0) : std::move(q1);
   u.weight_error = (u.solid.weight_g - target_weight_g) / target_weight_g;
+  verifyCastSolid(u.solid, false);
   const double sampling_ms = u.solid.sampling_ms;
   u.analysis = analyzeCast(std::move(u.solid.analysis_grid), options.analysis);
   u.analysis.voxelize_ms += sampling_ms;

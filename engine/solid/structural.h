@@ -82,6 +82,10 @@ struct StructuralOptions {
   /// FEA can see needs R to be a patch; 5 mm is half the width of the rig's contact patches.
   double risk_radius_mm = 5.0;
   int max_iterations = 10;      ///< FEA runs at most (each: build Q, voxelize, solve)
+  /// Verify the returned solid (verifyCastSolid, with the self-intersection test when
+  /// solid.check_self_intersections); false leaves that to the caller (castforge design runs it
+  /// beside the uniform-thickness comparison). The solids in between are never inspected.
+  bool verify_final_solid = true;
   CastSolidOptions solid;       ///< level-set resolution 0.5 mm, clearance, density, ...
   CastAnalysisOptions analysis;
   Progress progress;            ///< stage "structural enhancement", fraction = iteration / max_iterations

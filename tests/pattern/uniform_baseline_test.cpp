@@ -40,7 +40,7 @@ TEST(UniformBaseline, matches_a_target_covered_area_within_one_percent) {
   const auto r = uniformBaseline(m, C, rho, options, target, 0.01);
   std::printf("uniform baseline: target %.2f mm^2, got %.2f (%+.3f %%) with %zu initial cells (%zu at the end) after %zu trials:",
               target, r.pattern.energies.covered_area, 100 * r.relativeError(), r.cells, r.pattern.cells_end, r.history.size());
-  for (const auto& t : r.history) std::printf(" (%zu, %.1f)", t.cells, t.covered_area_mm2);
+  for (const auto& t : r.history) std::printf(" (%zu, %d it, %.1f)", t.cells, t.max_iterations, t.covered_area_mm2);
   std::printf("\n");
   EXPECT_TRUE(r.tolerance_met);
   EXPECT_NEAR(r.pattern.energies.covered_area, target, 0.01 * target);
@@ -49,13 +49,18 @@ TEST(UniformBaseline, matches_a_target_covered_area_within_one_percent) {
   EXPECT_DOUBLE_EQ(r.pattern.energies.E, r.pattern.energies.E_P) << "lambda = 0";
   ASSERT_FALSE(r.history.empty());
   EXPECT_EQ(r.history.front().cells, 20u);
-  EXPECT_LE(r.history.size(), 10u);
+  // Short search trials first, then full-length ones (the returned trial is one of those).
+  EXPECT_LT(r.history.front().max_iterations, options.max_iterations);
+  EXPECT_EQ(r.history.back().max_iterations, options.max_iterations);
+  std::size_t full = 0;
+  for (const auto& t : r.history) full += t.max_iterations == options.max_iterations;
+  EXPECT_LE(full, 10u);
   // The history holds the returned trial, and every trial once.
-  std::set<std::size_t> seen;
+  std::set<std::pair<std::size_t, int>> seen;
   bool found = false;
   for (const auto& t : r.history) {
-    EXPECT_TRUE(seen.insert(t.cells).second) << t.cells << " tried twice";
-    found |= t.cells == r.cells && t.covered_area_mm2 == r.pattern.energies.covered_area;
+    EXPECT_TRUE(seen.insert({t.cells, t.max_iterations}).second) << t.cells << " tried twice";
+    found |= t.cells == r.cells && t.max_iterations == options.max_iterations && t.covered_area_mm2 == r.pattern.energies.covered_area;
   }
   EXPECT_TRUE(found);
 }
