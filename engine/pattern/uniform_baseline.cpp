@@ -51,11 +51,11 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
   std::size_t infeasible_from = max_cells + 1;  // smallest n that left no hollowable cell
   const int full_iterations = options.max_iterations;
 
-  // One search for the n whose A(P) is within `tol` of the target, trials of `iterations` Lloyd
-  // iterations, from n0; returns the n of the trial closest to the target. Only full-length trials
-  // can become the result.
-  auto search = [&](std::size_t n0, int iterations, double tol, bool explore) -> std::size_t {
-    std::map<std::size_t, double> tried;  // n -> A(P) - target (NaN: no hollowable cell left)
+  // One search for the n whose A(P) is within `tol` (relative to the target) of `aim`, trials of
+  // `iterations` Lloyd iterations, from n0; returns the n of the trial closest to `aim`. Only
+  // full-length trials can become the result.
+  auto search = [&](std::size_t n0, int iterations, double aim, double tol, bool explore) -> std::size_t {
+    std::map<std::size_t, double> tried;  // n -> A(P) - aim (NaN: no hollowable cell left)
     std::size_t closest = 0;
     // Runs one trial; true when it meets the tolerance.
     auto run = [&](std::size_t n) {
@@ -64,7 +64,7 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
       double f = std::numeric_limits<double>::quiet_NaN();
       try {
         PatternResult r = optimizer.run(options);
-        f = r.energies.covered_area - target;
+        f = r.energies.covered_area - aim;
         if (!closest || std::abs(f) < std::abs(tried[closest])) closest = n;
         if (iterations == full_iterations && (!best || std::abs(f) < std::abs(best->energies.covered_area - target))) {
           best = std::move(r);
@@ -77,7 +77,7 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
         infeasible_from = std::min(infeasible_from, n);
       }
       tried[n] = f;
-      result.history.push_back({n, std::isnan(f) ? f : f + target, iterations});
+      result.history.push_back({n, std::isnan(f) ? f : f + aim, iterations});
       return !std::isnan(f) && std::abs(f) <= tol * target;
     };
 
@@ -133,14 +133,14 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
           if (!std::isnan(f) && (!peak || f > tried[peak])) peak = n;
         bool past_peak = false;
         for (const auto& [n, f] : tried)
-          past_peak |= n > peak && !std::isnan(f) && f + target < 0.9 * (tried[peak] + target);
+          past_peak |= n > peak && !std::isnan(f) && f + aim < 0.9 * (tried[peak] + aim);
         const std::size_t limit = infeasible_from - 1;
         if (*lo >= limit || past_peak)
           throw InputError("uniform baseline: target A(P) = " + area(target) + " is above what 1.." + std::to_string(max_cells) +
                            " cells reach: the most any of " + std::to_string(result.history.size()) + " trials covered is " +
-                           area(tried[peak] + target) + " (" + std::to_string(peak) + " cells)" +
+                           area(tried[peak] + aim) + " (" + std::to_string(peak) + " cells)" +
                            (infeasible_from <= max_cells ? "; from " + std::to_string(infeasible_from) + " cells on none can be hollowed" : ""));
-        const double grow = std::sqrt(double(*lo)) * target / (tried[*lo] + target);  // A ~ sqrt(n) through 0
+        const double grow = std::sqrt(double(*lo)) * aim / (tried[*lo] + aim);  // A ~ sqrt(n) through 0
         double s = secant && *secant > std::sqrt(double(*lo)) ? *secant : grow;
         s = std::min(s, 2 * std::sqrt(double(*lo)));  // at most 4x the cells per step
         next = std::max(toCells(s), *lo + 1);
@@ -149,8 +149,8 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
       } else if (hi) {  // every trial covers too much: fewer cells
         if (*hi == 1)
           throw InputError("uniform baseline: target A(P) = " + area(target) + " is below what a single cell covers (" +
-                           area(tried[1] + target) + ")");
-        const double shrink = std::sqrt(double(*hi)) * target / (tried[*hi] + target);
+                           area(tried[1] + aim) + ")");
+        const double shrink = std::sqrt(double(*hi)) * aim / (tried[*hi] + aim);
         double s = secant && *secant < std::sqrt(double(*hi)) ? *secant : shrink;
         s = std::max(s, 0.5 * std::sqrt(double(*hi)));
         next = std::clamp<std::size_t>(std::min(toCells(s), *hi - 1), 1, *hi - 1);
@@ -177,7 +177,7 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
       std::optional<std::size_t> lo, hi;
       bracket(lo, hi);
       const std::string trials = " (" + std::to_string(result.history.size()) + " trials; the closest: " + std::to_string(closest) +
-                                 " cells give " + area((tried[closest] + target)) + ")";
+                                 " cells give " + area(tried[closest] + aim) + ")";
       if (!hi) throw InputError("uniform baseline: target A(P) = " + area(target) + " is above what 1.." + std::to_string(max_cells) + " cells reach" + trials);
       if (!lo) throw InputError("uniform baseline: target A(P) = " + area(target) + " is below what 1.." + std::to_string(max_cells) + " cells reach" + trials);
     }
@@ -187,14 +187,16 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
   const std::size_t n0 = std::clamp<std::size_t>(options.initial_cells, 1, max_cells);
   std::size_t n = n0;
   if (search_iterations > 0 && search_iterations < full_iterations) {
-    // Short trials find n: A(P) settles within a few tenths of a percent after ~a dozen Lloyd
-    // iterations (the rest of the 60 polish the cells' shapes: E_P), at a fifth of the cost. Aimed at
-    // half the tolerance, so the drift of the full run usually stays inside it.
-    n = search(n0, search_iterations, 0.5 * tolerance, false);
+    // Short trials find n at a fifth of the cost: after a dozen Lloyd iterations A(P) is within about
+    // a percent of where the full run ends, and always above it -- the iterations make the cells
+    // rounder, which shortens their boundaries and with them the band (1.26 % on the forearm demo).
+    // So they aim at the upper half of the tolerance band, target (1 + tolerance / 2) within
+    // tolerance / 2: a full run drifting down by up to the tolerance still lands inside it.
+    n = search(n0, search_iterations, target * (1 + 0.5 * tolerance), 0.5 * tolerance, false);
   }
   // Full-length trials from there: the first usually meets the tolerance; if not, the same search
   // goes on with full runs.
-  search(n, full_iterations, tolerance, true);
+  search(n, full_iterations, target, tolerance, true);
   CASTFORGE_ASSERT(best.has_value(), "uniform baseline: no feasible trial");
   result.pattern = std::move(*best);
   result.cells = best_cells;

@@ -13,9 +13,9 @@
 // optimization itself reports. It grows roughly like sqrt(n) (the band's length grows like the total
 // cell perimeter), so the search runs the secant method on sqrt(n), then bracketing and bisection on
 // integer n. Every trial is an optimizePattern run with the same seed: first short ones
-// (search_iterations Lloyd iterations: A(P) has settled to a few tenths of a percent by then) aimed
-// at half the tolerance, then full-length ones from the n they found (usually one); only a
-// full-length trial is returned.
+// (search_iterations Lloyd iterations: A(P) is within about a percent of its final value by then,
+// and above it) aimed at the upper half of the tolerance band, then full-length ones from the n they
+// found (usually one); only a full-length trial is returned.
 
 #include <cstddef>
 #include <vector>
