@@ -171,62 +171,6 @@ std::vector<openvdb::Vec3s> indexSpace(const std::vector<Vec3>& points, double h
   return out;
 }
 
-/// Signed volume by the divergence theorem, about the first vertex (smaller round-off than about 0).
-double signedVolume(const mesh::TriangleMesh& m) {
-  if (m.positions.empty()) return 0;
-  const Vec3 o = m.positions.front();
-  double sum = 0, carry = 0;  // Kahan: ~10^6 terms of both signs
-  for (const auto& tri : m.triangles) {
-    const Vec3 a = m.positions[tri[0]] - o, b = m.positions[tri[1]] - o, c = m.positions[tri[2]] - o;
-    const double term = a.dot(b.cross(c)) / 6 - carry;
-    const double next = sum + term;
-    carry = (next - sum) - term;
-    sum = next;
-  }
-  return sum;
-}
-
-
-/// Removes the vertex-connected components of m enclosing less than min_volume (mm^3), compacting the
-/// vertices; returns (components removed, volume removed). They are what the level set makes of the
-/// parts of P thinner than a voxel (a sliver where a hole's rim nearly touches a cut end or another
-/// rim): crumbs of a few voxels, not printable material.
-std::pair<std::size_t, double> dropCrumbs(mesh::TriangleMesh& m, double min_volume) {
-  std::vector<uint32_t> parent(m.vertexCount());
-  for (uint32_t v = 0; v < parent.size(); ++v) parent[v] = v;
-  auto find = [&](uint32_t v) {
-    while (parent[v] != v) v = parent[v] = parent[parent[v]];
-    return v;
-  };
-  for (const auto& t : m.triangles) {
-    parent[find(t[1])] = find(t[0]);
-    parent[find(t[2])] = find(t[0]);
-  }
-  std::vector<double> volume(m.vertexCount(), 0.0);
-  for (const auto& t : m.triangles) {
-    const Vec3& a = m.positions[t[0]];
-    const Vec3 ab = m.positions[t[1]] - a, ac = m.positions[t[2]] - a;
-    volume[find(t[0])] += (a - m.positions.front()).dot(ab.cross(ac)) / 6;
-  }
-  std::size_t removed = 0;
-  double removed_volume = 0;
-  std::vector<char> keep_root(m.vertexCount(), 1);
-  for (uint32_t v = 0; v < parent.size(); ++v)
-    if (parent[v] == v && std::abs(volume[v]) < min_volume) keep_root[v] = 0;
-  std::vector<char> keep(m.faceCount(), 1);
-  std::vector<char> counted(m.vertexCount(), 0);
-  for (std::size_t f = 0; f < m.faceCount(); ++f) {
-    const uint32_t r = find(m.triangles[f][0]);
-    if (keep_root[r]) continue;
-    keep[f] = 0;
-    if (!counted[r]) counted[r] = 1, ++removed, removed_volume += std::abs(volume[r]);
-  }
-  if (removed == 0) return {0, 0.0};
-  mesh::keepFaces(m, keep);
-  mesh::removeUnusedVertices(m);
-  return {removed, removed_volume};
-}
-
 /// Squared distance (mm^2) from x to triangle f of (points, triangles), and its barycentric weights.
 double squaredDistance(const Vec3& x, const std::vector<Vec3>& points, const std::array<uint32_t, 3>& tri, Vec3* weights) {
   const Vec3 w = closestBarycentric(x, points[tri[0]], points[tri[1]], points[tri[2]]);
@@ -675,14 +619,10 @@ CastSolidResult CastSolidBuilder::Impl::build(std::span<const double> thickness_
   }
 
   // --- Polygonize the zero level (OpenVDB's dual marching cubes, adaptivity 0: all quads, welded,
-  // manifold), split each quad along its shorter diagonal, and orient outward by the sign of the
-  // volume (all quads share OpenVDB's winding convention, so one global decision suffices).
+  // manifold; detail::polygonizeLevelSet), oriented outward.
   const auto mesh_start = Clock::now();
   {
-    std::vector<openvdb::Vec3s> points;
-    std::vector<openvdb::Vec3I> triangles;
-    std::vector<openvdb::Vec4I> quads;
-    openvdb::tools::volumeToMesh(*phi, points, triangles, quads, 0.0, 0.0, false);
+    result.solid = detail::polygonizeLevelSet(*phi, false);
     if (options.keep_level_set) {
       auto kept = std::make_shared<SolidLevelSet>();
       kept->grid = phi;
@@ -690,30 +630,10 @@ CastSolidResult CastSolidBuilder::Impl::build(std::span<const double> thickness_
       result.level_set = std::move(kept);
     }
     phi.reset();
-    mesh::TriangleMesh& q = result.solid;
-    q.positions.resize(points.size());
-    for (std::size_t v = 0; v < points.size(); ++v) q.positions[v] = Vec3(points[v].x(), points[v].y(), points[v].z());
-    q.triangles.reserve(triangles.size() + 2 * quads.size());
-    for (const auto& t : triangles) q.triangles.push_back({t[0], t[1], t[2]});
-    for (const auto& quad : quads) {
-      const double d02 = (q.positions[quad[0]] - q.positions[quad[2]]).squaredNorm();
-      const double d13 = (q.positions[quad[1]] - q.positions[quad[3]]).squaredNorm();
-      if (d02 <= d13) {
-        q.triangles.push_back({quad[0], quad[1], quad[2]});
-        q.triangles.push_back({quad[0], quad[2], quad[3]});
-      } else {
-        q.triangles.push_back({quad[0], quad[1], quad[3]});
-        q.triangles.push_back({quad[1], quad[2], quad[3]});
-      }
-    }
-    result.volume_mm3 = signedVolume(q);
-    if (result.volume_mm3 < 0) {
-      for (auto& t : q.triangles) std::swap(t[1], t[2]);
-      result.volume_mm3 = -result.volume_mm3;
-    }
+    result.volume_mm3 = detail::signedVolume(result.solid);  // positive: polygonizeLevelSet orients outward
   }
   // A crumb is anything below a cube of 2 voxels.
-  std::tie(result.dropped_crumbs, result.dropped_crumb_volume_mm3) = dropCrumbs(result.solid, 8 * h * h * h);
+  std::tie(result.dropped_crumbs, result.dropped_crumb_volume_mm3) = detail::dropSmallPieces(result.solid, 8 * h * h * h);
   result.volume_mm3 -= result.dropped_crumb_volume_mm3;
   result.weight_g = result.volume_mm3 / 1000 * options.density_g_per_cm3;
   result.meshing_ms = msSince(mesh_start);

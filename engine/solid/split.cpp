@@ -73,11 +73,6 @@ void validate(const SplitOptions& o) {
                      formatNumber(o.slot_height_mm / 2 + o.voxel_size_mm) + " mm (the slot would cross the cut)");
 }
 
-double signedVolume(const mesh::TriangleMesh& m) {
-  double v = 0;
-  for (const auto& t : m.triangles) v += m.positions[t[0]].dot(m.positions[t[1]].cross(m.positions[t[2]])) / 6.0;
-  return v;
-}
 
 // --- analytic signed distances of the tools (negative inside) -------------------------------------
 
@@ -241,43 +236,6 @@ bool tileMeetsTools(const Tools& a, const Tools& b, const Vec3& lo, const Vec3& 
   return false;
 }
 
-/// Removes vertex-connected pieces enclosing less than `min_volume` (specks of a few triangles the
-/// polygonization leaves where the composite field touches zero at single voxels, e.g. where a hole's
-/// edge grazes the cut); returns how many.
-std::size_t dropSpecks(mesh::TriangleMesh& m, double min_volume) {
-  std::vector<uint32_t> parent(m.vertexCount());
-  for (uint32_t v = 0; v < parent.size(); ++v) parent[v] = v;
-  auto find = [&](uint32_t v) {
-    while (parent[v] != v) v = parent[v] = parent[parent[v]];
-    return v;
-  };
-  for (const auto& t : m.triangles) {
-    const uint32_t a = find(t[0]), b = find(t[1]), c = find(t[2]);
-    parent[b] = a;
-    parent[find(c)] = a;
-  }
-  std::vector<double> volume(m.vertexCount(), 0.0);
-  for (const auto& t : m.triangles)
-    volume[find(t[0])] += m.positions[t[0]].dot(m.positions[t[1]].cross(m.positions[t[2]])) / 6.0;
-  std::vector<char> keep(m.faceCount(), 1);
-  std::vector<char> dropped_root(m.vertexCount(), 0);
-  std::size_t dropped = 0;
-  for (std::size_t f = 0; f < m.faceCount(); ++f) {
-    const uint32_t root = find(m.triangles[f][0]);
-    if (std::abs(volume[root]) >= min_volume) continue;
-    keep[f] = 0;
-    if (!dropped_root[root]) {
-      dropped_root[root] = 1;
-      ++dropped;
-    }
-  }
-  if (dropped > 0) {
-    mesh::keepFaces(m, keep);
-    mesh::removeUnusedVertices(m);
-  }
-  return dropped;
-}
-
 /// The half's level set from Q's (already densified near the tools), meshed at 0.
 mesh::TriangleMesh meshHalf(const openvdb::FloatGrid& q_grid, const Tools& tools, double h, double ex, double in,
                             double speck_volume, std::size_t& specks) {
@@ -311,33 +269,10 @@ mesh::TriangleMesh meshHalf(const openvdb::FloatGrid& q_grid, const Tools& tools
       it.setValueOff();
     }
   }
-  std::vector<openvdb::Vec3s> points;
-  std::vector<openvdb::Vec3I> triangles;
-  std::vector<openvdb::Vec4I> quads;
-  openvdb::tools::volumeToMesh(*grid, points, triangles, quads, 0.0, 0.0, true);
-
-  mesh::TriangleMesh m;
-  m.positions.reserve(points.size());
-  for (const auto& p : points) m.positions.emplace_back(p.x(), p.y(), p.z());
-  m.triangles.reserve(triangles.size() + 2 * quads.size());
-  for (const auto& t : triangles) m.triangles.push_back({t[0], t[1], t[2]});
-  for (const auto& q : quads) {
-    // Split along the shorter diagonal: better-shaped triangles on curved parts.
-    const double d02 = (m.positions[q[0]] - m.positions[q[2]]).squaredNorm();
-    const double d13 = (m.positions[q[1]] - m.positions[q[3]]).squaredNorm();
-    if (d02 <= d13) {
-      m.triangles.push_back({q[0], q[1], q[2]});
-      m.triangles.push_back({q[0], q[2], q[3]});
-    } else {
-      m.triangles.push_back({q[0], q[1], q[3]});
-      m.triangles.push_back({q[1], q[2], q[3]});
-    }
-  }
-  specks += dropSpecks(m, speck_volume);
-  // OpenVDB's polygon winding is consistent over the whole surface; make it outward (CCW seen from
-  // outside, positive volume) as every castforge mesh is.
-  if (signedVolume(m) < 0)
-    for (auto& t : m.triangles) std::swap(t[1], t[2]);
+  // Specks: closed pieces of a few triangles the polygonization leaves where the composite field
+  // touches zero at single voxels (e.g. where a hole's edge grazes the cut).
+  mesh::TriangleMesh m = detail::polygonizeLevelSet(*grid, true);
+  specks += detail::dropSmallPieces(m, speck_volume).first;
   return m;
 }
 
@@ -386,7 +321,7 @@ void requireGoodHalf(mesh::TriangleMesh& half, const char* name, double& volume,
     relaxFaces(half, report.self_intersecting_pairs);
     report = mesh::inspectMesh(half, {.self_intersections = true, .progress = progress});
   }
-  volume = signedVolume(half);
+  volume = detail::signedVolume(half);
   components = report.components;
   std::string problems;
   auto add = [&](const std::string& p) { problems += (problems.empty() ? "" : ", ") + p; };
@@ -533,7 +468,7 @@ SplitResult splitImpl(const mesh::TriangleMesh& solid, const SolidLevelSet* leve
   const Vec3 o = axis_in.point;
 
   SplitResult result;
-  result.volume_solid = signedVolume(solid);
+  result.volume_solid = detail::signedVolume(solid);
   if (result.volume_solid < 0) result.volume_solid = -result.volume_solid;
 
   // The plane: normal = world +y made perpendicular to the axis (or +x for an axis along y), turned by
