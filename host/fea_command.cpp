@@ -177,15 +177,7 @@ void addFeaCommand(CLI::App& app) {
             args->mesh + ": " + check.message() +
             (args->drop_unsupported ? "" : "; add supports, or --drop-unsupported to remove parts that carry no load"));
       unsupported = supportFigures(check, true);
-      std::vector<char> drop(grid.voxels.size(), 0);
-      for (const auto& c : check.unsupported)
-        for (uint32_t e : c.elements) drop[e] = 1;
-      fea::VoxelGrid kept;
-      kept.origin_mm = grid.origin_mm;
-      kept.voxel_size_mm = grid.voxel_size_mm;
-      for (std::size_t e = 0; e < grid.voxels.size(); ++e)
-        if (!drop[e]) kept.voxels.push_back(grid.voxels[e]);  // level elements are the grid's voxels, in order
-      grid = std::move(kept);
+      grid = fea::withoutUnsupported(grid, check);
       level = fea::buildHexLevel(grid);
       loads = fea::buildLoadCase(level, spec, &surface, &report);
       check = fea::findUnsupportedComponents(level, loads);

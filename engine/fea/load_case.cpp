@@ -787,4 +787,20 @@ std::vector<char> patchNeighbourhood(const HexLevel& level, const LoadCase& load
   return near;
 }
 
+VoxelGrid withoutUnsupported(const VoxelGrid& grid, const SupportCheck& check) {
+  std::vector<char> drop(grid.voxels.size(), 0);
+  for (const auto& c : check.unsupported)
+    for (const uint32_t e : c.elements) drop[e] = 1;
+  VoxelGrid kept;
+  kept.origin_mm = grid.origin_mm;
+  kept.voxel_size_mm = grid.voxel_size_mm;
+  const bool scaled = !grid.youngs_scale.empty();
+  for (std::size_t e = 0; e < grid.voxels.size(); ++e) {
+    if (drop[e]) continue;
+    kept.voxels.push_back(grid.voxels[e]);
+    if (scaled) kept.youngs_scale.push_back(grid.youngs_scale[e]);
+  }
+  return kept;
+}
+
 }  // namespace castforge::fea

@@ -152,6 +152,11 @@ struct SupportCheck {
 /// which the stiffness matrix holds only weakly).
 SupportCheck findUnsupportedComponents(const HexLevel& level, const LoadCase& load_case);
 
+/// `grid` without the voxels of check.unsupported (a check on buildHexLevel(grid), whose elements are
+/// the grid's voxels in order): what is left when loose pieces that carry no load are dropped. The
+/// caller decides which pieces may go (none loaded or held, some component left) and checks again.
+VoxelGrid withoutUnsupported(const VoxelGrid& grid, const SupportCheck& check);
+
 /// Per element (#M, 0/1): whether it lies near the patches, i.e. one of its nodes is at most
 /// floor(distance_mm / voxel size) steps from a held or loaded node, a step joining two nodes of one
 /// element (through the solid, Chebyshev-like): distance 0 marks the voxels touching the patches, and

@@ -125,15 +125,8 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
     for (const auto& c : check.unsupported)
       if (c.force_n.squaredNorm() > 0 || c.held_dofs > 0 || check.unsupported.size() >= check.components)
         throw InputError("cast solid under 3-point bending: " + check.message());
-    std::vector<char> drop(grid.voxels.size(), 0);
-    for (const auto& c : check.unsupported)
-      for (const uint32_t e : c.elements) drop[e] = 1, ++a.dropped_voxels;
-    fea::VoxelGrid kept;
-    kept.origin_mm = grid.origin_mm;
-    kept.voxel_size_mm = grid.voxel_size_mm;
-    for (std::size_t e = 0; e < grid.voxels.size(); ++e)
-      if (!drop[e]) kept.voxels.push_back(grid.voxels[e]);  // level elements are the grid's voxels, in order
-    grid = std::move(kept);
+    for (const auto& c : check.unsupported) a.dropped_voxels += c.elements.size();
+    grid = fea::withoutUnsupported(grid, check);
     a.level = fea::buildHexLevel(grid);
     load = fea::buildLoadCase(a.level, spec);
     check = fea::findUnsupportedComponents(a.level, load);
