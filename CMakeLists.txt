@@ -14,6 +14,7 @@ endif()
 option(CASTFORGE_NATIVE_ARCH "Compile with -march=native (the binary runs where it was built)" ON)
 option(CASTFORGE_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(CASTFORGE_BUILD_BENCH "Build the Google Benchmark programs" ON)
+option(CASTFORGE_BUILD_VIEWER "Build the GLFW + Vulkan viewer (castforge view, viewer/)" ON)
 
 add_compile_options(-Wall -Wextra)
 if(CASTFORGE_NATIVE_ARCH)
@@ -42,6 +43,9 @@ include(cmake/Shaders.cmake)
 
 add_subdirectory(shaders)
 add_subdirectory(engine)
+if(CASTFORGE_BUILD_VIEWER)
+  add_subdirectory(viewer)
+endif()
 add_subdirectory(host)
 
 if(CASTFORGE_BUILD_TESTS)

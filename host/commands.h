@@ -19,6 +19,8 @@ void addThermalCommand(CLI::App& app);
 void addPatternCommand(CLI::App& app);
 void addFeaCommand(CLI::App& app);
 void addDesignCommand(CLI::App& app);
+/// `castforge view` (a one-line error when the build has no viewer).
+void addViewCommand(CLI::App& app);
 
 /// "px,py,pz,nx,ny,nz" (mm) -> a cutting plane keeping the side the normal points to (normalized);
 /// InputError naming the text for anything else.

@@ -548,6 +548,36 @@ void runDesign(const DesignJob& job) {
   mesh::TriangleMesh pattern_surface = band.surface;
   pattern_surface.vertex_properties["thickness_mm"] = structural.thickness_mm;
   pattern_surface.vertex_properties["von_mises_mpa"] = structural.surface_von_mises_mpa;
+  // surface.ply: the cast region with the thermal fields and both tessellations (castforge pattern's
+  // pattern.ply); solid.ply: Q with the final FEA's stress and displacement on its vertices. The viewer
+  // (docs/viewer.md) shows these; neither is needed to print.
+  mesh::TriangleMesh scan_surface = region;
+  std::optional<Band> uniform_band;
+  mesh::TriangleMesh solid_fields = structural.solid.solid;
+  tbb::parallel_invoke(
+      [&] {
+        scan_surface.vertex_properties["boundary_distance"] = toDouble(band.distance);
+        scan_surface.face_properties["cell"] = toDouble(band.cells.face_cell);
+        scan_surface.face_properties["band"] = toDouble(optimized.tessellation.face_band);
+        if (baseline) {
+          uniform_band = makeBand(solver, region, baseline->pattern.tessellation, job.r_mm);
+          scan_surface.vertex_properties["uniform_boundary_distance"] = toDouble(uniform_band->distance);
+          scan_surface.face_properties["uniform_cell"] = toDouble(uniform_band->cells.face_cell);
+          scan_surface.face_properties["uniform_band"] = toDouble(baseline->pattern.tessellation.face_band);
+        }
+      },
+      [&] {
+        const fea::SurfaceSample sampled = fea::sampleToSurface(structural.analysis.level, structural.analysis.von_mises_mpa,
+                                                                structural.analysis.displacement_mm, solid_fields);
+        solid_fields.vertex_properties["von_mises_mpa"] = sampled.von_mises_mpa;
+        const char* axes[3] = {"displacement_x_mm", "displacement_y_mm", "displacement_z_mm"};
+        for (int c = 0; c < 3; ++c) {
+          std::vector<double> d(sampled.displacement_mm.size());
+          for (std::size_t v = 0; v < d.size(); ++v) d[v] = sampled.displacement_mm[v][c];
+          solid_fields.vertex_properties[axes[c]] = std::move(d);
+        }
+      });
+  const std::string generators = generatorsCsv(region, optimized.tessellation, band.cells);
   const double coverage = optimized.energies.coveredFraction();
   json metrics;
   metrics["input"] = {{"sample", job.sample.empty() ? json(nullptr) : json(job.sample)},
@@ -611,7 +641,9 @@ void runDesign(const DesignJob& job) {
                        {"plane_normal", vec(halves.plane_normal)}};
   metrics["backend"] = optimized.backend;
   metrics["device"] = mapped.device;
-  const std::vector<std::string> files{"half_a.stl", "half_b.stl", "cast.3mf", "solid.stl", "pattern.ply", "stress.vdb", "metrics.json"};
+  std::vector<std::string> files{"half_a.stl", "half_b.stl", "cast.3mf", "solid.ply", "pattern.ply", "surface.ply", "generators.csv", "stress.vdb"};
+  if (uniform_band) files.push_back("uniform_band.ply");
+  files.push_back("metrics.json");
   json outputs = json::array();
   for (const auto& f : files) outputs.push_back((out / f).string());
   metrics["outputs"] = outputs;
@@ -623,8 +655,13 @@ void runDesign(const DesignJob& job) {
   tbb::parallel_invoke([&] { mesh::writeMesh(out / "half_a.stl", halves.half_a); },
                        [&] { mesh::writeMesh(out / "half_b.stl", halves.half_b); },
                        [&] { mesh::write3mf(out / "cast.3mf", {{"half_a", &halves.half_a}, {"half_b", &halves.half_b}}); },
-                       [&] { mesh::writeMesh(out / "solid.stl", structural.solid.solid); },
+                       [&] { mesh::writeMesh(out / "solid.ply", solid_fields); },
                        [&] { mesh::writeMesh(out / "pattern.ply", pattern_surface); },
+                       [&] {
+                         mesh::writeMesh(out / "surface.ply", scan_surface);
+                         writeFileAtomically(out / "generators.csv", [&](std::ostream& os) { os << generators; });
+                         if (uniform_band) mesh::writeMesh(out / "uniform_band.ply", uniform_band->surface);
+                       },
                        [&] {
                          fea::writeFieldsVdb(out / "stress.vdb", structural.analysis.level, structural.analysis.von_mises_mpa,
                                              structural.analysis.displacement_mm);
@@ -638,7 +675,8 @@ void runDesign(const DesignJob& job) {
   for (const auto& w : warnings) std::cerr << "castforge: warning: " << w.get<std::string>() << "\n";
   char line[512];
   std::ostringstream s;
-  s << "wrote " << out.string() << ": half_a.stl, half_b.stl, cast.3mf, solid.stl, pattern.ply, stress.vdb, metrics.json\n";
+  s << "wrote " << out.string() << ": half_a.stl, half_b.stl, cast.3mf, solid.ply, pattern.ply, surface.ply, generators.csv, stress.vdb"
+    << (uniform_band ? ", uniform_band.ply" : "") << ", metrics.json\n";
   s << "                      coverage      E_T   weight g  peak MPa  stiffness N/mm\n";
   std::snprintf(line, sizeof line, "  optimized           %8.3f %8.0f %10.1f %9.2f %15.0f\n", coverage, optimized.energies.E_T,
                 structural.solid.weight_g, structural.analysis.peak_von_mises_mpa, structural.analysis.stiffness_n_per_mm);
@@ -665,7 +703,8 @@ void addDesignCommand(CLI::App& app) {
       "design",
       "Design a two-piece thermal-comfort cast end to end (paper 1): cast region, thermal capture, sensitivity C, optimized "
       "Hollowed Voronoi pattern and uniform baseline, solid with FEA-driven thickness (Eq. 8), uniform-thickness comparison, "
-      "two interlocking halves. Writes OUT/half_a.stl, half_b.stl, cast.3mf, solid.stl, pattern.ply, stress.vdb, metrics.json "
+      "two interlocking halves. Writes OUT/half_a.stl, half_b.stl, cast.3mf, solid.ply, pattern.ply, surface.ply, generators.csv, "
+      "stress.vdb, uniform_band.ply, metrics.json "
       "(docs/design-job.md)");
   struct Args {
     std::string job_file;

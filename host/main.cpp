@@ -41,6 +41,7 @@ int main(int argc, char** argv) {
   castforge::cli::addPatternCommand(app);
   castforge::cli::addFeaCommand(app);
   castforge::cli::addDesignCommand(app);
+  castforge::cli::addViewCommand(app);
   try {
     std::vector<std::string> names;
     for (const auto* sub : app.get_subcommands({})) names.push_back(sub->get_name());

@@ -80,7 +80,7 @@ TEST(CliDesign, forearm_sample_gives_two_closed_halves_a_3mf_and_better_than_bot
   for (const char* key : {"T", "tau", "C", "thickness_mm", "von_mises_mpa"}) EXPECT_TRUE(p.vertex_properties.count(key)) << key;
   EXPECT_TRUE(p.face_properties.count("cell"));
   EXPECT_TRUE(fs::exists(out / "stress.vdb"));
-  EXPECT_TRUE(fs::exists(out / "solid.stl"));
+  EXPECT_TRUE(fs::exists(out / "solid.ply"));
 }
 
 TEST(CliDesign, bad_job_fields_are_rejected_before_any_work_naming_the_field) {

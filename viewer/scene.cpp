@@ -1,0 +1,538 @@
+#include "scene.h"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/text.h"
+#include "mesh/mesh_io.h"
+
+namespace castforge::viewer {
+namespace fs = std::filesystem;
+namespace {
+
+std::vector<float> toValues(const std::vector<double>& v) {
+  std::vector<float> out(v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) out[i] = std::isfinite(v[i]) ? float(v[i]) : kMissingValue;
+  return out;
+}
+
+const std::vector<double>* vertexProperty(const Layer& layer, const std::string& name) {
+  const auto it = layer.mesh.vertex_properties.find(name);
+  return it == layer.mesh.vertex_properties.end() ? nullptr : &it->second;
+}
+const std::vector<double>* faceProperty(const Layer& layer, const std::string& name) {
+  const auto it = layer.mesh.face_properties.find(name);
+  return it == layer.mesh.face_properties.end() ? nullptr : &it->second;
+}
+
+std::string unitOf(const std::string& property) {
+  auto ends = [&](const std::string& s) { return property.size() >= s.size() && property.compare(property.size() - s.size(), s.size(), s) == 0; };
+  if (property == "T" || property == "tau" || ends("_degc")) return "degC";
+  if (ends("_mpa")) return "MPa";
+  if (ends("_mm") || property == "distance" || ends("distance")) return "mm";
+  return "";
+}
+
+SceneFrame frameOf(const std::vector<Eigen::Vector3d>& points) {
+  SceneFrame f;
+  if (points.empty()) return f;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : points) mean += p;
+  mean /= double(points.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& p : points) cov += (p - mean) * (p - mean).transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  Eigen::Vector3d axis = eig.eigenvectors().col(2).normalized();  // largest eigenvalue: the limb axis
+  // The sign makes the axis' largest component positive, so the same limb is always shown upright.
+  Eigen::Index largest;
+  axis.cwiseAbs().maxCoeff(&largest);
+  if (axis[largest] < 0) axis = -axis;
+  Eigen::Vector3d front = Eigen::Vector3d::UnitY();
+  if (std::abs(axis.dot(front)) > 0.9) front = Eigen::Vector3d::UnitX();
+  front = (front - front.dot(axis) * axis).normalized();
+  f.axis = axis;
+  f.front = front;
+  Eigen::Vector3d lo = points[0], hi = points[0];
+  for (const auto& p : points) {
+    lo = lo.cwiseMin(p);
+    hi = hi.cwiseMax(p);
+  }
+  f.centre = 0.5 * (lo + hi);
+  double r2 = 0;
+  for (const auto& p : points) r2 = std::max(r2, (p - f.centre).squaredNorm());
+  f.radius_mm = std::max(1.0, std::sqrt(r2));
+  return f;
+}
+
+std::optional<Layer> readLayer(const fs::path& path, const std::string& name) {
+  if (!fs::is_regular_file(path)) return std::nullopt;
+  Layer layer;
+  layer.name = name;
+  layer.mesh = mesh::readMesh(path);
+  return layer;
+}
+
+std::vector<Eigen::Vector3d> readGenerators(const fs::path& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::vector<Eigen::Vector3d> points;
+  if (!std::getline(in, line)) return points;
+  // Header "cell,x_mm,y_mm,z_mm,...": find the coordinate columns by name.
+  std::vector<std::string> header;
+  {
+    std::stringstream s(line);
+    std::string cell;
+    while (std::getline(s, cell, ',')) header.push_back(cell);
+  }
+  const auto column = [&](const std::string& n) {
+    const auto it = std::find(header.begin(), header.end(), n);
+    if (it == header.end()) throw InputError(path.string() + ": no column " + n);
+    return std::size_t(it - header.begin());
+  };
+  const std::size_t cx = column("x_mm"), cy = column("y_mm"), cz = column("z_mm");
+  std::size_t row = 1;
+  while (std::getline(in, line)) {
+    ++row;
+    if (line.empty()) continue;
+    std::vector<std::string> cells;
+    std::stringstream s(line);
+    std::string cell;
+    while (std::getline(s, cell, ',')) cells.push_back(cell);
+    if (cells.size() < header.size()) throw InputError(path.string() + ": row " + std::to_string(row) + " has " + std::to_string(cells.size()) + " columns, the header " + std::to_string(header.size()));
+    try {
+      points.emplace_back(std::stod(cells[cx]), std::stod(cells[cy]), std::stod(cells[cz]));
+    } catch (const std::exception&) {
+      throw InputError(path.string() + ": row " + std::to_string(row) + ": a coordinate is not a number");
+    }
+  }
+  return points;
+}
+
+Field scalarField(std::string name, std::string title, std::string unit, ColourMap map, std::size_t layer, std::vector<float> values,
+                  std::string description) {
+  Field f;
+  f.name = std::move(name);
+  f.title = std::move(title);
+  f.unit = std::move(unit);
+  f.map = map;
+  f.description = std::move(description);
+  FieldPart part;
+  part.layer = layer;
+  part.values = std::move(values);
+  f.parts.push_back(std::move(part));
+  updateFieldRange(f);
+  return f;
+}
+
+std::size_t addLayer(Scene& scene, Layer layer) {
+  scene.layers.push_back(std::move(layer));
+  return scene.layers.size() - 1;
+}
+
+void addFigure(Scene& scene, const nlohmann::json& metrics, const std::string& label, std::initializer_list<const char*> path, int digits = 4) {
+  const nlohmann::json* node = &metrics;
+  for (const char* key : path) {
+    if (!node->is_object() || !node->contains(key)) return;
+    node = &(*node)[key];
+  }
+  if (node->is_number()) {
+    std::ostringstream s;
+    s.precision(digits);
+    s << node->get<double>();
+    scene.figures.emplace_back(label, s.str());
+  } else if (node->is_string() || node->is_boolean()) {
+    scene.figures.emplace_back(label, node->dump());
+  }
+}
+
+bool intersect(const Ray& ray, const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, double& t, double& u, double& v) {
+  // Moller-Trumbore, both sides (the scan and the band are open surfaces).
+  const Eigen::Vector3d e1 = b - a, e2 = c - a;
+  const Eigen::Vector3d p = ray.direction.cross(e2);
+  const double det = e1.dot(p);
+  if (std::abs(det) < 1e-14) return false;
+  const double inv = 1.0 / det;
+  const Eigen::Vector3d s = ray.origin - a;
+  u = s.dot(p) * inv;
+  if (u < 0 || u > 1) return false;
+  const Eigen::Vector3d q = s.cross(e1);
+  v = ray.direction.dot(q) * inv;
+  if (v < 0 || u + v > 1) return false;
+  t = e2.dot(q) * inv;
+  return t > 0;
+}
+
+}  // namespace
+
+void updateFieldRange(Field& field) {
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  std::vector<float> all;
+  for (const auto& part : field.parts) {
+    if (part.plain) continue;
+    for (const float v : part.values)
+      if (v > kMissingValue) {
+        lo = std::min(lo, double(v));
+        hi = std::max(hi, double(v));
+        all.push_back(v);
+      }
+  }
+  if (!(lo <= hi)) lo = hi = 0;
+  field.min = lo;
+  field.max = hi;
+  field.range_min = lo;
+  field.range_max = hi;
+  if (field.name == "stress" && !all.empty()) {
+    // The peaks sit in the rig's contact patches and grow with refinement (docs/fea.md): a colour
+    // range to the absolute max would leave the rest of the cast dark.
+    const std::size_t k = std::min(all.size() - 1, std::size_t(0.995 * double(all.size() - 1)));
+    std::nth_element(all.begin(), all.begin() + std::ptrdiff_t(k), all.end());
+    field.range_min = 0;
+    field.range_max = std::max(double(all[k]), 1e-9);
+  }
+}
+
+void setPatternField(Scene& scene, const std::string& field_name, const std::vector<uint32_t>& face_cell,
+                     const std::vector<uint8_t>& face_band, const std::vector<Eigen::Vector3d>* generators) {
+  CASTFORGE_ASSERT(scene.pattern.has_value(), "setPatternField without a scan");
+  const std::size_t scan = scene.pattern->scan_layer;
+  CASTFORGE_ASSERT(face_cell.size() == scene.layers[scan].mesh.faceCount(), "setPatternField: one cell per face");
+  Field f;
+  f.name = field_name;
+  f.title = field_name == "pattern" ? "Hollowed Voronoi cells" : "uniform pattern cells";
+  f.map = ColourMap::Categorical;
+  f.description = field_name == "pattern" ? "the optimized tessellation: one colour per cell, the band P (the cast's material) dark"
+                                          : "the uniformly-sparse baseline (lambda = 0, same A(P)): cells, the band dark";
+  FieldPart cells;
+  cells.layer = scan;
+  cells.per_face = true;
+  cells.values.assign(face_cell.begin(), face_cell.end());
+  cells.band_flag.assign(face_band.begin(), face_band.end());
+  f.parts.push_back(std::move(cells));
+  if (generators && !generators->empty()) {
+    std::size_t layer = scene.layers.size();
+    for (std::size_t i = 0; i < scene.layers.size(); ++i)
+      if (scene.layers[i].name == "generators") layer = i;
+    if (layer == scene.layers.size()) scene.layers.push_back(Layer{.name = "generators", .points = true});
+    scene.layers[layer].mesh.positions = *generators;
+    FieldPart points;
+    points.layer = layer;
+    points.values.assign(generators->size(), 0.0f);
+    points.plain = true;
+    f.parts.push_back(std::move(points));
+  }
+  updateFieldRange(f);
+  std::size_t cell_count = 0;
+  for (const uint32_t c : face_cell) cell_count = std::max<std::size_t>(cell_count, c + 1);
+  f.min = 0;
+  f.max = double(cell_count);
+  for (auto& existing : scene.fields)
+    if (existing.name == field_name) {
+      existing = std::move(f);
+      return;
+    }
+  scene.fields.push_back(std::move(f));
+}
+
+void setCompareField(Scene& scene) {
+  std::size_t pattern = scene.fields.size(), uniform = scene.fields.size();
+  for (std::size_t i = 0; i < scene.fields.size(); ++i) {
+    if (scene.fields[i].name == "pattern") pattern = i;
+    if (scene.fields[i].name == "uniform-pattern") uniform = i;
+  }
+  if (pattern == scene.fields.size() || uniform == scene.fields.size()) return;
+  Field compare = scene.fields[pattern];
+  compare.name = "compare";
+  compare.title = "optimized (left) | uniform (right)";
+  compare.description = "the optimized pattern beside the uniformly-sparse baseline of the same A(P)";
+  FieldPart baseline = scene.fields[uniform].parts.front();
+  baseline.beside = true;
+  compare.parts.push_back(std::move(baseline));
+  for (auto& existing : scene.fields)
+    if (existing.name == "compare") {
+      existing = std::move(compare);
+      return;
+    }
+  scene.fields.push_back(std::move(compare));
+}
+
+SceneFrame frameFor(const Scene& scene, const Field& field) {
+  SceneFrame f = scene.frame;
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
+  for (const auto& part : field.parts) {
+    const Eigen::Vector3d offset = partOffset(scene, field, part);
+    for (const auto& p : scene.layers[part.layer].mesh.positions) {
+      lo = lo.cwiseMin(p + offset);
+      hi = hi.cwiseMax(p + offset);
+    }
+  }
+  if (!(lo.x() <= hi.x())) return f;
+  f.centre = 0.5 * (lo + hi);
+  double r2 = 0;
+  for (const auto& part : field.parts) {
+    const Eigen::Vector3d offset = partOffset(scene, field, part);
+    for (const auto& p : scene.layers[part.layer].mesh.positions) r2 = std::max(r2, (p + offset - f.centre).squaredNorm());
+  }
+  f.radius_mm = std::max(1.0, std::sqrt(r2));
+  return f;
+}
+
+Eigen::Vector3d partOffset(const Scene& scene, const Field& field, const FieldPart& part) {
+  if (!part.beside) return Eigen::Vector3d::Zero();
+  // Beside the first part, seen from the front: along axis x front, one width plus a gap apart.
+  const Eigen::Vector3d side = scene.frame.axis.cross(scene.frame.front).normalized();
+  const auto& positions = scene.layers[field.parts.front().layer].mesh.positions;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const auto& p : positions) {
+    lo = std::min(lo, p.dot(side));
+    hi = std::max(hi, p.dot(side));
+  }
+  return side * (1.15 * (hi - lo) + 10.0);
+}
+
+const Field& Scene::field(const std::string& name) const { return fields[fieldIndex(name)]; }
+
+std::size_t Scene::fieldIndex(const std::string& name) const {
+  for (std::size_t i = 0; i < fields.size(); ++i)
+    if (fields[i].name == name) return i;
+  throw InputError("--field " + name + ": " + source.string() + " has no such field (it has: " + fieldNames() + ")");
+}
+
+std::string Scene::fieldNames() const {
+  std::string s;
+  for (const auto& f : fields) s += (s.empty() ? "" : ", ") + f.name;
+  return s;
+}
+
+Scene loadScene(const fs::path& path) {
+  Scene scene;
+  scene.source = path;
+  if (!fs::exists(path)) throw InputError(path.string() + ": no such file or folder");
+  std::vector<Eigen::Vector3d> frame_points;
+
+  if (!fs::is_directory(path)) {
+    Layer layer = *readLayer(path, "mesh");
+    const std::size_t index = addLayer(scene, std::move(layer));
+    const Layer& l = scene.layers[index];
+    for (const auto& [name, values] : l.mesh.vertex_properties)
+      scene.fields.push_back(scalarField(name, name, unitOf(name), ColourMap::Inferno, index, toValues(values), "vertex property " + name));
+    for (const auto& [name, values] : l.mesh.face_properties) {
+      Field f;
+      f.name = name;
+      f.title = name;
+      f.map = ColourMap::Categorical;
+      f.description = "face property " + name + ", one colour per value";
+      FieldPart part{.layer = index, .values = toValues(values), .per_face = true};
+      f.parts.push_back(std::move(part));
+      updateFieldRange(f);
+      scene.fields.push_back(std::move(f));
+    }
+    if (scene.fields.empty()) {
+      Field f;
+      f.name = "surface";
+      f.title = "surface";
+      f.map = ColourMap::Plain;
+      f.parts.push_back(FieldPart{.layer = index, .values = std::vector<float>(l.mesh.vertexCount(), 0.0f), .plain = true});
+      scene.fields.push_back(std::move(f));
+    }
+    scene.frame = frameOf(l.mesh.positions);
+    return scene;
+  }
+
+  // A design folder (surface.ply + pattern.ply = band) or a pattern folder (pattern.ply = scan + band.ply).
+  std::optional<Layer> scan = readLayer(path / "surface.ply", "scan");
+  std::optional<Layer> band;
+  if (scan) {
+    band = readLayer(path / "pattern.ply", "band");
+  } else {
+    scan = readLayer(path / "pattern.ply", "scan");
+    if (scan && !faceProperty(*scan, "cell")) {  // a design's band surface read under the old layout
+      band = std::move(scan);
+      band->name = "band";
+      scan.reset();
+    }
+    if (!band) band = readLayer(path / "band.ply", "band");
+  }
+  std::optional<Layer> uniform = readLayer(path / "uniform_band.ply", "uniform band");
+  std::optional<Layer> solid = readLayer(path / "solid.ply", "solid");
+  if (!scan && !band && !solid)
+    throw InputError(path.string() + ": no surface.ply, pattern.ply, band.ply or solid.ply (a castforge design or pattern output folder)");
+
+  nlohmann::json metrics;
+  if (fs::is_regular_file(path / "metrics.json")) {
+    std::ifstream in(path / "metrics.json");
+    try {
+      in >> metrics;
+    } catch (const std::exception& e) {
+      throw InputError((path / "metrics.json").string() + ": not JSON (" + e.what() + ")");
+    }
+  }
+
+  if (scan) {
+    const std::size_t s = addLayer(scene, std::move(*scan));
+    const Layer& l = scene.layers[s];
+    frame_points = l.mesh.positions;
+    const auto* T = vertexProperty(l, "T");
+    const auto* tau = vertexProperty(l, "tau");
+    const auto* C = vertexProperty(l, "C");
+    const auto* rho = vertexProperty(l, "rho");
+    if (T) scene.fields.push_back(scalarField("T", "T, skin temperature", "degC", ColourMap::Inferno, s, toValues(*T), "skin temperature mapped from the thermal images"));
+    if (tau) scene.fields.push_back(scalarField("tau", "tau, temperature threshold", "degC", ColourMap::Inferno, s, toValues(*tau), "the sensitivity threshold images (Eq. 1)"));
+    if (T && tau) {
+      std::vector<double> d(T->size());
+      for (std::size_t i = 0; i < d.size(); ++i) d[i] = (*T)[i] - (*tau)[i];
+      scene.fields.push_back(scalarField("T-tau", "T - tau", "degC", ColourMap::Inferno, s, toValues(d), "how far the skin is above its threshold"));
+    }
+    if (C) scene.fields.push_back(scalarField("C", "C, thermal-comfort sensitivity", "", ColourMap::Inferno, s, toValues(*C), "Eq. 2: high = keep uncovered"));
+    if (rho) scene.fields.push_back(scalarField("rho", "rho, cell density", "", ColourMap::Viridis, s, toValues(*rho), "Eq. 2's density of the second paper's CVT"));
+    if (C) {
+      PatternSetup setup;
+      setup.scan_layer = s;
+      setup.C = *C;
+      setup.rho = rho ? *rho : std::vector<double>(C->size(), 1.0);
+      if (metrics.contains("options")) {
+        const auto& o = metrics["options"];
+        if (o.contains("cells")) setup.cells = o["cells"].get<std::size_t>();
+        if (o.contains("r_mm")) setup.r_mm = o["r_mm"].get<double>();
+        if (o.contains("lambda")) setup.lambda = o["lambda"].get<double>();
+        if (o.contains("seed")) setup.seed = o["seed"].get<uint64_t>();
+        if (o.contains("max_iterations") && o["max_iterations"].is_number()) setup.max_iterations = o["max_iterations"].get<int>();
+      }
+      scene.pattern = std::move(setup);
+    }
+    const auto* cell = faceProperty(l, "cell");
+    const auto* face_band = faceProperty(l, "band");
+    if (cell && face_band && scene.pattern) {
+      const std::vector<uint32_t> cells(cell->begin(), cell->end());
+      const std::vector<uint8_t> flags(face_band->begin(), face_band->end());
+      std::vector<Eigen::Vector3d> generators;
+      if (fs::is_regular_file(path / "generators.csv")) generators = readGenerators(path / "generators.csv");
+      setPatternField(scene, "pattern", cells, flags, &generators);
+      const auto* ucell = faceProperty(scene.layers[s], "uniform_cell");
+      const auto* uband = faceProperty(scene.layers[s], "uniform_band");
+      if (ucell && uband) {
+        setPatternField(scene, "uniform-pattern", std::vector<uint32_t>(ucell->begin(), ucell->end()),
+                        std::vector<uint8_t>(uband->begin(), uband->end()), nullptr);
+        setCompareField(scene);
+      }
+    }
+  }
+  if (band) {
+    const std::size_t b = addLayer(scene, std::move(*band));
+    const Layer& l = scene.layers[b];
+    if (frame_points.empty()) frame_points = l.mesh.positions;
+    if (const auto* d = vertexProperty(l, "distance"))
+      scene.fields.push_back(scalarField("band", "band P, distance to the cell boundary", "mm", ColourMap::Viridis, b, toValues(*d), "the band surface P: the cast's material before thickening"));
+    if (const auto* t = vertexProperty(l, "thickness_mm"))
+      scene.fields.push_back(scalarField("thickness", "thickness t", "mm", ColourMap::Viridis, b, toValues(*t), "the structural loop's thickness (Eq. 8) on P"));
+    if (const auto* vm = vertexProperty(l, "von_mises_mpa"))
+      scene.fields.push_back(scalarField("band-stress", "von Mises stress on P", "MPa", ColourMap::Inferno, b, toValues(*vm), "the final FEA's stress sampled onto the band vertices"));
+  }
+  if (uniform) {
+    const std::size_t u = addLayer(scene, std::move(*uniform));
+    if (const auto* d = vertexProperty(scene.layers[u], "distance"))
+      scene.fields.push_back(scalarField("uniform-band", "uniform band, distance to the cell boundary", "mm", ColourMap::Viridis, u, toValues(*d), "the uniformly-sparse baseline's band surface"));
+  }
+  if (solid) {
+    const std::size_t q = addLayer(scene, std::move(*solid));
+    Layer& l = scene.layers[q];
+    if (frame_points.empty()) frame_points = l.mesh.positions;
+    const auto* dx = vertexProperty(l, "displacement_x_mm");
+    const auto* dy = vertexProperty(l, "displacement_y_mm");
+    const auto* dz = vertexProperty(l, "displacement_z_mm");
+    if (dx && dy && dz) {
+      l.displacement_mm.resize(l.mesh.vertexCount());
+      for (std::size_t i = 0; i < l.displacement_mm.size(); ++i) l.displacement_mm[i] = Eigen::Vector3f(float((*dx)[i]), float((*dy)[i]), float((*dz)[i]));
+    }
+    if (const auto* vm = vertexProperty(l, "von_mises_mpa")) {
+      Field f = scalarField("stress", "von Mises stress", "MPa", ColourMap::Inferno, q, toValues(*vm), "the final cast under 3-point bending (voxel FEA)");
+      f.deformable = !l.displacement_mm.empty();
+      scene.fields.push_back(std::move(f));
+    } else {
+      Field f;
+      f.name = "solid";
+      f.title = "solid Q";
+      f.map = ColourMap::Plain;
+      f.parts.push_back(FieldPart{.layer = q, .values = std::vector<float>(l.mesh.vertexCount(), 0.0f), .plain = true});
+      scene.fields.push_back(std::move(f));
+    }
+  }
+  scene.frame = frameOf(frame_points);
+  // The frame's sphere holds every layer.
+  for (const auto& layer : scene.layers)
+    for (const auto& p : layer.mesh.positions) scene.frame.radius_mm = std::max(scene.frame.radius_mm, (p - scene.frame.centre).norm());
+
+  if (!metrics.is_null()) {
+    addFigure(scene, metrics, "A(P)/A(M) optimized", {"optimized", "coverage"});
+    addFigure(scene, metrics, "E_T optimized", {"optimized", "E_T"}, 6);
+    addFigure(scene, metrics, "A(P)/A(M) uniform", {"uniform_pattern", "coverage"});
+    addFigure(scene, metrics, "E_T uniform", {"uniform_pattern", "E_T"}, 6);
+    addFigure(scene, metrics, "peak von Mises (MPa)", {"optimized", "peak_von_mises_mpa"});
+    addFigure(scene, metrics, "weight (g)", {"optimized", "weight_g"});
+    addFigure(scene, metrics, "stiffness (N/mm)", {"optimized", "stiffness_n_per_mm"});
+    addFigure(scene, metrics, "uniform-thickness peak (MPa)", {"uniform_thickness", "peak_von_mises_mpa"});
+    addFigure(scene, metrics, "sigma_bar (MPa)", {"structural", "sigma_bar_mpa"});
+    addFigure(scene, metrics, "A(P)/A(M)", {"coverage"});
+    addFigure(scene, metrics, "E_T", {"energies", "E_T"}, 6);
+  }
+  return scene;
+}
+
+Pick pickPoint(const Scene& scene, const Field& field, const Camera& camera, double x, double y, double deformation_scale) {
+  const Ray ray = camera.rayThrough(x, y);
+  Pick best;
+  best.distance_mm = std::numeric_limits<double>::infinity();
+  for (std::size_t pi = 0; pi < field.parts.size(); ++pi) {
+    const FieldPart& part = field.parts[pi];
+    const Layer& layer = scene.layers[part.layer];
+    if (layer.points) continue;
+    const Eigen::Vector3d offset = partOffset(scene, field, part);
+    const bool deformed = field.deformable && deformation_scale != 0 && !layer.displacement_mm.empty();
+    auto at = [&](uint32_t v) {
+      Eigen::Vector3d p = layer.mesh.positions[v] + offset;
+      if (deformed) p += deformation_scale * layer.displacement_mm[v].cast<double>();
+      return p;
+    };
+    for (uint32_t f = 0; f < layer.mesh.faceCount(); ++f) {
+      const auto& tri = layer.mesh.triangles[f];
+      double t, u, v;
+      if (!intersect(ray, at(tri[0]), at(tri[1]), at(tri[2]), t, u, v) || t >= best.distance_mm) continue;
+      best.hit = true;
+      best.part = pi;
+      best.face = f;
+      best.distance_mm = t;
+      best.barycentric = {1 - u - v, u, v};
+    }
+  }
+  if (!best.hit) return best;
+  const FieldPart& part = field.parts[best.part];
+  const Layer& layer = scene.layers[part.layer];
+  const auto& tri = layer.mesh.triangles[best.face];
+  best.point = ray.origin + best.distance_mm * ray.direction;
+  if (part.per_face) {
+    best.value = part.values[best.face];
+  } else {
+    double value = 0;
+    bool missing = false;
+    for (int k = 0; k < 3; ++k) {
+      const float vk = part.values[tri[k]];
+      missing |= vk <= kMissingValue;
+      value += best.barycentric[k] * vk;
+    }
+    best.value = missing ? kMissingValue : float(value);
+  }
+  for (const auto& [name, values] : layer.mesh.vertex_properties) {
+    double value = 0;
+    for (int k = 0; k < 3; ++k) value += best.barycentric[k] * values[tri[k]];
+    best.properties.emplace_back(name, value);
+  }
+  for (const auto& [name, values] : layer.mesh.face_properties) best.properties.emplace_back(name, values[best.face]);
+  return best;
+}
+
+}  // namespace castforge::viewer
