@@ -40,3 +40,25 @@ if(TARGET castforge_cli_tests)
   add_dependencies(castforge_cli_tests castforge)
   target_compile_definitions(castforge_cli_tests PRIVATE CASTFORGE_EXE="$<TARGET_FILE:castforge>")
 endif()
+
+# The viewer (castforge view): unit tests, the shader-vs-CPU colour conformance test, and the command
+# line on a small forearm design made once by the fixture below (the screenshot tests need its folder).
+if(CASTFORGE_BUILD_VIEWER)
+  set(viewer_design_dir ${PROJECT_BINARY_DIR}/tests/viewer_design)
+  file(GLOB viewer_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/viewer/*_test.cpp)
+  add_executable(castforge_viewer_tests ${viewer_tests})
+  target_link_libraries(castforge_viewer_tests PRIVATE castforge_test_support GTest::gtest_main castforge_viewer castforge_mesh
+                        castforge_pattern ${OpenCV_LIBS})
+  target_include_directories(castforge_viewer_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+  add_dependencies(castforge_viewer_tests castforge)
+  target_compile_definitions(castforge_viewer_tests PRIVATE CASTFORGE_EXE="$<TARGET_FILE:castforge>"
+                             CASTFORGE_VIEWER_DESIGN_DIR="${viewer_design_dir}")
+  add_test(NAME viewer_design_folder
+           COMMAND $<TARGET_FILE:castforge> design --sample forearm --triangles 24000 --cells 200 --fea-voxel 2 --sigma-bar 6.5
+                   -o ${viewer_design_dir})
+  set_tests_properties(viewer_design_folder PROPERTIES FIXTURES_SETUP viewer_design
+                       ENVIRONMENT "XDG_RUNTIME_DIR=${PROJECT_BINARY_DIR}/xdg")
+  gtest_discover_tests(castforge_viewer_tests
+    DISCOVERY_TIMEOUT 120
+    PROPERTIES ENVIRONMENT "XDG_RUNTIME_DIR=${PROJECT_BINARY_DIR}/xdg" FIXTURES_REQUIRED viewer_design)
+endif()

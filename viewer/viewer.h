@@ -31,6 +31,14 @@ struct ViewOptions {
   std::optional<ColourMap> colour_map;        ///< of scalar fields; default the field's (inferno / viridis)
   std::optional<std::string> device;          ///< Vulkan device index or name, as --device
   int exit_after_frames = 0;                  ///< window: close after this many frames (0: when closed)
+  /// Window: the pattern panel's inputs (default: the folder's metrics.json options).
+  std::optional<std::size_t> pattern_cells;
+  std::optional<double> pattern_lambda, pattern_r_mm;
+  /// Window: press the pattern panel's "run" at the first frame; --exit-after-frames then counts from
+  /// the end of the run. Each finished run prints one line on stdout.
+  bool run_pattern = false;
+  /// Window: write its last frame (panels included) to this PNG when it closes; empty: none.
+  std::filesystem::path window_capture;
 };
 
 struct Screenshot {

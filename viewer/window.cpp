@@ -55,7 +55,8 @@ Swapchain makeSwapchain(detail::VulkanRenderer& r, const vk::raii::SurfaceKHR& s
   uint32_t count = std::max(caps.minImageCount + 1, 2u);
   if (caps.maxImageCount > 0) count = std::min(count, caps.maxImageCount);
   vk::SwapchainCreateInfoKHR info({}, *surface, count, format.format, format.colorSpace, s.extent, 1,
-                                  vk::ImageUsageFlagBits::eColorAttachment, vk::SharingMode::eExclusive, {}, caps.currentTransform,
+                                  vk::ImageUsageFlagBits::eColorAttachment | (caps.supportedUsageFlags & vk::ImageUsageFlagBits::eTransferSrc),
+                                  vk::SharingMode::eExclusive, {}, caps.currentTransform,
                                   vk::CompositeAlphaFlagBitsKHR::eOpaque, vk::PresentModeKHR::eFifo, true, old);
   s.swapchain = vk::raii::SwapchainKHR(r.device, info);
   s.images = s.swapchain.getImages();
@@ -201,6 +202,26 @@ void runWindow(Scene& scene, const ViewOptions& options) {
   std::string run_summary;
   bool recreate = false;
 
+  if (options.pattern_cells) rerun.cells = *options.pattern_cells;
+  if (options.pattern_lambda) rerun.lambda = *options.pattern_lambda;
+  if (options.pattern_r_mm) rerun.r_mm = *options.pattern_r_mm;
+  if (options.run_pattern && !scene.pattern)
+    throw InputError("--run-pattern: " + scene.source.string() + " has no scan with C (surface.ply of a design, pattern.ply of castforge pattern)");
+  auto startRun = [&] {
+    pattern::PatternOptions po;
+    po.initial_cells = rerun.cells;
+    po.band_width_mm = rerun.r_mm;
+    po.lambda = rerun.lambda;
+    po.seed = rerun.seed;
+    po.max_iterations = rerun.max_iterations;
+    rerun.C = scene.pattern->C;
+    rerun.rho = std::vector<double>(rerun.C.size(), 1.0);  // the first paper's uniform CVT density, as castforge design
+    run.start(scene.layers[scene.pattern->scan_layer].mesh, rerun, po);
+    run_summary.clear();
+  };
+  int frames_counted = 0;
+  bool waiting_for_run = options.run_pattern;
+
   auto selectField = [&](std::size_t index, bool reset_view) {
     field_index = index;
     settings = detail::drawSettings(scene.fields[index], ViewOptions{.colour_map = state.colour_map});
@@ -210,8 +231,19 @@ void runWindow(Scene& scene, const ViewOptions& options) {
     if (reset_view) camera = presetCamera(frameFor(scene, scene.fields[index]), state.view, camera.width, camera.height);
   };
 
+  // --window --screenshot: the last frame's swapchain image is copied here before it is presented.
+  const bool capture = !state.window_capture.empty();
+  if (capture && state.exit_after_frames <= 0) throw InputError("--window --screenshot needs --exit-after-frames N (the frame to capture)");
+  if (capture && !(renderer.physical.getSurfaceCapabilitiesKHR(*surface).supportedUsageFlags & vk::ImageUsageFlagBits::eTransferSrc))
+    throw Error("castforge view: this display's swapchain images cannot be read back (use --screenshot without --window)");
+  detail::GpuBuffer capture_buffer;
+  vk::Extent2D captured_extent;
+  bool captured = false;
+
   for (int frame = 0; !glfwWindowShouldClose(glfw.window); ++frame) {
-    if (state.exit_after_frames > 0 && frame >= state.exit_after_frames) break;
+    if (frame == 0 && options.run_pattern) startRun();
+    if (!waiting_for_run) ++frames_counted;
+    if (state.exit_after_frames > 0 && frames_counted > state.exit_after_frames) break;
     glfwPollEvents();
     glfwGetFramebufferSize(glfw.window, &width, &height);
     if (width == 0 || height == 0) {
@@ -246,6 +278,10 @@ void runWindow(Scene& scene, const ViewOptions& options) {
       } else {
         run_summary = "pattern run stopped: " + run.error;
       }
+      std::printf("pattern run (lambda %g, %zu cells, r %g mm, seed %llu): %s\n", rerun.lambda, rerun.cells, rerun.r_mm,
+                  (unsigned long long)rerun.seed, run_summary.c_str());
+      std::fflush(stdout);
+      waiting_for_run = false;
     }
 
     ImGui_ImplVulkan_NewFrame();
@@ -334,7 +370,9 @@ void runWindow(Scene& scene, const ViewOptions& options) {
         camera = presetCamera(frameFor(scene, shown), state.view, camera.width, camera.height);
       }
     }
-    ImGui::TextDisabled("drag: orbit   right drag / shift: pan   wheel: zoom   click: pick");
+    ImGui::PushStyleColor(ImGuiCol_Text, ImGui::GetStyleColorVec4(ImGuiCol_TextDisabled));
+    ImGui::TextWrapped("drag: orbit, right drag (or shift): pan, wheel: zoom, click: pick a point");
+    ImGui::PopStyleColor();
     if (!scene.figures.empty() && ImGui::CollapsingHeader("figures (metrics.json)", ImGuiTreeNodeFlags_DefaultOpen))
       for (const auto& [label, value] : scene.figures) ImGui::Text("%-30s %s", label.c_str(), value.c_str());
     if (picked && ImGui::CollapsingHeader("picked point", ImGuiTreeNodeFlags_DefaultOpen)) {
@@ -360,18 +398,7 @@ void runWindow(Scene& scene, const ViewOptions& options) {
       if (ImGui::InputFloat("r (mm)", &r, 0.1f, 0.5f, "%.2f")) rerun.r_mm = std::max(0.1f, r);
       if (ImGui::InputInt("seed", &seed)) rerun.seed = uint64_t(std::max(0, seed));
       if (ImGui::InputInt("max iterations", &iterations)) rerun.max_iterations = std::max(1, iterations);
-      if (ImGui::Button("run")) {
-        pattern::PatternOptions po;
-        po.initial_cells = rerun.cells;
-        po.band_width_mm = rerun.r_mm;
-        po.lambda = rerun.lambda;
-        po.seed = rerun.seed;
-        po.max_iterations = rerun.max_iterations;
-        rerun.C = scene.pattern->C;
-        rerun.rho = std::vector<double>(rerun.C.size(), 1.0);  // the first paper's uniform CVT density, as castforge design
-        run.start(scene.layers[scene.pattern->scan_layer].mesh, rerun, po);
-        run_summary.clear();
-      }
+      if (ImGui::Button("run")) startRun();
       ImGui::EndDisabled();
       if (run.running) {
         std::string stage;
@@ -415,6 +442,25 @@ void runWindow(Scene& scene, const ViewOptions& options) {
     renderer.recordScene(cmd, scene, field_index, camera, settings, chain.extent);
     imgui_layer.record(cmd);
     cmd.endRenderPass();
+    if (capture && frames_counted == state.exit_after_frames) {
+      const vk::Image image = chain.images[image_index];
+      captured_extent = chain.extent;
+      capture_buffer = renderer.makeBuffer(vk::DeviceSize(chain.extent.width) * chain.extent.height * 4, vk::BufferUsageFlagBits::eTransferDst);
+      const vk::ImageSubresourceRange colour_range(vk::ImageAspectFlagBits::eColor, 0, 1, 0, 1);
+      vk::ImageMemoryBarrier to_copy(vk::AccessFlagBits::eColorAttachmentWrite, vk::AccessFlagBits::eTransferRead, vk::ImageLayout::ePresentSrcKHR,
+                                     vk::ImageLayout::eTransferSrcOptimal, VK_QUEUE_FAMILY_IGNORED, VK_QUEUE_FAMILY_IGNORED, image, colour_range);
+      cmd.pipelineBarrier(vk::PipelineStageFlagBits::eColorAttachmentOutput, vk::PipelineStageFlagBits::eTransfer, {}, {}, {}, to_copy);
+      cmd.copyImageToBuffer(image, vk::ImageLayout::eTransferSrcOptimal, *capture_buffer.buffer,
+                            vk::BufferImageCopy(0, 0, 0, vk::ImageSubresourceLayers(vk::ImageAspectFlagBits::eColor, 0, 0, 1), {0, 0, 0},
+                                                vk::Extent3D(chain.extent, 1)));
+      vk::ImageMemoryBarrier to_present(vk::AccessFlagBits::eTransferRead, {}, vk::ImageLayout::eTransferSrcOptimal, vk::ImageLayout::ePresentSrcKHR,
+                                        VK_QUEUE_FAMILY_IGNORED, VK_QUEUE_FAMILY_IGNORED, image, colour_range);
+      vk::BufferMemoryBarrier to_host(vk::AccessFlagBits::eTransferWrite, vk::AccessFlagBits::eHostRead, VK_QUEUE_FAMILY_IGNORED,
+                                      VK_QUEUE_FAMILY_IGNORED, *capture_buffer.buffer, 0, VK_WHOLE_SIZE);
+      cmd.pipelineBarrier(vk::PipelineStageFlagBits::eTransfer, vk::PipelineStageFlagBits::eBottomOfPipe | vk::PipelineStageFlagBits::eHost, {}, {},
+                          to_host, to_present);
+      captured = true;
+    }
     cmd.end();
     const vk::PipelineStageFlags wait_stage = vk::PipelineStageFlagBits::eColorAttachmentOutput;
     renderer.queue.submit(vk::SubmitInfo(*image_ready, wait_stage, *cmd, *frame_done), *in_flight);
@@ -428,6 +474,28 @@ void runWindow(Scene& scene, const ViewOptions& options) {
   run.cancel = true;
   run.finish();
   renderer.device.waitIdle();
+  if (capture) {
+    if (!captured) throw Error("castforge view: the window closed before frame " + std::to_string(state.exit_after_frames) + " was drawn");
+    Screenshot shot;
+    shot.width = int(captured_extent.width);
+    shot.height = int(captured_extent.height);
+    shot.camera = camera;
+    shot.range_min = settings.range_min;
+    shot.range_max = settings.range_max;
+    shot.map = settings.map;
+    shot.device = renderer.device_name;
+    shot.rgba.resize(std::size_t(shot.width) * shot.height * 4);
+    const auto* mapped = static_cast<const uint8_t*>(capture_buffer.memory.mapMemory(0, VK_WHOLE_SIZE));
+    const bool bgra = format.format == vk::Format::eB8G8R8A8Unorm || format.format == vk::Format::eB8G8R8A8Srgb;
+    for (std::size_t i = 0; i < shot.rgba.size(); i += 4) {
+      shot.rgba[i + 0] = mapped[i + (bgra ? 2 : 0)];
+      shot.rgba[i + 1] = mapped[i + 1];
+      shot.rgba[i + 2] = mapped[i + (bgra ? 0 : 2)];
+      shot.rgba[i + 3] = 255;
+    }
+    capture_buffer.memory.unmapMemory();
+    writePng(state.window_capture, shot);
+  }
 }
 
 }  // namespace castforge::viewer

@@ -1,0 +1,132 @@
+// Scenes from files, picking, and the renderer's pixels against the CPU colour map (lavapipe).
+#include "viewer/scene.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+
+#include "core/error.h"
+#include "mesh/mesh_io.h"
+#include "support/test_support.h"
+#include "viewer/legend.h"
+#include "viewer/viewer.h"
+
+namespace castforge::viewer {
+namespace {
+namespace fs = std::filesystem;
+
+// A flat strip in the plane y = 0 facing +y: 60 mm across (x), 200 mm long (z, the "limb axis"),
+// with thickness_mm = 4 + x / 30 (linear, so interpolation is exact) and a cell id per 10 mm column.
+fs::path writeStrip(const fs::path& dir) {
+  mesh::TriangleMesh m;
+  const int nx = 12, nz = 40;
+  for (int k = 0; k <= nz; ++k)
+    for (int i = 0; i <= nx; ++i) m.positions.emplace_back(-30.0 + 60.0 * i / nx, 0.0, 200.0 * k / nz);
+  for (int k = 0; k < nz; ++k)
+    for (int i = 0; i < nx; ++i) {
+      const uint32_t a = uint32_t(k * (nx + 1) + i), b = a + 1, c = a + uint32_t(nx + 1), d = c + 1;
+      m.triangles.push_back({a, b, d});
+      m.triangles.push_back({a, d, c});
+      m.face_properties["cell"].push_back(double(i / 2));
+      m.face_properties["cell"].push_back(double(i / 2));
+    }
+  for (const auto& p : m.positions) m.vertex_properties["thickness_mm"].push_back(4.0 + p.x() / 30.0);
+  const fs::path path = dir / "strip.ply";
+  mesh::writeMesh(path, m);
+  return path;
+}
+
+TEST(Scene, a_mesh_file_gives_one_field_per_property_with_units) {
+  const Scene s = loadScene(writeStrip(test::scratchDir("viewer_scene_fields")));
+  ASSERT_EQ(s.layers.size(), 1u);
+  const Field& t = s.field("thickness_mm");
+  EXPECT_EQ(t.unit, "mm");
+  EXPECT_NEAR(t.min, 3.0, 1e-6);
+  EXPECT_NEAR(t.max, 5.0, 1e-6);
+  const Field& cell = s.field("cell");
+  EXPECT_EQ(cell.map, ColourMap::Categorical);
+  EXPECT_TRUE(cell.parts.front().per_face);
+  // The frame: the strip's long side is the axis, the front is +y.
+  EXPECT_GT(std::abs(s.frame.axis.dot(Eigen::Vector3d::UnitZ())), 0.999);
+  EXPECT_GT(std::abs(s.frame.front.dot(Eigen::Vector3d::UnitY())), 0.999);
+  try {
+    s.field("stress");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("it has: thickness_mm, cell"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Scene, refuses_a_folder_without_castforge_outputs) {
+  const fs::path dir = test::scratchDir("viewer_scene_empty");
+  std::ofstream(dir / "metrics.json") << "{}";
+  EXPECT_THROW(loadScene(dir), InputError);
+  EXPECT_THROW(loadScene(dir / "missing.ply"), InputError);
+}
+
+TEST(Scene, a_pick_reads_the_interpolated_value_under_the_pixel) {
+  const Scene s = loadScene(writeStrip(test::scratchDir("viewer_scene_pick")));
+  const Field& t = s.field("thickness_mm");
+  const Camera c = presetCamera(frameFor(s, t), ViewPreset::Front, 500, 700);
+  for (const Eigen::Vector3d& p : {Eigen::Vector3d(-21.3, 0, 47.9), Eigen::Vector3d(0, 0, 100), Eigen::Vector3d(17.4, 0, 180.2)}) {
+    const Eigen::Vector2d px = c.project(p);
+    const Pick pick = pickPoint(s, t, c, px.x(), px.y(), 0);
+    ASSERT_TRUE(pick.hit);
+    EXPECT_NEAR((pick.point - p).norm(), 0, 1e-6);
+    EXPECT_NEAR(pick.value, 4.0 + p.x() / 30.0, 1e-5);
+  }
+  EXPECT_FALSE(pickPoint(s, t, c, 2, 2, 0).hit);  // the corner shows the background
+}
+
+TEST(ScreenshotConformance, the_gpu_colours_are_the_colour_map_of_the_cpu_values) {
+  // The shader (viewer/shaders/surface.frag) against colour_map.cpp at picked points, on lavapipe.
+  const Scene s = loadScene(writeStrip(test::scratchDir("viewer_scene_render")));
+  ViewOptions o;
+  o.field = "thickness_mm";
+  o.width = 500;
+  o.height = 700;
+  o.lighting = false;
+  Screenshot shot;
+  try {
+    shot = renderScreenshot(s, o);
+  } catch (const Error& e) {
+    if (std::getenv("CASTFORGE_ALLOW_NO_VULKAN")) GTEST_SKIP() << e.what();
+    throw;
+  }
+  ASSERT_EQ(shot.rgba.size(), std::size_t(500 * 700 * 4));
+  auto pixel = [&](int x, int y) {
+    const uint8_t* p = &shot.rgba[(std::size_t(y) * 500 + std::size_t(x)) * 4];
+    return Rgb{p[0], p[1], p[2]};
+  };
+  int checked = 0;
+  for (int y = 120; y < 600; y += 37)
+    for (int x = 150; x < 350; x += 23) {
+      const Pick pick = pickPoint(s, s.field(o.field), shot.camera, x + 0.5, y + 0.5, 0);
+      if (!pick.hit) continue;
+      const Rgb want = mapValue(ColourMap::Inferno, pick.value, shot.range_min, shot.range_max);
+      const Rgb got = pixel(x, y);
+      for (int ch = 0; ch < 3; ++ch) EXPECT_LE(std::abs(int(got[ch]) - int(want[ch])), 4) << "pixel " << x << "," << y;
+      ++checked;
+    }
+  EXPECT_GT(checked, 40);
+  // The legend bar: each row is the table entry of its fraction.
+  const LegendLayout l = legendLayout(500, 700);
+  for (int y = l.bar_y0; y < l.bar_y1; y += 11) {
+    const Rgb want = mapColour(ColourMap::Inferno, legendFraction(l, y));
+    const Rgb got = pixel((l.bar_x0 + l.bar_x1) / 2, y);
+    for (int ch = 0; ch < 3; ++ch) EXPECT_LE(std::abs(int(got[ch]) - int(want[ch])), 1) << "legend row " << y;
+  }
+  // Per-face ids: the categorical palette.
+  o.field = "cell";
+  const Screenshot cells = renderScreenshot(s, o);
+  const Pick pick = pickPoint(s, s.field("cell"), cells.camera, 250.5, 350.5, 0);
+  ASSERT_TRUE(pick.hit);
+  const uint8_t* p = &cells.rgba[(350 * 500 + 250) * 4];
+  const Rgb want = categoricalColour(uint32_t(pick.value));
+  for (int ch = 0; ch < 3; ++ch) EXPECT_LE(std::abs(int(p[ch]) - int(want[ch])), 2);
+}
+
+}  // namespace
+}  // namespace castforge::viewer
