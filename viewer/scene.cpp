@@ -8,6 +8,8 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <tbb/parallel_for.h>
+#include <unordered_map>
 
 #include "core/error.h"
 #include "core/text.h"
@@ -169,6 +171,41 @@ bool intersect(const Ray& ray, const Eigen::Vector3d& a, const Eigen::Vector3d& 
   return t > 0;
 }
 
+
+/// For each of `targets`, the value of the nearest of `sources` within `radius_mm` (kMissingValue
+/// where there is none). A uniform hash grid: the band and the solid are thin shells, so each cell
+/// holds a handful of points and a query looks at 27 cells.
+std::vector<float> nearestValues(const std::vector<Eigen::Vector3d>& sources, const std::vector<double>& values,
+                                 const std::vector<Eigen::Vector3d>& targets, double radius_mm) {
+  const double h = radius_mm;
+  auto key = [&](const Eigen::Vector3d& p) {
+    return Eigen::Vector3i(int(std::floor(p.x() / h)), int(std::floor(p.y() / h)), int(std::floor(p.z() / h)));
+  };
+  auto hash = [](const Eigen::Vector3i& k) {
+    return (uint64_t(uint32_t(k.x())) * 73856093u) ^ (uint64_t(uint32_t(k.y())) * 19349663u) ^ (uint64_t(uint32_t(k.z())) * 83492791u);
+  };
+  std::unordered_map<uint64_t, std::vector<uint32_t>> grid;
+  for (uint32_t i = 0; i < sources.size(); ++i) grid[hash(key(sources[i]))].push_back(i);
+  std::vector<float> out(targets.size(), kMissingValue);
+  tbb::parallel_for(std::size_t(0), targets.size(), [&](std::size_t t) {
+    const Eigen::Vector3i k = key(targets[t]);
+    double best = radius_mm * radius_mm;
+    for (int dz = -1; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const auto it = grid.find(hash(k + Eigen::Vector3i(dx, dy, dz)));
+          if (it == grid.end()) continue;
+          for (const uint32_t i : it->second) {
+            const double d2 = (sources[i] - targets[t]).squaredNorm();
+            if (d2 <= best) {
+              best = d2;
+              out[t] = float(values[i]);
+            }
+          }
+        }
+  });
+  return out;
+}
 }  // namespace
 
 void updateFieldRange(Field& field) {
@@ -450,6 +487,16 @@ Scene loadScene(const fs::path& path) {
       l.displacement_mm.resize(l.mesh.vertexCount());
       for (std::size_t i = 0; i < l.displacement_mm.size(); ++i) l.displacement_mm[i] = Eigen::Vector3f(float((*dx)[i]), float((*dy)[i]), float((*dz)[i]));
     }
+    // The thickness on Q: each solid vertex takes that of the nearest band vertex (within the largest
+    // thickness plus the rim rounding, so both faces of the shell and the rims get one).
+    for (const auto& layer : scene.layers)
+      if (layer.name == "band")
+        if (const auto* t = vertexProperty(layer, "thickness_mm")) {
+          const double t_max = *std::max_element(t->begin(), t->end());
+          scene.fields.push_back(scalarField("solid-thickness", "thickness t on the solid", "mm", ColourMap::Viridis, q,
+                                             nearestValues(layer.mesh.positions, *t, l.mesh.positions, t_max + 2.0),
+                                             "the solid Q coloured by the thickness of the band point beneath it"));
+        }
     if (const auto* vm = vertexProperty(l, "von_mises_mpa")) {
       Field f = scalarField("stress", "von Mises stress", "MPa", ColourMap::Inferno, q, toValues(*vm), "the final cast under 3-point bending (voxel FEA)");
       f.deformable = !l.displacement_mm.empty();

@@ -224,7 +224,9 @@ void runWindow(Scene& scene, const ViewOptions& options) {
 
   auto selectField = [&](std::size_t index, bool reset_view) {
     field_index = index;
-    settings = detail::drawSettings(scene.fields[index], ViewOptions{.colour_map = state.colour_map});
+    ViewOptions defaults;
+    defaults.colour_map = state.colour_map;
+    settings = detail::drawSettings(scene.fields[index], defaults);
     settings.lighting = state.lighting;
     settings.deformation_scale = state.deformation_scale;
     picked.reset();
@@ -362,6 +364,8 @@ void runWindow(Scene& scene, const ViewOptions& options) {
       if (ImGui::SliderFloat("deformation x", &scale, 0, top, "%.1f")) settings.deformation_scale = scale;
       ImGui::TextDisabled("peak displacement %.3f mm", peak);
     }
+    if (ImGui::Button("reset view")) camera = presetCamera(frameFor(scene, shown), state.view, camera.width, camera.height);
+    ImGui::SameLine();
     const char* views[] = {"front", "back", "left", "right", "iso"};
     for (int v = 0; v < 5; ++v) {
       if (v > 0) ImGui::SameLine();

@@ -227,3 +227,34 @@ TEST(ViewCli, the_pattern_re_run_in_the_window_is_the_pattern_stage) {
 
 }  // namespace
 }  // namespace castforge::viewer
+
+namespace castforge::viewer {
+namespace {
+
+TEST(ViewScene, a_design_folder_has_every_field_and_the_solid_carries_the_thickness) {
+  ASSERT_TRUE(designReady()) << kDesign << " is missing: the CTest fixture viewer_design_folder makes it";
+  const Scene scene = loadScene(kDesign);
+  for (const char* name : {"T", "tau", "T-tau", "C", "rho", "pattern", "uniform-pattern", "compare", "band", "thickness", "band-stress",
+                           "uniform-band", "solid-thickness", "stress"})
+    EXPECT_NO_THROW(scene.field(name)) << name;
+  // Every solid vertex lies within t_max + rim of the band, so each gets the thickness of a band
+  // vertex: the same range as the band's thickness.
+  const Field& band_t = scene.field("thickness");
+  const Field& solid_t = scene.field("solid-thickness");
+  std::size_t missing = 0;
+  for (const float v : solid_t.parts.front().values) missing += v <= kMissingValue;
+  EXPECT_EQ(missing, 0u);
+  EXPECT_NEAR(solid_t.min, band_t.min, 1e-6);
+  EXPECT_NEAR(solid_t.max, band_t.max, 1e-6);
+  // The stress field moves with the FEA displacement; its colour range stops at the 99.5th percentile.
+  const Field& stress = scene.field("stress");
+  EXPECT_TRUE(stress.deformable);
+  EXPECT_EQ(stress.range_min, 0);
+  EXPECT_LT(stress.range_max, stress.max);
+  EXPECT_GT(stress.range_max, 0.3 * stress.max);
+  ASSERT_TRUE(scene.pattern);
+  EXPECT_EQ(scene.pattern->cells, 200u);
+}
+
+}  // namespace
+}  // namespace castforge::viewer
