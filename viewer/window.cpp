@@ -417,7 +417,8 @@ void runWindow(Scene& scene, const ViewOptions& options) {
       ImGui::End();
     }
 
-    detail::drawLegend(scene.fields[field_index], settings, width, height);
+    // ImGui works in window coordinates (the framebuffer may be larger on HiDPI screens).
+    detail::drawLegend(scene.fields[field_index], settings, int(io.DisplaySize.x), int(io.DisplaySize.y));
     if (picked) {
       const Eigen::Vector2d at = camera.project(picked->point);
       ImGui::GetForegroundDrawList()->AddCircle(ImVec2(float(at.x() / scale_x), float(at.y() / scale_y)), 6, IM_COL32(255, 255, 255, 255), 16, 2);

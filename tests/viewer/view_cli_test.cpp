@@ -26,6 +26,10 @@ const fs::path kDesign = CASTFORGE_VIEWER_DESIGN_DIR;
 const std::string kExe = CASTFORGE_EXE;
 const Rgb kBackground{33, 36, 41};  // DrawSettings::background (0.13, 0.14, 0.16)
 
+/// `xvfb-run -a` from its own server number: ctest -j runs tests side by side, and two xvfb-runs
+/// starting at the same number can race for it.
+std::string xvfb(int server) { return "xvfb-run -a -n " + std::to_string(server) + " "; }
+
 bool designReady() { return fs::exists(kDesign / "metrics.json"); }
 bool haveXvfb() { return test::runCommand("command -v xvfb-run >/dev/null").exit_code == 0; }
 
@@ -126,7 +130,7 @@ std::string viewCommand(const std::string& field, const fs::path& png, const std
 TEST(ViewCli, screenshot_of_the_C_field_shows_the_map_the_legend_and_the_hot_region) {
   REQUIRE_DESIGN_AND_XVFB();
   const fs::path png = test::scratchDir("view_cli_C") / "C.png";
-  const auto r = test::runCommand("xvfb-run -a " + viewCommand("C", png));
+  const auto r = test::runCommand(xvfb(120) + viewCommand("C", png));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("wrote " + png.string()), std::string::npos) << r.output;
   const Image im = readPng(png);
@@ -139,7 +143,7 @@ TEST(ViewCli, screenshot_of_the_C_field_shows_the_map_the_legend_and_the_hot_reg
 TEST(ViewCli, screenshot_of_the_stress_field_shows_the_map_the_legend_and_the_hot_region) {
   REQUIRE_DESIGN_AND_XVFB();
   const fs::path png = test::scratchDir("view_cli_stress") / "stress.png";
-  const auto r = test::runCommand("xvfb-run -a " + viewCommand("stress", png));
+  const auto r = test::runCommand(xvfb(130) + viewCommand("stress", png));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const Image im = readPng(png);
   expectNotBlank(im);
@@ -150,7 +154,7 @@ TEST(ViewCli, screenshot_of_the_stress_field_shows_the_map_the_legend_and_the_ho
 TEST(ViewCli, screenshot_needs_no_display_and_is_deterministic) {
   REQUIRE_DESIGN_AND_XVFB();
   const fs::path dir = test::scratchDir("view_cli_headless");
-  const auto a = test::runCommand("xvfb-run -a " + viewCommand("thickness", dir / "xvfb.png", "--colour-map inferno"));
+  const auto a = test::runCommand(xvfb(140) + viewCommand("thickness", dir / "xvfb.png", "--colour-map inferno"));
   const auto b = test::runCommand("env -u DISPLAY -u WAYLAND_DISPLAY " + viewCommand("thickness", dir / "headless.png", "--colour-map inferno"));
   ASSERT_EQ(a.exit_code, 0) << a.output;
   ASSERT_EQ(b.exit_code, 0) << b.output;
@@ -170,7 +174,7 @@ TEST(ViewCli, without_a_display_the_window_says_how_to_run_it) {
 TEST(ViewCli, bad_input_is_one_line_and_exit_code_2) {
   ASSERT_TRUE(designReady());
   const fs::path png = test::scratchDir("view_cli_bad") / "x.png";
-  for (const std::string& args : {" --field nope", " --view top", " --size 10x", " --range 5,1", " --colour-map jet"}) {
+  for (const std::string args : {" --field nope", " --view top", " --size 10x", " --range 5,1", " --colour-map jet"}) {
     const auto r = test::runCommand(kExe + " view " + kDesign.string() + args + " --screenshot " + png.string());
     EXPECT_EQ(r.exit_code, 2) << args << ": " << r.output;
     EXPECT_EQ(std::count(r.output.begin(), r.output.end(), '\n'), 1) << r.output;
@@ -183,7 +187,7 @@ TEST(ViewCli, bad_input_is_one_line_and_exit_code_2) {
 TEST(ViewCli, the_window_under_xvfb_draws_the_field_the_legend_and_the_panels) {
   REQUIRE_DESIGN_AND_XVFB();
   const fs::path png = test::scratchDir("view_cli_window") / "window.png";
-  const auto r = test::runCommand("xvfb-run -a -s '-screen 0 1280x1024x24' " + kExe + " view " + kDesign.string() +
+  const auto r = test::runCommand(xvfb(190) + "-s '-screen 0 1280x1024x24' " + kExe + " view " + kDesign.string() +
                                   " --field C --no-lighting --size 1000x800 --window --screenshot " + png.string() + " --exit-after-frames 3");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const Image im = readPng(png);
@@ -200,7 +204,7 @@ TEST(ViewCli, the_window_under_xvfb_draws_the_field_the_legend_and_the_panels) {
 TEST(ViewCli, the_pattern_re_run_in_the_window_is_the_pattern_stage) {
   REQUIRE_DESIGN_AND_XVFB();
   const fs::path png = test::scratchDir("view_cli_rerun") / "rerun.png";
-  const auto r = test::runCommand("xvfb-run -a " + kExe + " view " + kDesign.string() +
+  const auto r = test::runCommand(xvfb(150) + kExe + " view " + kDesign.string() +
                                   " --field C --window --screenshot " + png.string() + " --exit-after-frames 2 --run-pattern --lambda 0 --cells 150");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   std::smatch m;
