@@ -76,6 +76,9 @@ run_demo() {
   # The whole pipeline on the forearm sample (docs/design-job.md). Safety factor 4: sigma_bar 6.25 MPa,
   # which the 4 mm cast exceeds, so the thickness loop works (docs/structural.md).
   "$cf" design --sample forearm --safety-factor 4 -o "$out/cast"
+  # Pictures of the result without a display (docs/viewer.md); `castforge view out/demo/cast` opens the window.
+  "$cf" view "$out/cast" --field C --screenshot "$out/cast/C.png"
+  "$cf" view "$out/cast" --field stress --view iso --screenshot "$out/cast/stress.png"
   log "demo results are in $PWD/$out"
 }
 

@@ -119,6 +119,10 @@ void addViewCommand(CLI::App& app) {
     }
     scene.fieldIndex(o.field);  // an unknown field is bad input before any window or device
     if (args->window) o.window_capture = args->screenshot;
+    if (args->window && args->exit_after_frames <= 0)
+      throw InputError("--window --screenshot: needs --exit-after-frames N (the frame to capture)");
+    if (o.run_pattern && !scene.pattern)
+      throw InputError("--run-pattern: " + args->input + " has no scan with C (surface.ply of a design, pattern.ply of castforge pattern)");
     if (!args->screenshot.empty() && !args->window) {
       const viewer::Screenshot shot = viewer::renderScreenshot(scene, o);
       viewer::writePng(args->screenshot, shot);

@@ -133,6 +133,15 @@ Field scalarField(std::string name, std::string title, std::string unit, ColourM
   return f;
 }
 
+/// A layer drawn in one neutral colour (a mesh without fields).
+FieldPart plainPart(std::size_t layer, std::size_t vertices) {
+  FieldPart part;
+  part.layer = layer;
+  part.values.assign(vertices, 0.0f);
+  part.plain = true;
+  return part;
+}
+
 std::size_t addLayer(Scene& scene, Layer layer) {
   scene.layers.push_back(std::move(layer));
   return scene.layers.size() - 1;
@@ -256,7 +265,12 @@ void setPatternField(Scene& scene, const std::string& field_name, const std::vec
     std::size_t layer = scene.layers.size();
     for (std::size_t i = 0; i < scene.layers.size(); ++i)
       if (scene.layers[i].name == "generators") layer = i;
-    if (layer == scene.layers.size()) scene.layers.push_back(Layer{.name = "generators", .points = true});
+    if (layer == scene.layers.size()) {
+      Layer points;
+      points.name = "generators";
+      points.points = true;
+      scene.layers.push_back(std::move(points));
+    }
     scene.layers[layer].mesh.positions = *generators;
     FieldPart points;
     points.layer = layer;
@@ -365,7 +379,10 @@ Scene loadScene(const fs::path& path) {
       f.title = name;
       f.map = ColourMap::Categorical;
       f.description = "face property " + name + ", one colour per value";
-      FieldPart part{.layer = index, .values = toValues(values), .per_face = true};
+      FieldPart part;
+      part.layer = index;
+      part.values = toValues(values);
+      part.per_face = true;
       f.parts.push_back(std::move(part));
       updateFieldRange(f);
       scene.fields.push_back(std::move(f));
@@ -375,7 +392,7 @@ Scene loadScene(const fs::path& path) {
       f.name = "surface";
       f.title = "surface";
       f.map = ColourMap::Plain;
-      f.parts.push_back(FieldPart{.layer = index, .values = std::vector<float>(l.mesh.vertexCount(), 0.0f), .plain = true});
+      f.parts.push_back(plainPart(index, l.mesh.vertexCount()));
       scene.fields.push_back(std::move(f));
     }
     scene.frame = frameOf(l.mesh.positions);
@@ -433,13 +450,20 @@ Scene loadScene(const fs::path& path) {
       setup.scan_layer = s;
       setup.C = *C;
       setup.rho = rho ? *rho : std::vector<double>(C->size(), 1.0);
-      if (metrics.contains("options")) {
+      if (metrics.contains("options") && metrics["options"].is_object()) {
+        // The pattern panel's defaults; a value of the wrong kind is the folder's fault, said so.
         const auto& o = metrics["options"];
-        if (o.contains("cells")) setup.cells = o["cells"].get<std::size_t>();
-        if (o.contains("r_mm")) setup.r_mm = o["r_mm"].get<double>();
-        if (o.contains("lambda")) setup.lambda = o["lambda"].get<double>();
-        if (o.contains("seed")) setup.seed = o["seed"].get<uint64_t>();
-        if (o.contains("max_iterations") && o["max_iterations"].is_number()) setup.max_iterations = o["max_iterations"].get<int>();
+        auto number = [&](const char* key, double lo) -> std::optional<double> {
+          if (!o.contains(key) || o[key].is_null()) return std::nullopt;
+          if (!o[key].is_number() || !(o[key].get<double>() >= lo))
+            throw InputError((path / "metrics.json").string() + ": options." + key + " = " + o[key].dump() + " is not a number >= " + formatNumber(lo));
+          return o[key].get<double>();
+        };
+        if (auto v = number("cells", 2)) setup.cells = std::size_t(*v);
+        if (auto v = number("r_mm", 1e-3)) setup.r_mm = *v;
+        if (auto v = number("lambda", 0)) setup.lambda = *v;
+        if (auto v = number("seed", 0)) setup.seed = uint64_t(*v);
+        if (auto v = number("max_iterations", 1)) setup.max_iterations = int(*v);
       }
       scene.pattern = std::move(setup);
     }
@@ -506,10 +530,12 @@ Scene loadScene(const fs::path& path) {
       f.name = "solid";
       f.title = "solid Q";
       f.map = ColourMap::Plain;
-      f.parts.push_back(FieldPart{.layer = q, .values = std::vector<float>(l.mesh.vertexCount(), 0.0f), .plain = true});
+      f.parts.push_back(plainPart(q, l.mesh.vertexCount()));
       scene.fields.push_back(std::move(f));
     }
   }
+  if (scene.fields.empty())
+    throw InputError(path.string() + ": its meshes carry none of the fields the viewer shows (T, tau, C, rho, cell, distance, thickness_mm, von_mises_mpa)");
   scene.frame = frameOf(frame_points);
   // The frame's sphere holds every layer.
   for (const auto& layer : scene.layers)

@@ -47,38 +47,44 @@ VulkanRenderer::VulkanRenderer(const RendererSetup& setup) {
     for (const auto& e : setup.instance_extensions) extensions.push_back(e.c_str());
     instance = vk::raii::Instance(context, vk::InstanceCreateInfo({}, &app, {}, extensions));
     vk::raii::PhysicalDevices physicals(instance);
-    // The engine's selection (CASTFORGE_DEVICE, discrete first), restricted to devices that draw.
+    // The engine's selection (CASTFORGE_DEVICE, discrete first) over every device, with those that
+    // cannot draw here marked unusable: indices stay those of `castforge devices`.
     std::vector<gpu::DeviceInfo> infos;
     std::vector<uint32_t> families;
     for (uint32_t i = 0; i < physicals.size(); ++i) {
+      gpu::DeviceInfo info = gpu::describePhysicalDevice(physicals[i], i);
       const auto props = physicals[i].getQueueFamilyProperties();
       uint32_t family = UINT32_MAX;
+      bool graphics = false;
       for (uint32_t f = 0; f < props.size() && family == UINT32_MAX; ++f) {
         if (!(props[f].queueFlags & vk::QueueFlagBits::eGraphics)) continue;
+        graphics = true;
         if (setup.can_present && !setup.can_present(*instance, *physicals[i], f)) continue;
         family = f;
       }
-      if (family == UINT32_MAX) continue;
-      gpu::DeviceInfo info = gpu::describePhysicalDevice(physicals[i], i);
+      info.usable = family != UINT32_MAX && physicals[i].getFeatures().geometryShader;
+      if (!graphics)
+        info.unusable_reason = "no graphics queue";
+      else if (family == UINT32_MAX)
+        info.unusable_reason = "cannot present to this display";
+      else if (!info.usable)
+        info.unusable_reason = "no geometryShader feature (the viewer's fragment shader reads gl_PrimitiveID)";
+      else
+        info.unusable_reason.clear();
       infos.push_back(info);
       families.push_back(family);
     }
-    if (infos.empty())
-      throw Error(std::string("no Vulkan device with a graphics queue") + (setup.can_present ? " that can present to this display" : "") +
-                  " (install mesa-vulkan-drivers for lavapipe)");
     std::optional<std::string> spec = setup.device;
     if (!spec)
       if (const char* env = std::getenv("CASTFORGE_DEVICE"); env && *env) spec = std::string(env);
     const gpu::DeviceInfo& chosen = gpu::selectDevice(infos, spec);
-    std::size_t position = 0;
-    while (infos[position].index != chosen.index) ++position;
+    if (!chosen.usable) throw Error("castforge view: " + chosen.name + " cannot draw the viewer: " + chosen.unusable_reason);
     physical = std::move(physicals[chosen.index]);
-    queue_family = families[position];
+    queue_family = families[chosen.index];
     device_name = chosen.name;
 
     const vk::PhysicalDeviceFeatures available = physical.getFeatures();
-    if (!available.geometryShader)
-      throw Error(device_name + ": no geometryShader feature (the viewer's fragment shader reads gl_PrimitiveID for per-face values)");
+    max_point_size_ = available.largePoints ? std::min(64.0f, physical.getProperties().limits.pointSizeRange[1]) : 1.0f;
     vk::PhysicalDeviceFeatures features;
     features.geometryShader = VK_TRUE;
     features.largePoints = available.largePoints;
@@ -166,14 +172,17 @@ void VulkanRenderer::createPipelines(vk::Format colour_format) {
     vk::AttachmentReference colour_ref(0, vk::ImageLayout::eColorAttachmentOptimal);
     vk::AttachmentReference depth_ref(1, vk::ImageLayout::eDepthStencilAttachmentOptimal);
     vk::SubpassDescription subpass({}, vk::PipelineBindPoint::eGraphics, {}, colour_ref, {}, &depth_ref);
-    // The previous frame's use of the attachments (and a swapchain acquire) finishes before this pass writes.
+    // The previous frame's writes to the attachments (the depth image is shared by all frames; a
+    // swapchain acquire) finish before this pass clears and writes them.
     const std::array<vk::SubpassDependency, 2> dependencies{
         vk::SubpassDependency(VK_SUBPASS_EXTERNAL, 0,
                               vk::PipelineStageFlagBits::eColorAttachmentOutput | vk::PipelineStageFlagBits::eEarlyFragmentTests |
                                   vk::PipelineStageFlagBits::eLateFragmentTests,
                               vk::PipelineStageFlagBits::eColorAttachmentOutput | vk::PipelineStageFlagBits::eEarlyFragmentTests |
                                   vk::PipelineStageFlagBits::eLateFragmentTests,
-                              {}, vk::AccessFlagBits::eColorAttachmentWrite | vk::AccessFlagBits::eDepthStencilAttachmentWrite),
+                              vk::AccessFlagBits::eColorAttachmentWrite | vk::AccessFlagBits::eDepthStencilAttachmentWrite,
+                              vk::AccessFlagBits::eColorAttachmentWrite | vk::AccessFlagBits::eDepthStencilAttachmentRead |
+                                  vk::AccessFlagBits::eDepthStencilAttachmentWrite),
         // Off-screen: the copy to the read-back buffer waits for the colour writes.
         vk::SubpassDependency(0, VK_SUBPASS_EXTERNAL, vk::PipelineStageFlagBits::eColorAttachmentOutput,
                               vk::PipelineStageFlagBits::eTransfer, vk::AccessFlagBits::eColorAttachmentWrite,
@@ -198,11 +207,11 @@ void VulkanRenderer::createPipelines(vk::Format colour_format) {
       vk::PipelineShaderStageCreateInfo({}, vk::ShaderStageFlagBits::eFragment, *frag, "main")};
   const std::array<vk::VertexInputBindingDescription, 2> vertex_bindings{
       vk::VertexInputBindingDescription(0, sizeof(Vertex), vk::VertexInputRate::eVertex),
-      vk::VertexInputBindingDescription(1, sizeof(float), vk::VertexInputRate::eVertex)};
+      vk::VertexInputBindingDescription(1, 2 * sizeof(float), vk::VertexInputRate::eVertex)};
   const std::array<vk::VertexInputAttributeDescription, 3> attributes{
       vk::VertexInputAttributeDescription(0, 0, vk::Format::eR32G32B32Sfloat, offsetof(Vertex, position)),
       vk::VertexInputAttributeDescription(1, 0, vk::Format::eR32G32B32Sfloat, offsetof(Vertex, displacement)),
-      vk::VertexInputAttributeDescription(2, 1, vk::Format::eR32Sfloat, 0)};
+      vk::VertexInputAttributeDescription(2, 1, vk::Format::eR32G32Sfloat, 0)};
   vk::PipelineVertexInputStateCreateInfo vertex_input({}, vertex_bindings, attributes);
   vk::PipelineViewportStateCreateInfo viewport({}, 1, nullptr, 1, nullptr);
   vk::PipelineRasterizationStateCreateInfo raster({}, false, false, vk::PolygonMode::eFill, vk::CullModeFlagBits::eNone,
@@ -261,13 +270,17 @@ VulkanRenderer::PartGpu& VulkanRenderer::partGpu(const Scene& scene, std::size_t
   PartGpu g;
   const vk::BufferUsageFlags vertex = vk::BufferUsageFlagBits::eVertexBuffer;
   const vk::BufferUsageFlags storage = vk::BufferUsageFlagBits::eStorageBuffer;
-  if (part.per_face) {
-    g.values = makeBuffer(layer.mesh.vertexCount() * sizeof(float), vertex);
-    g.faces = makeBuffer(part.values.size() * sizeof(float), storage, part.values.data());
-  } else {
-    g.values = makeBuffer(part.values.size() * sizeof(float), vertex, part.values.data());
-    g.faces = makeBuffer(sizeof(float), storage);
-  }
+  // Per vertex: (value, 1) where there is data, (0, 0) where not, so the flag interpolates below 1
+  // in every triangle touching a vertex without data.
+  std::vector<float> pairs(2 * layer.mesh.vertexCount(), 0.0f);
+  if (!part.per_face)
+    for (std::size_t v = 0; v < part.values.size(); ++v)
+      if (part.values[v] > kMissingValue) {
+        pairs[2 * v] = part.values[v];
+        pairs[2 * v + 1] = 1.0f;
+      }
+  g.values = makeBuffer(pairs.size() * sizeof(float), vertex, pairs.data());
+  g.faces = part.per_face ? makeBuffer(part.values.size() * sizeof(float), storage, part.values.data()) : makeBuffer(sizeof(float), storage);
   g.band = part.band_flag.empty() ? makeBuffer(sizeof(float), storage) : makeBuffer(part.band_flag.size() * sizeof(float), storage, part.band_flag.data());
   vk::raii::DescriptorSets sets(device, vk::DescriptorSetAllocateInfo(*descriptor_pool, *set_layout_));
   g.set = std::move(sets.front());
@@ -299,7 +312,7 @@ void VulkanRenderer::recordScene(const vk::raii::CommandBuffer& cmd, const Scene
     push.eye[0] = float(eye.x());
     push.eye[1] = float(eye.y());
     push.eye[2] = float(eye.z());
-    push.eye[3] = settings.point_size_px;
+    push.eye[3] = layer.points ? std::min(settings.point_size_px, max_point_size_) : 1.0f;
     push.range[0] = float(settings.range_min);
     push.range[1] = float(settings.range_max);
     push.range[2] = field.deformable ? float(settings.deformation_scale) : 0.0f;
@@ -435,7 +448,10 @@ void drawLegend(const Field& field, const DrawSettings& settings, int width, int
   if (!field.unit.empty()) title += " (" + field.unit + ")";
   rightAligned(title, float(width - 12), float(l.title_y));
   if (!field.hasLegendBar()) {
-    rightAligned(std::to_string(int(field.max)) + " cells", float(width - 12), float(l.title_y) + line + 4);
+    if (field.name == "pattern" || field.name == "uniform-pattern" || field.name == "compare")
+      rightAligned(std::to_string(int(field.max)) + " cells", float(width - 12), float(l.title_y) + line + 4);
+    else
+      rightAligned("ids " + formatValue(field.min) + " to " + formatValue(field.max), float(width - 12), float(l.title_y) + line + 4);
     return;
   }
   // One rectangle per pixel row, each the table entry of its fraction: the bar is exact, not interpolated.

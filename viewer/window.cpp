@@ -81,7 +81,8 @@ struct PatternRun {
   std::optional<pattern::PatternResult> result;
   double seconds = 0;
 
-  void start(const mesh::TriangleMesh& surface, const PatternSetup& setup, pattern::PatternOptions options) {
+  /// `surface` must outlive the run; C and rho are the run's own copies.
+  void start(const mesh::TriangleMesh& surface, std::vector<double> C, std::vector<double> rho, pattern::PatternOptions options) {
     finish();
     cancel = false;
     fraction = 0;
@@ -94,12 +95,12 @@ struct PatternRun {
       stage = std::string(s);
       return !cancel.load();
     };
-    thread = std::thread([this, &surface, &setup, options] {
+    thread = std::thread([this, &surface, C = std::move(C), rho = std::move(rho), options] {
       const auto start_time = std::chrono::steady_clock::now();
       std::optional<pattern::PatternResult> r;
       std::string e;
       try {
-        r = pattern::optimizePattern(surface, setup.C, setup.rho, options);
+        r = pattern::optimizePattern(surface, C, rho, options);
       } catch (const Cancelled&) {
         e = "cancelled";
       } catch (const std::exception& ex) {
@@ -186,7 +187,14 @@ void runWindow(Scene& scene, const ViewOptions& options) {
 
   vk::raii::CommandBuffers command_buffers(renderer.device, vk::CommandBufferAllocateInfo(*renderer.command_pool, vk::CommandBufferLevel::ePrimary, 1));
   vk::raii::Semaphore image_ready(renderer.device, vk::SemaphoreCreateInfo());
-  vk::raii::Semaphore frame_done(renderer.device, vk::SemaphoreCreateInfo());
+  // One "rendered" semaphore per swapchain image: the presentation of an image may still wait on its
+  // semaphore when the next frame is submitted.
+  std::vector<vk::raii::Semaphore> frame_done;
+  auto makeFrameSemaphores = [&] {
+    frame_done.clear();
+    for (std::size_t i = 0; i < chain.images.size(); ++i) frame_done.emplace_back(renderer.device, vk::SemaphoreCreateInfo());
+  };
+  makeFrameSemaphores();
   vk::raii::Fence in_flight(renderer.device, vk::FenceCreateInfo(vk::FenceCreateFlagBits::eSignaled));
 
   ViewOptions state = options;
@@ -197,8 +205,14 @@ void runWindow(Scene& scene, const ViewOptions& options) {
   std::optional<Pick> picked;
   bool dragging = false;
   double press_x = 0, press_y = 0, last_x = 0, last_y = 0;
-  PatternRun run;
   PatternSetup rerun = scene.pattern.value_or(PatternSetup{});
+  // Leaving by an exception too: the worker stops first (run is destroyed first), then the GPU goes
+  // idle before any of the Vulkan objects above is destroyed.
+  struct IdleOnExit {
+    const vk::raii::Device& device;
+    ~IdleOnExit() { device.waitIdle(); }
+  } idle_on_exit{renderer.device};
+  PatternRun run;
   std::string run_summary;
   bool recreate = false;
 
@@ -214,9 +228,8 @@ void runWindow(Scene& scene, const ViewOptions& options) {
     po.lambda = rerun.lambda;
     po.seed = rerun.seed;
     po.max_iterations = rerun.max_iterations;
-    rerun.C = scene.pattern->C;
-    rerun.rho = std::vector<double>(rerun.C.size(), 1.0);  // the first paper's uniform CVT density, as castforge design
-    run.start(scene.layers[scene.pattern->scan_layer].mesh, rerun, po);
+    // rho = 1: the first paper's uniform CVT density, as castforge design uses.
+    run.start(scene.layers[scene.pattern->scan_layer].mesh, scene.pattern->C, std::vector<double>(scene.pattern->C.size(), 1.0), po);
     run_summary.clear();
   };
   int frames_counted = 0;
@@ -256,6 +269,7 @@ void runWindow(Scene& scene, const ViewOptions& options) {
       renderer.device.waitIdle();
       Swapchain next = makeSwapchain(renderer, surface, format, glfw.window, *chain.swapchain);
       chain = std::move(next);
+      makeFrameSemaphores();
       recreate = false;
     }
     camera.width = int(chain.extent.width);
@@ -468,9 +482,9 @@ void runWindow(Scene& scene, const ViewOptions& options) {
     }
     cmd.end();
     const vk::PipelineStageFlags wait_stage = vk::PipelineStageFlagBits::eColorAttachmentOutput;
-    renderer.queue.submit(vk::SubmitInfo(*image_ready, wait_stage, *cmd, *frame_done), *in_flight);
+    renderer.queue.submit(vk::SubmitInfo(*image_ready, wait_stage, *cmd, *frame_done[image_index]), *in_flight);
     try {
-      const vk::Result presented = renderer.queue.presentKHR(vk::PresentInfoKHR(*frame_done, *chain.swapchain, image_index));
+      const vk::Result presented = renderer.queue.presentKHR(vk::PresentInfoKHR(*frame_done[image_index], *chain.swapchain, image_index));
       if (presented == vk::Result::eSuboptimalKHR) recreate = true;
     } catch (const vk::OutOfDateKHRError&) {
       recreate = true;

@@ -121,9 +121,13 @@ TEST(ScreenshotConformance, the_gpu_colours_are_the_colour_map_of_the_cpu_values
   // Per-face ids: the categorical palette.
   o.field = "cell";
   const Screenshot cells = renderScreenshot(s, o);
-  const Pick pick = pickPoint(s, s.field("cell"), cells.camera, 250.5, 350.5, 0);
+  // The middle of cell 3 (x in [0, 10] mm), away from the boundaries between cells.
+  const Eigen::Vector2d centre = cells.camera.project(Eigen::Vector3d(5, 0, 100));
+  const int cx = int(centre.x()), cy = int(centre.y());
+  const Pick pick = pickPoint(s, s.field("cell"), cells.camera, cx + 0.5, cy + 0.5, 0);
   ASSERT_TRUE(pick.hit);
-  const uint8_t* p = &cells.rgba[(350 * 500 + 250) * 4];
+  EXPECT_EQ(pick.value, 3.0f);
+  const uint8_t* p = &cells.rgba[(std::size_t(cy) * 500 + std::size_t(cx)) * 4];
   const Rgb want = categoricalColour(uint32_t(pick.value));
   for (int ch = 0; ch < 3; ++ch) EXPECT_LE(std::abs(int(p[ch]) - int(want[ch])), 2);
 }

@@ -35,7 +35,11 @@ bool haveXvfb() { return test::runCommand("command -v xvfb-run >/dev/null").exit
 
 #define REQUIRE_DESIGN_AND_XVFB()                                                                              \
   ASSERT_TRUE(designReady()) << kDesign << " is missing: the CTest fixture viewer_design_folder makes it (run ctest, not the binary alone)"; \
-  if (!haveXvfb()) GTEST_SKIP() << "xvfb-run is not installed (apt install xvfb xauth; castforge.sh does)"
+  if (!haveXvfb()) {                                                                                          \
+    if (std::getenv("CASTFORGE_ALLOW_NO_XVFB")) GTEST_SKIP() << "xvfb-run is not installed (CASTFORGE_ALLOW_NO_XVFB=1)"; \
+    FAIL() << "xvfb-run is not installed: apt install xvfb xauth (castforge.sh does; CASTFORGE_ALLOW_NO_XVFB=1 skips)";  \
+  }                                                                                                            \
+  static_assert(true)
 
 struct Image {
   cv::Mat bgr;
@@ -90,7 +94,7 @@ void expectLegend(const Image& im, ColourMap map) {
   EXPECT_GT(light(im.width() / 2, im.width(), l.title_y, l.title_y + 16), 40) << "no title";
 }
 
-/// The hottest visible points of the field: the pixel under each must have the colour map's colour of
+/// The hottest visible points of the field (under the range's top): the pixel under each must have the colour map's colour of
 /// the value there (picked on the CPU from the same camera). Returns how many were checked.
 int expectHotRegionColours(const Image& im, const std::string& field_name, ColourMap map) {
   const Scene scene = loadScene(kDesign);
@@ -110,7 +114,9 @@ int expectHotRegionColours(const Image& im, const std::string& field_name, Colou
     // Visible: the first surface under the pixel is this vertex's neighbourhood.
     if (!pick.hit || (pick.point - positions[order[k]]).norm() > 1.5 || pick.value <= kMissingValue) continue;
     const double t = (pick.value - field.range_min) / (field.range_max - field.range_min);
-    if (t < 0.85) continue;  // a hot region: the top of the colour map
+    // A hot region: the top of the colour map, but not above the range (the stress range stops at its
+    // 99.5th percentile, and a clamped value would only test the clamp).
+    if (t < 0.85 || t > 0.99) continue;
     ++checked;
     const Rgb want = mapColour(map, t);
     const int d = channelDistance(im.at(x, y), want);
@@ -225,7 +231,7 @@ TEST(ViewCli, the_pattern_re_run_in_the_window_is_the_pattern_stage) {
   EXPECT_EQ(std::stoi(m[2].str()), direct.iterations);
   EXPECT_NEAR(std::stod(m[3].str()), direct.energies.coveredFraction(), 1e-4);
   EXPECT_NEAR(std::stod(m[4].str()), direct.energies.E_T, 0.1);
-  // The window then shows the new pattern: its legend line counts the new cells.
+  // The window kept drawing through the run and after it.
   expectNotBlank(readPng(png));
 }
 

@@ -20,7 +20,7 @@ struct DrawSettings {
   double deformation_scale = 0;
   double range_min = 0, range_max = 1;
   ColourMap map = ColourMap::Inferno;  ///< of scalar fields (categorical ones keep theirs)
-  float point_size_px = 5;
+  float point_size_px = 4;
   std::array<float, 3> background{0.13f, 0.14f, 0.16f};
 };
 
@@ -99,6 +99,7 @@ class VulkanRenderer {
   PartGpu& partGpu(const Scene& scene, std::size_t field_index, std::size_t part_index);
 
   vk::Format colour_format_ = vk::Format::eUndefined;
+  float max_point_size_ = 1;  ///< px: 1 without the largePoints feature
   vk::raii::DescriptorSetLayout set_layout_{nullptr};
   vk::raii::PipelineLayout pipeline_layout_{nullptr};
   vk::raii::Pipeline triangles_{nullptr}, points_{nullptr};

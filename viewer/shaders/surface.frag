@@ -11,7 +11,7 @@ layout(set = 0, binding = 1) readonly buffer FaceValues { float face_value[]; };
 layout(set = 0, binding = 2) readonly buffer BandFlags { float band_flag[]; };
 
 layout(location = 0) in vec3 world_mm;
-layout(location = 1) in float value;
+layout(location = 1) in vec2 value;  // interpolated (value, has data)
 layout(location = 0) out vec4 colour;
 
 vec3 hsvToRgb(float h, float s, float v) {
@@ -28,7 +28,9 @@ vec3 categorical(uint id) {
 }
 
 void main() {
-  float v = push.mode.y == 1 ? face_value[gl_PrimitiveID] : value;
+  // A triangle with a vertex without data is "no data" throughout (as pickPoint says): the flag is
+  // below 1 anywhere inside it.
+  float v = push.mode.y == 1 ? face_value[gl_PrimitiveID] : (value.y < 0.9999 ? kMissingValue : value.x);
   vec3 base;
   if (push.mode.x == 3) {
     base = vec3(0.78, 0.76, 0.72);

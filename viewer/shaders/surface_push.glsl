@@ -1,7 +1,7 @@
-// Push constants shared by surface.vert and surface.frag (viewer/renderer.cpp: SurfacePush).
+// Push constants shared by surface.vert and surface.frag (viewer/vulkan_renderer.cpp: SurfacePush).
 layout(push_constant) uniform SurfacePush {
   mat4 view_projection;  // world (mm) -> Vulkan clip space
-  vec4 eye;              // xyz: camera position (mm); w: point size (px) for point lists
+  vec4 eye;              // xyz: camera position (mm); w: point size (px) for point lists, 1 for triangles
   vec4 range;            // x: value at the colour map's first entry, y: at its last; z: deformation scale; w: unused
   vec4 offset;           // xyz: translation of this part (mm), e.g. the baseline beside the optimized pattern
   ivec4 mode;            // x: colour map (0 inferno, 1 viridis, 2 categorical, 3 plain); y: 1 = values per face;
