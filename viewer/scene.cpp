@@ -501,6 +501,7 @@ Scene loadScene(const fs::path& path) {
       scene.fields.push_back(scalarField("uniform-band", "uniform band, distance to the cell boundary", "mm", ColourMap::Viridis, u, toValues(*d), "the uniformly-sparse baseline's band surface"));
   }
   if (solid) {
+    solid->closed = true;  // Q is checked closed and manifold by castforge design (docs/cast-solid.md)
     const std::size_t q = addLayer(scene, std::move(*solid));
     Layer& l = scene.layers[q];
     if (frame_points.empty()) frame_points = l.mesh.positions;

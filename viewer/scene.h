@@ -34,6 +34,9 @@ struct Layer {
   mesh::TriangleMesh mesh;                        ///< mm; no triangles for a point layer
   std::vector<Eigen::Vector3f> displacement_mm;   ///< #V (FEA) or empty
   bool points = false;
+  /// A closed, outward-oriented surface (the solid): its back faces are never visible, so the
+  /// renderer culls them.
+  bool closed = false;
 };
 
 /// One drawn piece of a field: a layer coloured by per-vertex or per-face values.

@@ -224,14 +224,18 @@ void VulkanRenderer::createPipelines(vk::Format colour_format) {
   vk::PipelineColorBlendStateCreateInfo blend({}, false, vk::LogicOp::eCopy, blend_attachment);
   const std::array<vk::DynamicState, 2> dynamic_states{vk::DynamicState::eViewport, vk::DynamicState::eScissor};
   vk::PipelineDynamicStateCreateInfo dynamic({}, dynamic_states);
-  auto makePipeline = [&](vk::PrimitiveTopology topology) {
+  auto makePipeline = [&](vk::PrimitiveTopology topology, vk::CullModeFlags cull) {
     vk::PipelineInputAssemblyStateCreateInfo assembly({}, topology);
+    raster.cullMode = cull;
     vk::GraphicsPipelineCreateInfo info({}, stages, &vertex_input, &assembly, nullptr, &viewport, &raster, &multisample, &depth, &blend,
                                         &dynamic, *pipeline_layout_, *offscreen_pass, 0);
     return vk::raii::Pipeline(device, pipeline_cache, info);
   };
-  triangles_ = makePipeline(vk::PrimitiveTopology::eTriangleList);
-  points_ = makePipeline(vk::PrimitiveTopology::ePointList);
+  triangles_ = makePipeline(vk::PrimitiveTopology::eTriangleList, vk::CullModeFlagBits::eNone);
+  // Triangles are counter-clockwise seen from outside; the projection's flipped y and Vulkan's
+  // downward framebuffer y cancel, so they stay counter-clockwise (the culling test checks it).
+  culled_triangles_ = makePipeline(vk::PrimitiveTopology::eTriangleList, vk::CullModeFlagBits::eBack);
+  points_ = makePipeline(vk::PrimitiveTopology::ePointList, vk::CullModeFlagBits::eNone);
 }
 
 void VulkanRenderer::setScene(const Scene& scene) {
@@ -323,7 +327,8 @@ void VulkanRenderer::recordScene(const vk::raii::CommandBuffer& cmd, const Scene
     push.mode[1] = part.per_face ? 1 : 0;
     push.mode[2] = settings.lighting && !layer.points ? 1 : 0;
     push.mode[3] = part.band_flag.empty() ? 0 : 1;
-    cmd.bindPipeline(vk::PipelineBindPoint::eGraphics, layer.points ? *points_ : *triangles_);
+    const bool cull = layer.closed && settings.cull_closed_back_faces;
+    cmd.bindPipeline(vk::PipelineBindPoint::eGraphics, layer.points ? *points_ : (cull ? *culled_triangles_ : *triangles_));
     cmd.bindDescriptorSets(vk::PipelineBindPoint::eGraphics, *pipeline_layout_, 0, *pg.set, {});
     cmd.pushConstants<SurfacePush>(*pipeline_layout_, vk::ShaderStageFlagBits::eVertex | vk::ShaderStageFlagBits::eFragment, 0, push);
     const std::array<vk::Buffer, 2> buffers{*lg.vertices.buffer, *pg.values.buffer};

@@ -268,3 +268,41 @@ TEST(ViewScene, a_design_folder_has_every_field_and_the_solid_carries_the_thickn
 
 }  // namespace
 }  // namespace castforge::viewer
+
+#include "viewer/detail/vulkan_renderer.h"
+
+namespace castforge::viewer {
+namespace {
+
+TEST(ViewScene, culling_the_closed_solids_back_faces_changes_no_pixel) {
+  // The solid is drawn with back-face culling (half the triangles on lavapipe); if the front-face
+  // winding were wrong, the culled picture would show the shell's inside instead.
+  ASSERT_TRUE(designReady()) << kDesign << " is missing: the CTest fixture viewer_design_folder makes it";
+  const Scene scene = loadScene(kDesign);
+  const std::size_t index = scene.fieldIndex("stress");
+  const Field& field = scene.fields[index];
+  ASSERT_TRUE(scene.layers[field.parts.front().layer].closed);
+  detail::VulkanRenderer renderer({});
+  renderer.createPipelines(vk::Format::eB8G8R8A8Unorm);
+  renderer.setScene(scene);
+  detail::DrawSettings settings;
+  settings.range_min = field.range_min;
+  settings.range_max = field.range_max;
+  for (const ViewPreset preset : {ViewPreset::Front, ViewPreset::Iso}) {
+    const Camera camera = presetCamera(frameFor(scene, field), preset, 400, 400);
+    settings.cull_closed_back_faces = true;
+    const std::vector<uint8_t> culled = renderer.renderImage(scene, index, camera, settings, 400, 400, {});
+    settings.cull_closed_back_faces = false;
+    const std::vector<uint8_t> all = renderer.renderImage(scene, index, camera, settings, 400, 400, {});
+    std::size_t differ = 0, drawn = 0;
+    for (std::size_t i = 0; i < culled.size(); i += 4) {
+      differ += culled[i] != all[i] || culled[i + 1] != all[i + 1] || culled[i + 2] != all[i + 2];
+      drawn += culled[i] != kBackground[0] || culled[i + 1] != kBackground[1];  // RGBA
+    }
+    EXPECT_GT(drawn, 400u * 400u / 20) << "the solid is missing";
+    EXPECT_LE(differ, 400u * 400u / 2000) << differ << " pixels differ";  // at most 0.05 % (edge-on silhouettes)
+  }
+}
+
+}  // namespace
+}  // namespace castforge::viewer

@@ -21,6 +21,7 @@ struct DrawSettings {
   double range_min = 0, range_max = 1;
   ColourMap map = ColourMap::Inferno;  ///< of scalar fields (categorical ones keep theirs)
   float point_size_px = 4;
+  bool cull_closed_back_faces = true;  ///< skip the back faces of closed layers (they are never seen)
   std::array<float, 3> background{0.13f, 0.14f, 0.16f};
 };
 
@@ -102,7 +103,7 @@ class VulkanRenderer {
   float max_point_size_ = 1;  ///< px: 1 without the largePoints feature
   vk::raii::DescriptorSetLayout set_layout_{nullptr};
   vk::raii::PipelineLayout pipeline_layout_{nullptr};
-  vk::raii::Pipeline triangles_{nullptr}, points_{nullptr};
+  vk::raii::Pipeline triangles_{nullptr}, culled_triangles_{nullptr}, points_{nullptr};
   GpuBuffer colour_maps_;
   std::vector<LayerGpu> layers_;
   std::map<std::pair<std::size_t, std::size_t>, PartGpu> parts_;
