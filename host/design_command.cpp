@@ -551,20 +551,14 @@ void runDesign(const DesignJob& job) {
   // surface.ply: the cast region with the thermal fields and both tessellations (castforge pattern's
   // pattern.ply); solid.ply: Q with the final FEA's stress and displacement on its vertices. The viewer
   // (docs/viewer.md) shows these; neither is needed to print.
-  mesh::TriangleMesh scan_surface = region;
+  mesh::TriangleMesh scan_surface;
   std::optional<Band> uniform_band;
   mesh::TriangleMesh solid_fields = structural.solid.solid;
   tbb::parallel_invoke(
       [&] {
-        scan_surface.vertex_properties["boundary_distance"] = toDouble(band.distance);
-        scan_surface.face_properties["cell"] = toDouble(band.cells.face_cell);
-        scan_surface.face_properties["band"] = toDouble(optimized.tessellation.face_band);
-        if (baseline) {
-          uniform_band = makeBand(solver, region, baseline->pattern.tessellation, job.r_mm);
-          scan_surface.vertex_properties["uniform_boundary_distance"] = toDouble(uniform_band->distance);
-          scan_surface.face_properties["uniform_cell"] = toDouble(uniform_band->cells.face_cell);
-          scan_surface.face_properties["uniform_band"] = toDouble(baseline->pattern.tessellation.face_band);
-        }
+        if (baseline) uniform_band = makeBand(solver, region, baseline->pattern.tessellation, job.r_mm);
+        scan_surface = tessellatedSurface(region, band, optimized.tessellation, uniform_band ? &*uniform_band : nullptr,
+                                          baseline ? &baseline->pattern.tessellation : nullptr);
       },
       [&] {
         const fea::SurfaceSample sampled = fea::sampleToSurface(structural.analysis.level, structural.analysis.von_mises_mpa,

@@ -160,15 +160,9 @@ void addPatternCommand(CLI::App& app) {
     metrics["uniform_pattern"] = uniform;
 
     // pattern.ply: the surface with both tessellations.
-    mesh::TriangleMesh patterned = surface;
-    patterned.vertex_properties["boundary_distance"] = toDouble(band.distance);
-    patterned.face_properties["cell"] = toDouble(band.cells.face_cell);
-    patterned.face_properties["band"] = toDouble(result.tessellation.face_band);
-    if (baseline) {
-      patterned.vertex_properties["uniform_boundary_distance"] = toDouble(uniform_band->distance);
-      patterned.face_properties["uniform_cell"] = toDouble(uniform_band->cells.face_cell);
-      patterned.face_properties["uniform_band"] = toDouble(baseline->pattern.tessellation.face_band);
-    }
+    const mesh::TriangleMesh patterned =
+        tessellatedSurface(surface, band, result.tessellation, uniform_band ? &*uniform_band : nullptr,
+                           baseline ? &baseline->pattern.tessellation : nullptr);
     const std::string generators = generatorsCsv(surface, result.tessellation, band.cells);
     std::vector<std::string> files{"pattern.ply", "band.ply", "band.obj", "generators.csv"};
     if (baseline) files.push_back("uniform_band.ply");

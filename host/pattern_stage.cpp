@@ -85,6 +85,20 @@ nlohmann::json patternFigures(const pattern::PatternResult& r, const Band& band,
           {"history", history}};
 }
 
+mesh::TriangleMesh tessellatedSurface(const mesh::TriangleMesh& surface, const Band& band, const pattern::Tessellation& t,
+                                      const Band* uniform_band, const pattern::Tessellation* uniform) {
+  mesh::TriangleMesh m = surface;
+  m.vertex_properties["boundary_distance"] = toDouble(band.distance);
+  m.face_properties["cell"] = toDouble(band.cells.face_cell);
+  m.face_properties["band"] = toDouble(t.face_band);
+  if (uniform_band && uniform) {
+    m.vertex_properties["uniform_boundary_distance"] = toDouble(uniform_band->distance);
+    m.face_properties["uniform_cell"] = toDouble(uniform_band->cells.face_cell);
+    m.face_properties["uniform_band"] = toDouble(uniform->face_band);
+  }
+  return m;
+}
+
 std::string generatorsCsv(const mesh::TriangleMesh& m, const pattern::Tessellation& t, const CompactCells& cells) {
   const std::size_t k = cells.old_id.size();
   std::vector<std::size_t> triangles(k, 0);

@@ -31,6 +31,12 @@ struct Band {
 Band makeBand(pattern::GeodesicVoronoiSolver& solver, const mesh::TriangleMesh& surface, const pattern::Tessellation& t,
               double r);
 
+/// The surface with both tessellations, what the viewer's scan layer reads (`castforge pattern`'s
+/// pattern.ply, `castforge design`'s surface.ply): per-vertex boundary_distance, per-face cell and band,
+/// and the uniform baseline's uniform_boundary_distance, uniform_cell, uniform_band when given.
+mesh::TriangleMesh tessellatedSurface(const mesh::TriangleMesh& surface, const Band& band, const pattern::Tessellation& t,
+                                      const Band* uniform_band = nullptr, const pattern::Tessellation* uniform = nullptr);
+
 nlohmann::json patternFigures(const pattern::PatternResult& r, const Band& band, double lambda);
 
 /// "cell,x_mm,y_mm,z_mm,face,triangles,area_mm2,covered_area_mm2", one row per cell that owns a triangle.
