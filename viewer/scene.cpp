@@ -134,12 +134,17 @@ Field scalarField(std::string name, std::string title, std::string unit, ColourM
 }
 
 /// A layer drawn in one neutral colour (a mesh without fields).
-FieldPart plainPart(std::size_t layer, std::size_t vertices) {
+Field plainField(std::string name, std::string title, std::size_t layer, std::size_t vertices) {
+  Field f;
+  f.name = std::move(name);
+  f.title = std::move(title);
+  f.map = ColourMap::Plain;
   FieldPart part;
   part.layer = layer;
   part.values.assign(vertices, 0.0f);
   part.plain = true;
-  return part;
+  f.parts.push_back(std::move(part));
+  return f;
 }
 
 std::size_t addLayer(Scene& scene, Layer layer) {
@@ -303,21 +308,27 @@ void setCompareField(Scene& scene) {
   compare.title = "optimized (left) | uniform (right)";
   compare.description = "the optimized pattern beside the uniformly-sparse baseline of the same A(P)";
   FieldPart baseline = scene.fields[uniform].parts.front();
-  baseline.beside = true;
+  const Eigen::Vector3d side = scene.frame.axis.cross(scene.frame.front).normalized();
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (const auto& p : scene.layers[compare.parts.front().layer].mesh.positions) {
+    lo = std::min(lo, p.dot(side));
+    hi = std::max(hi, p.dot(side));
+  }
+  baseline.offset_mm = side * (1.15 * (hi - lo) + 10.0);
   compare.parts.push_back(std::move(baseline));
   for (auto& existing : scene.fields)
     if (existing.name == "compare") {
       existing = std::move(compare);
       return;
     }
-  scene.fields.push_back(std::move(compare));
+  scene.fields.insert(scene.fields.begin() + std::ptrdiff_t(uniform) + 1, std::move(compare));  // listed beside the two patterns
 }
 
 SceneFrame frameFor(const Scene& scene, const Field& field) {
   SceneFrame f = scene.frame;
   Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()), hi = -lo;
   for (const auto& part : field.parts) {
-    const Eigen::Vector3d offset = partOffset(scene, field, part);
+    const Eigen::Vector3d& offset = part.offset_mm;
     for (const auto& p : scene.layers[part.layer].mesh.positions) {
       lo = lo.cwiseMin(p + offset);
       hi = hi.cwiseMax(p + offset);
@@ -327,24 +338,11 @@ SceneFrame frameFor(const Scene& scene, const Field& field) {
   f.centre = 0.5 * (lo + hi);
   double r2 = 0;
   for (const auto& part : field.parts) {
-    const Eigen::Vector3d offset = partOffset(scene, field, part);
+    const Eigen::Vector3d& offset = part.offset_mm;
     for (const auto& p : scene.layers[part.layer].mesh.positions) r2 = std::max(r2, (p + offset - f.centre).squaredNorm());
   }
   f.radius_mm = std::max(1.0, std::sqrt(r2));
   return f;
-}
-
-Eigen::Vector3d partOffset(const Scene& scene, const Field& field, const FieldPart& part) {
-  if (!part.beside) return Eigen::Vector3d::Zero();
-  // Beside the first part, seen from the front: along axis x front, one width plus a gap apart.
-  const Eigen::Vector3d side = scene.frame.axis.cross(scene.frame.front).normalized();
-  const auto& positions = scene.layers[field.parts.front().layer].mesh.positions;
-  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-  for (const auto& p : positions) {
-    lo = std::min(lo, p.dot(side));
-    hi = std::max(hi, p.dot(side));
-  }
-  return side * (1.15 * (hi - lo) + 10.0);
 }
 
 const Field& Scene::field(const std::string& name) const { return fields[fieldIndex(name)]; }
@@ -387,14 +385,7 @@ Scene loadScene(const fs::path& path) {
       updateFieldRange(f);
       scene.fields.push_back(std::move(f));
     }
-    if (scene.fields.empty()) {
-      Field f;
-      f.name = "surface";
-      f.title = "surface";
-      f.map = ColourMap::Plain;
-      f.parts.push_back(plainPart(index, l.mesh.vertexCount()));
-      scene.fields.push_back(std::move(f));
-    }
+    if (scene.fields.empty()) scene.fields.push_back(plainField("surface", "surface", index, l.mesh.vertexCount()));
     scene.frame = frameOf(l.mesh.positions);
     return scene;
   }
@@ -480,7 +471,6 @@ Scene loadScene(const fs::path& path) {
       if (ucell && uband) {
         setPatternField(scene, "uniform-pattern", std::vector<uint32_t>(ucell->begin(), ucell->end()),
                         std::vector<uint8_t>(uband->begin(), uband->end()), nullptr);
-        setCompareField(scene);
       }
     }
   }
@@ -527,12 +517,7 @@ Scene loadScene(const fs::path& path) {
       f.deformable = !l.displacement_mm.empty();
       scene.fields.push_back(std::move(f));
     } else {
-      Field f;
-      f.name = "solid";
-      f.title = "solid Q";
-      f.map = ColourMap::Plain;
-      f.parts.push_back(plainPart(q, l.mesh.vertexCount()));
-      scene.fields.push_back(std::move(f));
+      scene.fields.push_back(plainField("solid", "solid Q", q, l.mesh.vertexCount()));
     }
   }
   if (scene.fields.empty())
@@ -541,6 +526,7 @@ Scene loadScene(const fs::path& path) {
   // The frame's sphere holds every layer.
   for (const auto& layer : scene.layers)
     for (const auto& p : layer.mesh.positions) scene.frame.radius_mm = std::max(scene.frame.radius_mm, (p - scene.frame.centre).norm());
+  setCompareField(scene);  // after the frame: the baseline goes to the side of the front view
 
   if (!metrics.is_null()) {
     addFigure(scene, metrics, "A(P)/A(M) optimized", {"optimized", "coverage"});
@@ -566,7 +552,7 @@ Pick pickPoint(const Scene& scene, const Field& field, const Camera& camera, dou
     const FieldPart& part = field.parts[pi];
     const Layer& layer = scene.layers[part.layer];
     if (layer.points) continue;
-    const Eigen::Vector3d offset = partOffset(scene, field, part);
+    const Eigen::Vector3d& offset = part.offset_mm;
     const bool deformed = field.deformable && deformation_scale != 0 && !layer.displacement_mm.empty();
     auto at = [&](uint32_t v) {
       Eigen::Vector3d p = layer.mesh.positions[v] + offset;

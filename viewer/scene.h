@@ -46,7 +46,8 @@ struct FieldPart {
   bool per_face = false;
   std::vector<float> band_flag;    ///< #F or empty: faces drawn darker (a tessellation's band)
   bool plain = false;              ///< drawn in one neutral colour (generators, context)
-  bool beside = false;             ///< translated beside the field's first part (the baseline comparison)
+  /// Drawn translated by this, mm (the baseline beside the optimized pattern; 0 otherwise).
+  Eigen::Vector3d offset_mm = Eigen::Vector3d::Zero();
 };
 
 struct Field {
@@ -98,13 +99,12 @@ void updateFieldRange(Field& field);
 void setPatternField(Scene& scene, const std::string& field_name, const std::vector<uint32_t>& face_cell,
                      const std::vector<uint8_t>& face_band, const std::vector<Eigen::Vector3d>* generators);
 
-/// The compare field: the optimized pattern with the uniform one beside it (rebuilt after a re-run).
+/// The compare field: the optimized pattern with the uniform one beside it, one width plus a gap to
+/// the side of the front view (uses scene.frame; rebuilt after a re-run).
 void setCompareField(Scene& scene);
 /// The scene's frame with the centre and radius of what `field` draws (the compare field is wider).
 SceneFrame frameFor(const Scene& scene, const Field& field);
 
-/// Where a part is drawn: its layer's positions + deformation_scale * displacement + offset.
-Eigen::Vector3d partOffset(const Scene& scene, const Field& field, const FieldPart& part);
 
 struct Pick {
   bool hit = false;

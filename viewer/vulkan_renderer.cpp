@@ -320,8 +320,7 @@ void VulkanRenderer::recordScene(const vk::raii::CommandBuffer& cmd, const Scene
     push.range[0] = float(settings.range_min);
     push.range[1] = float(settings.range_max);
     push.range[2] = field.deformable ? float(settings.deformation_scale) : 0.0f;
-    const Eigen::Vector3d offset = partOffset(scene, field, part);
-    for (int c = 0; c < 3; ++c) push.offset[c] = float(offset[c]);
+    for (int c = 0; c < 3; ++c) push.offset[c] = float(part.offset_mm[c]);
     const ColourMap map = part.plain ? ColourMap::Plain : (field.hasLegendBar() ? settings.map : field.map);
     push.mode[0] = int32_t(map);
     push.mode[1] = part.per_face ? 1 : 0;
@@ -381,14 +380,18 @@ std::vector<uint8_t> VulkanRenderer::renderImage(const Scene& scene, std::size_t
                                     VK_QUEUE_FAMILY_IGNORED, *readback.buffer, 0, VK_WHOLE_SIZE);
     cmd.pipelineBarrier(vk::PipelineStageFlagBits::eTransfer, vk::PipelineStageFlagBits::eHost, {}, {}, to_host, {});
   });
-  std::vector<uint8_t> rgba(bytes);
-  const auto* mapped = static_cast<const uint8_t*>(readback.memory.mapMemory(0, bytes));
-  const bool bgra = colour_format_ == vk::Format::eB8G8R8A8Unorm || colour_format_ == vk::Format::eB8G8R8A8Srgb;
-  for (vk::DeviceSize i = 0; i < bytes; i += 4) {
+  return readRgba(readback, colour_format_);
+}
+
+std::vector<uint8_t> VulkanRenderer::readRgba(const GpuBuffer& readback, vk::Format format) {
+  std::vector<uint8_t> rgba(readback.bytes);
+  const auto* mapped = static_cast<const uint8_t*>(readback.memory.mapMemory(0, readback.bytes));
+  const bool bgra = format == vk::Format::eB8G8R8A8Unorm || format == vk::Format::eB8G8R8A8Srgb;
+  for (vk::DeviceSize i = 0; i < readback.bytes; i += 4) {
     rgba[i + 0] = mapped[i + (bgra ? 2 : 0)];
     rgba[i + 1] = mapped[i + 1];
     rgba[i + 2] = mapped[i + (bgra ? 0 : 2)];
-    rgba[i + 3] = mapped[i + 3];
+    rgba[i + 3] = 255;  // opaque: a swapchain's alpha is undefined for presentation
   }
   readback.memory.unmapMemory();
   return rgba;

@@ -20,10 +20,6 @@
 #include "viewer.h"
 
 namespace castforge::viewer {
-namespace detail {
-DrawSettings drawSettings(const Field& field, const ViewOptions& options);  // screenshot.cpp
-}
-
 namespace {
 
 const char* kNoDisplayHint =
@@ -503,16 +499,7 @@ void runWindow(Scene& scene, const ViewOptions& options) {
     shot.range_max = settings.range_max;
     shot.map = settings.map;
     shot.device = renderer.device_name;
-    shot.rgba.resize(std::size_t(shot.width) * shot.height * 4);
-    const auto* mapped = static_cast<const uint8_t*>(capture_buffer.memory.mapMemory(0, VK_WHOLE_SIZE));
-    const bool bgra = format.format == vk::Format::eB8G8R8A8Unorm || format.format == vk::Format::eB8G8R8A8Srgb;
-    for (std::size_t i = 0; i < shot.rgba.size(); i += 4) {
-      shot.rgba[i + 0] = mapped[i + (bgra ? 2 : 0)];
-      shot.rgba[i + 1] = mapped[i + 1];
-      shot.rgba[i + 2] = mapped[i + (bgra ? 0 : 2)];
-      shot.rgba[i + 3] = 255;
-    }
-    capture_buffer.memory.unmapMemory();
+    shot.rgba = detail::VulkanRenderer::readRgba(capture_buffer, format.format);
     writePng(state.window_capture, shot);
   }
 }

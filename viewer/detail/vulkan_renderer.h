@@ -12,6 +12,7 @@
 
 #include "viewer/camera.h"
 #include "viewer/scene.h"
+#include "viewer/viewer.h"
 
 namespace castforge::viewer::detail {
 
@@ -63,6 +64,8 @@ class VulkanRenderer {
                                    int width, int height, const std::function<void(const vk::raii::CommandBuffer&)>& overlay);
 
   void submitAndWait(const std::function<void(const vk::raii::CommandBuffer&)>& record);
+  /// RGBA8 rows from a buffer an image of `format` (RGBA8 or BGRA8) was copied into.
+  static std::vector<uint8_t> readRgba(const GpuBuffer& readback, vk::Format format);
 
   vk::raii::Context context;
   vk::raii::Instance instance{nullptr};
@@ -117,6 +120,9 @@ class ImGuiVulkanLayer {
   /// Records the current ImGui draw data.
   void record(const vk::raii::CommandBuffer& cmd);
 };
+
+/// The draw settings of `field` under `options` (range and map: the options', else the field's).
+DrawSettings drawSettings(const Field& field, const ViewOptions& options);
 
 /// Draws the legend of `field` (bar, labels, title) on ImGui's foreground list for an image of this size.
 void drawLegend(const Field& field, const DrawSettings& settings, int width, int height);
