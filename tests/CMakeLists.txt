@@ -48,7 +48,7 @@ if(CASTFORGE_BUILD_VIEWER)
   file(GLOB viewer_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/viewer/*_test.cpp)
   add_executable(castforge_viewer_tests ${viewer_tests})
   target_link_libraries(castforge_viewer_tests PRIVATE castforge_test_support GTest::gtest_main castforge_viewer castforge_mesh
-                        castforge_pattern Vulkan::Vulkan ${OpenCV_LIBS})
+                        castforge_pattern castforge_sample Vulkan::Vulkan ${OpenCV_LIBS})
   target_include_directories(castforge_viewer_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
   target_compile_definitions(castforge_viewer_tests PRIVATE VULKAN_HPP_NO_SPACESHIP_OPERATOR)
   add_dependencies(castforge_viewer_tests castforge)

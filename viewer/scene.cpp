@@ -1,6 +1,5 @@
 #include "scene.h"
 
-#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -14,6 +13,7 @@
 #include "core/error.h"
 #include "core/text.h"
 #include "mesh/mesh_io.h"
+#include "thermal/camera.h"
 
 namespace castforge::viewer {
 namespace fs = std::filesystem;
@@ -42,20 +42,14 @@ std::string unitOf(const std::string& property) {
   return "";
 }
 
-SceneFrame frameOf(const std::vector<Eigen::Vector3d>& points) {
+SceneFrame frameOf(const mesh::TriangleMesh& m) {
   SceneFrame f;
+  const std::vector<Eigen::Vector3d>& points = m.positions;
   if (points.empty()) return f;
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& p : points) mean += p;
-  mean /= double(points.size());
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (const auto& p : points) cov += (p - mean) * (p - mean).transpose();
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-  Eigen::Vector3d axis = eig.eigenvectors().col(2).normalized();  // largest eigenvalue: the limb axis
-  // The sign makes the axis' largest component positive, so the same limb is always shown upright.
-  Eigen::Index largest;
-  axis.cwiseAbs().maxCoeff(&largest);
-  if (axis[largest] < 0) axis = -axis;
+  // The engine's limb axis (the end loops' centres of an open tube, else the principal axis, with
+  // the sign rule that shows the same limb upright every time): on a short, wide part such as the
+  // neck the largest variance lies across the tube.
+  const Eigen::Vector3d axis = thermal::limbAxis(m).direction.normalized();
   Eigen::Vector3d front = Eigen::Vector3d::UnitY();
   if (std::abs(axis.dot(front)) > 0.9) front = Eigen::Vector3d::UnitX();
   front = (front - front.dot(axis) * axis).normalized();
@@ -363,7 +357,7 @@ Scene loadScene(const fs::path& path) {
   Scene scene;
   scene.source = path;
   if (!fs::exists(path)) throw InputError(path.string() + ": no such file or folder");
-  std::vector<Eigen::Vector3d> frame_points;
+  std::optional<std::size_t> frame_layer;  // the scan, else the band, else the solid
 
   if (!fs::is_directory(path)) {
     Layer layer = *readLayer(path, "mesh");
@@ -386,7 +380,7 @@ Scene loadScene(const fs::path& path) {
       scene.fields.push_back(std::move(f));
     }
     if (scene.fields.empty()) scene.fields.push_back(plainField("surface", "surface", index, l.mesh.vertexCount()));
-    scene.frame = frameOf(l.mesh.positions);
+    scene.frame = frameOf(l.mesh);
     return scene;
   }
 
@@ -422,7 +416,7 @@ Scene loadScene(const fs::path& path) {
   if (scan) {
     const std::size_t s = addLayer(scene, std::move(*scan));
     const Layer& l = scene.layers[s];
-    frame_points = l.mesh.positions;
+    frame_layer = s;
     const auto* T = vertexProperty(l, "T");
     const auto* tau = vertexProperty(l, "tau");
     const auto* C = vertexProperty(l, "C");
@@ -477,7 +471,7 @@ Scene loadScene(const fs::path& path) {
   if (band) {
     const std::size_t b = addLayer(scene, std::move(*band));
     const Layer& l = scene.layers[b];
-    if (frame_points.empty()) frame_points = l.mesh.positions;
+    if (!frame_layer) frame_layer = b;
     if (const auto* d = vertexProperty(l, "distance"))
       scene.fields.push_back(scalarField("band", "band P, distance to the cell boundary", "mm", ColourMap::Viridis, b, toValues(*d), "the band surface P: the cast's material before thickening"));
     if (const auto* t = vertexProperty(l, "thickness_mm"))
@@ -494,7 +488,7 @@ Scene loadScene(const fs::path& path) {
     solid->closed = true;  // Q is checked closed and manifold by castforge design (docs/cast-solid.md)
     const std::size_t q = addLayer(scene, std::move(*solid));
     Layer& l = scene.layers[q];
-    if (frame_points.empty()) frame_points = l.mesh.positions;
+    if (!frame_layer) frame_layer = q;
     const auto* dx = vertexProperty(l, "displacement_x_mm");
     const auto* dy = vertexProperty(l, "displacement_y_mm");
     const auto* dz = vertexProperty(l, "displacement_z_mm");
@@ -522,7 +516,7 @@ Scene loadScene(const fs::path& path) {
   }
   if (scene.fields.empty())
     throw InputError(path.string() + ": its meshes carry none of the fields the viewer shows (T, tau, C, rho, cell, distance, thickness_mm, von_mises_mpa)");
-  scene.frame = frameOf(frame_points);
+  scene.frame = frameOf(scene.layers[*frame_layer].mesh);
   // The frame's sphere holds every layer.
   for (const auto& layer : scene.layers)
     for (const auto& p : layer.mesh.positions) scene.frame.radius_mm = std::max(scene.frame.radius_mm, (p - scene.frame.centre).norm());

@@ -455,6 +455,7 @@ void drawLegend(const Field& field, const DrawSettings& settings, int width, int
   std::string title = field.title;
   if (!field.unit.empty()) title += " (" + field.unit + ")";
   rightAligned(title, float(width - 12), float(l.title_y));
+  if (field.map == ColourMap::Plain) return;  // one colour: nothing to read off
   if (!field.hasLegendBar()) {
     if (field.name == "pattern" || field.name == "uniform-pattern" || field.name == "compare")
       rightAligned(std::to_string(int(field.max)) + " cells", float(width - 12), float(l.title_y) + line + 4);

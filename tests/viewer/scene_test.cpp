@@ -134,3 +134,23 @@ TEST(ScreenshotConformance, the_gpu_colours_are_the_colour_map_of_the_cpu_values
 
 }  // namespace
 }  // namespace castforge::viewer
+
+#include "sample/body_part.h"
+
+namespace castforge::viewer {
+namespace {
+
+TEST(Scene, the_limb_axis_stands_upright_even_on_the_short_wide_neck) {
+  // The neck sample is 100 mm long and 120 mm across: its largest variance lies across the tube, so
+  // the frame takes the engine's limb axis (through the end loops); the samples are built along z.
+  for (const char* part : {"neck", "forearm"}) {
+    const fs::path dir = test::scratchDir(std::string("viewer_scene_axis_") + part);
+    mesh::writeMesh(dir / "part.ply", sample::generateSample(sample::parseBodyPart(part), {.target_triangles = 8000}));
+    const Scene s = loadScene(dir / "part.ply");
+    EXPECT_GT(s.frame.axis.dot(Eigen::Vector3d::UnitZ()), 0.99) << part;
+    EXPECT_NEAR(s.frame.front.dot(s.frame.axis), 0, 1e-12) << part;
+  }
+}
+
+}  // namespace
+}  // namespace castforge::viewer
