@@ -128,7 +128,7 @@ void addFeaCommand(CLI::App& app) {
         throw InputError("--load-n " + formatNumber(args->load_n) + ": the load must be a positive number of N");
       fea::parseSide(args->side, "--side");
       spec.source = "--three-point";
-      spec.three_point = fea::ThreePointBending{.load_n = args->load_n, .side = args->side};
+      spec.three_point = fea::ThreePointBending{.load_n = args->load_n, .side = args->side, .limb_direction = {}};
     } else if (!args->load_case.empty()) {
       spec = fea::readLoadCase(args->load_case);
     } else {

@@ -16,6 +16,8 @@ target_link_libraries(castforge_fea_core PUBLIC castforge_core Eigen3::Eigen TBB
 
 add_library(castforge_fea_kernels STATIC
   stiffness_kernels.cpp
+  stiffness_native.cpp
+  stiffness_vulkan.cpp
   fea_transfer.cpp
   device_multigrid.cpp)
 target_link_libraries(castforge_fea_kernels PUBLIC castforge_fea_core castforge_gpu PRIVATE castforge_shaders)

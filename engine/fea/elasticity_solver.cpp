@@ -30,7 +30,6 @@ struct ElasticitySolver::Device {
 
 namespace {
 
-
 constexpr std::size_t kChunk = 8192;
 
 /// f(begin, end) over [0, n) in fixed chunks, in parallel.
@@ -60,6 +59,234 @@ std::string historyText(const std::vector<double>& history) {
     s += buf;
   }
   return s;
+}
+
+/// The vectors of one solve, in double on the host: the finest operator A, b, the iterate u, the
+/// residual r, the preconditioned residual z, the direction p and q = A p.
+struct PcgProblem {
+  const ElasticityOperator& A;
+  std::vector<double>&b, &u, &r, &z, &p, &q;
+  double b_norm;
+  std::size_t size() const { return b.size(); }
+  /// r = b - A u (A u through q); |r| / |b|.
+  double trueResidual() {
+    const std::size_t n = size();
+    A.apply(u.data(), q.data());
+    forChunks(n, [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) r[i] = b[i] - q[i];
+    });
+    return std::sqrt(sumOf(n, [&](std::size_t i) { return r[i] * r[i]; })) / b_norm;
+  }
+};
+
+struct PcgCounters {
+  double vcycle_ms = 0;
+  int vcycles = 0;
+};
+
+/// The native backend's vector work: the V-cycle on float copies of r and z, the rest in double.
+class NativePcgVectors {
+ public:
+  /// The recursion is in double: the true residual is needed only to confirm convergence.
+  static constexpr double kReliableDrop = 0;
+
+  NativePcgVectors(PcgProblem& pb, Multigrid& mg, std::vector<float>& rf, std::vector<float>& zf, PcgCounters& counters)
+      : pb_(pb), mg_(mg), rf_(rf), zf_(zf), counters_(counters) {}
+
+  /// r = b.
+  void start() { std::copy(pb_.b.begin(), pb_.b.end(), pb_.r.begin()); }
+  /// z = M r (one V-cycle); returns r . z and, when asked, q . z.
+  std::pair<double, double> precondition(bool with_qz) {
+    const std::size_t n = pb_.size();
+    const Timer t;
+    forChunks(n, [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) rf_[i] = float(pb_.r[i]);
+    });
+    mg_.vcycle(rf_.data(), zf_.data());
+    forChunks(n, [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) pb_.z[i] = double(zf_[i]);
+    });
+    counters_.vcycle_ms += t.milliseconds();
+    ++counters_.vcycles;
+    const double rz = sumOf(n, [&](std::size_t i) { return pb_.r[i] * pb_.z[i]; });
+    const double qz = with_qz ? sumOf(n, [&](std::size_t i) { return pb_.q[i] * pb_.z[i]; }) : 0.0;
+    return {rz, qz};
+  }
+  /// p = z, or p = z + beta p.
+  void direction(std::optional<double> beta) {
+    if (!beta) {
+      std::copy(pb_.z.begin(), pb_.z.end(), pb_.p.begin());
+      return;
+    }
+    const double bt = *beta;
+    forChunks(pb_.size(), [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) pb_.p[i] = pb_.z[i] + bt * pb_.p[i];
+    });
+  }
+  /// u += alpha p, r -= alpha q; returns |r| / |b|.
+  double step(double alpha) {
+    forChunks(pb_.size(), [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) pb_.u[i] += alpha * pb_.p[i], pb_.r[i] -= alpha * pb_.q[i];
+    });
+    return std::sqrt(sumOf(pb_.size(), [&](std::size_t i) { return pb_.r[i] * pb_.r[i]; })) / pb_.b_norm;
+  }
+  double trueResidual() { return pb_.trueResidual(); }
+
+ private:
+  PcgProblem& pb_;
+  Multigrid& mg_;
+  std::vector<float>&rf_, &zf_;
+  PcgCounters& counters_;
+};
+
+/// The Vulkan backend's vector work: the cycle, the direction update, r -= alpha q and the dots on
+/// fp32 device vectors. q = A p is computed on the host with the double finest operator (the native
+/// PCG's): p is downloaded, q uploaded. A float stiffness cannot do it: its stencil sums cancel on
+/// smooth fields, ~1e-7 ||K|| ||p|| absolute error, which on a slender cantilever is a large fraction
+/// of ||A p|| and made the recursion diverge. u is accumulated on the host in double (u += alpha p).
+class VulkanPcgVectors {
+ public:
+  /// "Reliable updates": whenever the float recursive residual has dropped by this factor since the
+  /// last true residual, the host recomputes r = b - A u in double and uploads it (the float
+  /// recursion drifts by rounding).
+  static constexpr double kReliableDrop = 0.1;
+
+  /// The device vectors r, z, p, q (#N each) and a 3 #N host staging array.
+  struct DeviceVectors {
+    DeviceNodalVector &r, &z, &p, &q;
+    std::vector<float>& host;
+  };
+  VulkanPcgVectors(PcgProblem& pb, DeviceMultigrid& dmg, const FeaVectorOps& ops, DeviceVectors dev,
+                   PcgCounters& counters)
+      : pb_(pb), dev_(dev), dmg_(dmg), ops_(ops), counters_(counters) {
+    dev_.host.resize(pb_.size());
+  }
+
+  void start() { upload(pb_.b, dev_.r); }
+  std::pair<double, double> precondition(bool with_qz) {
+    rec_.emplace(dmg_.context());
+    const Timer t;
+    dmg_.recordCycle(*rec_, dev_.r, dev_.z);
+    std::pair<double, double> d{0.0, 0.0};
+    if (with_qz) {
+      const std::vector<double> v = dots({{&dev_.r, &dev_.z}, {&dev_.q, &dev_.z}});
+      d = {v[0], v[1]};
+    } else {
+      d.first = dots({{&dev_.r, &dev_.z}})[0];
+    }
+    counters_.vcycle_ms += t.milliseconds();
+    ++counters_.vcycles;
+    return d;
+  }
+  /// p = z, or p = z + beta p, on the device; then p downloaded into the host's double p.
+  void direction(std::optional<double> beta) {
+    if (!beta)
+      rec_->copy(dev_.z.buffer(), dev_.p.buffer(), dev_.z.buffer().bytes());
+    else
+      ops_.recordXpay(*rec_, dev_.z, float(*beta), dev_.p);
+    dmg_.submit(*rec_);
+    downloadNodal(dev_.p, dev_.host);
+    forChunks(pb_.size(), [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) pb_.p[i] = double(dev_.host[i]);
+    });
+  }
+  /// u += alpha p on the host; q uploaded, r -= alpha q on the device; returns the float |r| / |b|.
+  double step(double alpha) {
+    upload(pb_.q, dev_.q);
+    forChunks(pb_.size(), [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) pb_.u[i] += alpha * pb_.p[i];
+    });
+    ops_.recordAxpy(*rec_, float(-alpha), dev_.q, dev_.r);
+    return std::sqrt(std::max(dots({{&dev_.r, &dev_.r}})[0], 0.0)) / pb_.b_norm;
+  }
+  /// r = b - A u in double on the host, uploaded.
+  double trueResidual() {
+    const double rel = pb_.trueResidual();
+    upload(pb_.r, dev_.r);
+    return rel;
+  }
+
+ private:
+  void upload(const std::vector<double>& v, DeviceNodalVector& d) {
+    forChunks(pb_.size(), [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) dev_.host[i] = float(v[i]);
+    });
+    uploadNodal(dev_.host, d);
+  }
+  std::vector<double> dots(std::initializer_list<std::pair<const DeviceNodalVector*, const DeviceNodalVector*>> pairs) {
+    gpu::SubmitResult sr;
+    std::vector<double> v = ops_.dots(*rec_, std::span(pairs.begin(), pairs.size()), &sr);
+    dmg_.account(sr);
+    return v;
+  }
+
+  PcgProblem& pb_;
+  DeviceVectors dev_;
+  DeviceMultigrid& dmg_;
+  const FeaVectorOps& ops_;
+  PcgCounters& counters_;
+  std::optional<gpu::CommandRecorder> rec_;  // this iteration's
+};
+
+/// Preconditioned conjugate gradients, flexible (Polak-Ribiere beta: the float cycle is symmetric
+/// only up to rounding), once for both backends; `Vectors` (NativePcgVectors, VulkanPcgVectors) does
+/// the vector work, q = A p is always the host's double operator. beta = z_new . (r_new - r_old) /
+/// (z_old . r_old) with r_new - r_old = -alpha q, so q (still A p of the last step) stands in for
+/// r_old. Convergence is judged on the true residual b - A u: when the recursive residual reaches the
+/// tolerance (or has dropped by Vectors::kReliableDrop since the last true residual) it is
+/// recomputed and replaces the recursion's value in the history; the search direction is kept across
+/// a reliable update, and the iteration restarts from the true residual when the recursion claimed
+/// convergence that the true residual does not confirm. Returns whether it converged; `rel` is the
+/// last (true, where the loop stopped early) relative residual.
+template <class Vectors, class Fail>
+bool flexibleConjugateGradients(Vectors& v, PcgProblem& pb, const ElasticitySolverOptions& options,
+                                ElasticityResult& result, double& rel, const Fail& fail) {
+  const std::size_t n = pb.size();
+  v.start();
+  bool restart = true, converged = false;
+  double rz = 0, alpha = 0, rel_updated = 1;
+  while (result.iterations < options.max_iterations) {
+    const auto [rz_new, qz] = v.precondition(!restart);
+    std::optional<double> beta;
+    if (!restart) beta = -alpha * qz / rz;
+    rz = rz_new;
+    restart = false;
+    if (!(rz > 0) || !std::isfinite(rz)) {
+      if (!options.throw_if_not_converged) break;
+      fail("the multigrid preconditioner is not positive definite (r.z = " + formatNumber(rz) + ")");
+    }
+    v.direction(beta);
+    pb.A.apply(pb.p.data(), pb.q.data());
+    const double pq = sumOf(n, [&](std::size_t i) { return pb.p[i] * pb.q[i]; });
+    if (!(pq > 0) || !std::isfinite(pq)) {
+      if (!options.throw_if_not_converged) break;
+      fail("conjugate-gradient breakdown, p.Ap = " + formatNumber(pq) + " (singular or indefinite stiffness)");
+    }
+    alpha = rz / pq;
+    rel = v.step(alpha);
+    ++result.iterations;
+    result.residual_history.push_back(rel);
+    if (!std::isfinite(rel) || rel > 1e6) {
+      if (!options.throw_if_not_converged) break;
+      fail("the conjugate gradients diverged after " + std::to_string(result.iterations) + " iterations");
+    }
+    reportProgress(options.progress, "fea solve", std::clamp(std::log(rel) / std::log(options.tolerance), 0.0, 1.0));
+    if (rel <= options.tolerance || rel <= Vectors::kReliableDrop * rel_updated) {
+      const bool claimed = rel <= options.tolerance;
+      rel = rel_updated = v.trueResidual();
+      result.residual_history.back() = rel;
+      if (rel <= options.tolerance) {
+        converged = true;
+        break;
+      }
+      if (claimed) restart = true;
+    }
+  }
+  if (!converged && result.iterations > 0) {  // stopped early: the true residual of the returned u
+    rel = v.trueResidual();
+    result.residual_history.back() = rel;
+  }
+  return converged;
 }
 
 }  // namespace
@@ -144,28 +371,12 @@ ElasticityResult ElasticitySolver::solve(const LoadCase& load) {
   result.timings.setup_ms = t_setup.milliseconds() + (first_solve_ ? hierarchy_ms_ : 0.0);
   first_solve_ = false;
 
-  // Preconditioned conjugate gradients (flexible, Polak-Ribiere beta: the float cycle is symmetric
-  // only up to rounding), double vectors. beta = z_new . (r_new - r_old) / (z_old . r_old) with
-  // r_new - r_old = -alpha q, so q (still A p of the last step) stands in for r_old.
   const Timer t_solve;
   if (b_norm > 0) {
     for (auto* v : {&r, &z, &p, &q}) detail::resizeLarge(*v, n);
     for (auto* v : {&rf, &zf}) detail::resizeLarge(*v, n);
   }
-  double vcycle_ms = 0;
-  int vcycles = 0;
-  auto precondition = [&] {
-    const Timer t;
-    forChunks(n, [&](std::size_t i0, std::size_t i1) {
-      for (std::size_t i = i0; i < i1; ++i) rf[i] = float(r[i]);
-    });
-    multigrid_->vcycle(rf.data(), zf.data());
-    forChunks(n, [&](std::size_t i0, std::size_t i1) {
-      for (std::size_t i = i0; i < i1; ++i) z[i] = double(zf[i]);
-    });
-    vcycle_ms += t.milliseconds();
-    ++vcycles;
-  };
+  PcgProblem problem{*multigrid_->level(0).op, b, u, r, z, p, q, b_norm};
   auto fail = [&](const std::string& why) {
     std::string msg = "fea solve: " + why + " (" + std::to_string(n) + " DOFs, " + std::to_string(result.levels) +
                       " multigrid levels, tolerance " + formatNumber(options_.tolerance) + ")";
@@ -178,171 +389,22 @@ ElasticityResult ElasticitySolver::solve(const LoadCase& load) {
 
   bool converged = b_norm == 0;
   double rel = 0;
+  PcgCounters counters;
   if (!converged && device_) {
-    // Vulkan backend: the same flexible PCG with the cycle, the direction update, r -= alpha q and the
-    // dots on fp32 device vectors. q = A p is computed on the host with the double finest operator (the
-    // native PCG's): p is downloaded, q uploaded. A float stiffness cannot do it: its stencil sums
-    // cancel on smooth fields, ~1e-7 ||K|| ||p|| absolute error, which on a slender cantilever is a
-    // large fraction of ||A p|| and made the recursion diverge. u is accumulated on the host in double
-    // (u += alpha p). "Reliable updates": whenever the float recursive residual has dropped by
-    // kReliableDrop since the last one, or reaches the tolerance, the host recomputes r = b - A u in
-    // double and uploads it (the float recursion drifts by rounding); convergence is always judged on
-    // that true residual. The search direction is kept across an update (Polak-Ribiere beta with the
-    // last A p); when the float recursion claimed convergence but the true residual is above the
-    // tolerance, the iteration restarts from the true residual as on the native backend.
-    constexpr double kReliableDrop = 0.1;
-    const ElasticityOperator& A = *multigrid_->level(0).op;
-    Device& dev = *device_;
-    DeviceMultigrid& dmg = *dev.mg;
-    const FeaVectorOps& ops = *dev.ops;
-    DeviceNodalVector &r_d = *dev.r, &z_d = *dev.z, &p_d = *dev.p, &q_d = *dev.q;
+    DeviceMultigrid& dmg = *device_->mg;
     const double gpu_ms0 = dmg.gpuMilliseconds();
     const std::size_t submits0 = dmg.submits();
-    auto dots = [&](gpu::CommandRecorder& rec,
-                    std::initializer_list<std::pair<const DeviceNodalVector*, const DeviceNodalVector*>> pairs) {
-      gpu::SubmitResult sr;
-      std::vector<double> v = ops.dots(rec, std::span(pairs.begin(), pairs.size()), &sr);
-      dmg.account(sr);
-      return v;
-    };
-    dev.host.resize(n);
-    auto upload = [&](const std::vector<double>& v, DeviceNodalVector& d) {
-      forChunks(n, [&](std::size_t i0, std::size_t i1) {
-        for (std::size_t i = i0; i < i1; ++i) dev.host[i] = float(v[i]);
-      });
-      uploadNodal(dev.host, d);
-    };
-    // r = b - A u (double, into the host r), uploaded; returns the true relative residual.
-    auto trueResidual = [&] {
-      A.apply(u.data(), q.data());
-      forChunks(n, [&](std::size_t i0, std::size_t i1) {
-        for (std::size_t i = i0; i < i1; ++i) r[i] = b[i] - q[i];
-      });
-      upload(r, r_d);
-      return std::sqrt(sumOf(n, [&](std::size_t i) { return r[i] * r[i]; })) / b_norm;
-    };
-    upload(b, r_d);
-    bool restart = true;
-    double rz = 0, alpha = 0, rel_updated = 1;
-    while (result.iterations < options_.max_iterations) {
-      gpu::CommandRecorder rec(dmg.context());
-      const Timer t;
-      dmg.recordCycle(rec, r_d, z_d);
-      if (restart) {
-        rz = dots(rec, {{&r_d, &z_d}})[0];
-        rec.copy(z_d.buffer(), p_d.buffer(), z_d.buffer().bytes());
-        restart = false;
-      } else {
-        const std::vector<double> d = dots(rec, {{&r_d, &z_d}, {&q_d, &z_d}});
-        const double beta = -alpha * d[1] / rz;
-        ops.recordXpay(rec, z_d, float(beta), p_d);  // p = z + beta p
-        rz = d[0];
-      }
-      vcycle_ms += t.milliseconds();
-      ++vcycles;
-      if (!(rz > 0) || !std::isfinite(rz)) {
-        if (!options_.throw_if_not_converged) break;
-        fail("the multigrid preconditioner is not positive definite (r.z = " + formatNumber(rz) + ")");
-      }
-      dmg.submit(rec);
-      downloadNodal(p_d, dev.host);
-      forChunks(n, [&](std::size_t i0, std::size_t i1) {
-        for (std::size_t i = i0; i < i1; ++i) p[i] = double(dev.host[i]);
-      });
-      A.apply(p.data(), q.data());
-      const double pq = sumOf(n, [&](std::size_t i) { return p[i] * q[i]; });
-      if (!(pq > 0) || !std::isfinite(pq)) {
-        if (!options_.throw_if_not_converged) break;
-        fail("conjugate-gradient breakdown, p.Ap = " + formatNumber(pq) + " (singular or indefinite stiffness)");
-      }
-      alpha = rz / pq;
-      upload(q, q_d);
-      forChunks(n, [&](std::size_t i0, std::size_t i1) {
-        for (std::size_t i = i0; i < i1; ++i) u[i] += alpha * p[i];
-      });
-      ops.recordAxpy(rec, float(-alpha), q_d, r_d);
-      ++result.iterations;
-      rel = std::sqrt(std::max(dots(rec, {{&r_d, &r_d}})[0], 0.0)) / b_norm;
-      result.residual_history.push_back(rel);
-      if (!std::isfinite(rel) || rel > 1e6) {
-        if (!options_.throw_if_not_converged) break;
-        fail("the conjugate gradients diverged after " + std::to_string(result.iterations) + " iterations");
-      }
-      reportProgress(options_.progress, "fea solve", std::clamp(std::log(rel) / std::log(options_.tolerance), 0.0, 1.0));
-      if (rel <= options_.tolerance || rel <= kReliableDrop * rel_updated) {
-        const bool claimed = rel <= options_.tolerance;
-        rel = rel_updated = trueResidual();
-        result.residual_history.back() = rel;  // the true residual replaces the float recursion's
-        if (rel <= options_.tolerance) {
-          converged = true;
-          break;
-        }
-        if (claimed) restart = true;
-      }
-    }
-    if (!converged && result.iterations > 0) {  // stopped early: the true residual of the returned u
-      rel = trueResidual();
-      result.residual_history.back() = rel;
-    }
+    Device& dev = *device_;
+    VulkanPcgVectors vectors(problem, dmg, *dev.ops, {*dev.r, *dev.z, *dev.p, *dev.q, dev.host}, counters);
+    converged = flexibleConjugateGradients(vectors, problem, options_, result, rel, fail);
     result.timings.gpu_ms = dmg.gpuMilliseconds() - gpu_ms0;
     result.timings.gpu_submits = dmg.submits() - submits0;
   } else if (!converged) {
-    const ElasticityOperator& A = *multigrid_->level(0).op;
-    std::copy(b.begin(), b.end(), r.begin());
-    bool restart = true;
-    double rz = 0, alpha = 0;
-    while (result.iterations < options_.max_iterations) {
-      precondition();
-      if (restart) {
-        rz = sumOf(n, [&](std::size_t i) { return r[i] * z[i]; });
-        std::copy(z.begin(), z.end(), p.begin());
-        restart = false;
-      } else {
-        const double rz_new = sumOf(n, [&](std::size_t i) { return r[i] * z[i]; });
-        const double qz = sumOf(n, [&](std::size_t i) { return q[i] * z[i]; });
-        const double beta = -alpha * qz / rz;
-        forChunks(n, [&](std::size_t i0, std::size_t i1) {
-          for (std::size_t i = i0; i < i1; ++i) p[i] = z[i] + beta * p[i];
-        });
-        rz = rz_new;
-      }
-      if (!(rz > 0) || !std::isfinite(rz)) {
-        if (!options_.throw_if_not_converged) break;
-        fail("the multigrid preconditioner is not positive definite (r.z = " + formatNumber(rz) + ")");
-      }
-      A.apply(p.data(), q.data());
-      const double pq = sumOf(n, [&](std::size_t i) { return p[i] * q[i]; });
-      if (!(pq > 0) || !std::isfinite(pq)) {
-        if (!options_.throw_if_not_converged) break;
-        fail("conjugate-gradient breakdown, p.Ap = " + formatNumber(pq) + " (singular or indefinite stiffness)");
-      }
-      alpha = rz / pq;
-      forChunks(n, [&](std::size_t i0, std::size_t i1) {
-        for (std::size_t i = i0; i < i1; ++i) u[i] += alpha * p[i], r[i] -= alpha * q[i];
-      });
-      ++result.iterations;
-      rel = std::sqrt(sumOf(n, [&](std::size_t i) { return r[i] * r[i]; })) / b_norm;
-      result.residual_history.push_back(rel);
-      if (!std::isfinite(rel) || rel > 1e6) {
-        if (!options_.throw_if_not_converged) break;
-        fail("the conjugate gradients diverged after " + std::to_string(result.iterations) + " iterations");
-      }
-      reportProgress(options_.progress, "fea solve", std::clamp(std::log(rel) / std::log(options_.tolerance), 0.0, 1.0));
-      if (rel <= options_.tolerance) {
-        // Confirm with the true residual; continue from it (restart) if rounding left it above.
-        A.apply(u.data(), q.data());
-        forChunks(n, [&](std::size_t i0, std::size_t i1) {
-          for (std::size_t i = i0; i < i1; ++i) r[i] = b[i] - q[i];
-        });
-        rel = std::sqrt(sumOf(n, [&](std::size_t i) { return r[i] * r[i]; })) / b_norm;
-        if (rel <= options_.tolerance) {
-          converged = true;
-          break;
-        }
-        restart = true;
-      }
-    }
+    NativePcgVectors vectors(problem, *multigrid_, rf, zf, counters);
+    converged = flexibleConjugateGradients(vectors, problem, options_, result, rel, fail);
   }
+  const double vcycle_ms = counters.vcycle_ms;
+  const int vcycles = counters.vcycles;
   result.final_residual = rel;
   result.converged = converged;
   result.timings.solve_ms = t_solve.milliseconds();

@@ -1,8 +1,5 @@
 #include "fea/fea_transfer.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
-
 #include <algorithm>
 #include <cmath>
 #include <optional>
@@ -122,17 +119,6 @@ std::vector<Range> splitRanges(const Csr& csr, std::size_t limit, const char* wh
   return out;
 }
 
-/// f(begin, end) over [0, n), in parallel for long ranges.
-template <typename F>
-void forChunks(std::size_t n, F&& f) {
-  if (n < 16384) {
-    f(std::size_t(0), n);
-  } else {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096),
-                      [&](const tbb::blocked_range<std::size_t>& r) { f(r.begin(), r.end()); });
-  }
-}
-
 void checkSpan(std::size_t got, std::size_t expected, const char* what) {
   if (got != expected)
     throw InputError(std::string("fea_transfer: ") + what + " has " + std::to_string(got) + " floats, expected " +
@@ -215,35 +201,18 @@ struct FeaTransfer::Impl {
     }
   }
 
-  // The native twin: the loops of Multigrid::restrictTo / prolongFrom.
-  void restrictNative(const float* r, float* b) const {
-    forChunks(Nc, [&](std::size_t m0, std::size_t m1) {
-      for (std::size_t m = m0; m < m1; ++m) {
-        float s[3] = {0, 0, 0};
-        for (uint32_t k = restrict_.offsets[m]; k < restrict_.offsets[m + 1]; ++k) {
-          const uint32_t nf = restrict_.nodes[k];
-          const float w = restrict_.weights[k];
-          const uint8_t fm = fine_mask[nf];
-          for (int d = 0; d < 3; ++d)
-            if (!(fm >> d & 1)) s[d] += w * r[3 * std::size_t(nf) + d];
-        }
-        for (int d = 0; d < 3; ++d) b[3 * m + d] = (coarse_mask[m] >> d & 1) ? 0.0f : s[d];
-      }
-    });
-  }
-  void prolongAddNative(const float* xc, float* xf) const {
-    forChunks(Nf, [&](std::size_t n0, std::size_t n1) {
-      for (std::size_t n = n0; n < n1; ++n) {
-        float s[3] = {0, 0, 0};
-        for (uint32_t k = prolong.offsets[n]; k < prolong.offsets[n + 1]; ++k) {
-          const float* v = xc + 3 * std::size_t(prolong.nodes[k]);
-          const float w = prolong.weights[k];
-          s[0] += w * v[0], s[1] += w * v[1], s[2] += w * v[2];
-        }
-        for (int d = 0; d < 3; ++d)
-          if (!(fine_mask[n] >> d & 1)) xf[3 * n + d] += s[d];
-      }
-    });
+  /// The arrays as TransferOperators: the native twin runs Multigrid's own loops on them.
+  TransferOperators view() const {
+    return TransferOperators{.fine_nodes = Nf,
+                             .coarse_nodes = Nc,
+                             .prolong_offsets = prolong.offsets,
+                             .prolong_nodes = prolong.nodes,
+                             .prolong_weights = prolong.weights,
+                             .restrict_offsets = restrict_.offsets,
+                             .restrict_nodes = restrict_.nodes,
+                             .restrict_weights = restrict_.weights,
+                             .fine_mask = fine_mask,
+                             .coarse_mask = coarse_mask};
   }
 };
 
@@ -284,17 +253,7 @@ FeaTransfer FeaTransfer::between(const MultigridLevel& fine, const MultigridLeve
   if (fine.prolong_offsets.size() != fine.hex.nodeCount() + 1 ||
       coarse.restrict_offsets.size() != coarse.hex.nodeCount() + 1)
     throw InputError("fea_transfer: `coarse` is not the level below `fine` (their transfers do not match)");
-  TransferOperators ops;
-  ops.fine_nodes = fine.hex.nodeCount();
-  ops.coarse_nodes = coarse.hex.nodeCount();
-  ops.prolong_offsets = fine.prolong_offsets;
-  ops.prolong_nodes = fine.prolong_nodes;
-  ops.prolong_weights = fine.prolong_weights;
-  ops.restrict_offsets = coarse.restrict_offsets;
-  ops.restrict_nodes = coarse.restrict_nodes;
-  ops.restrict_weights = coarse.restrict_weights;
-  ops.fine_mask = fine.op->fixedMask();
-  ops.coarse_mask = coarse.op->fixedMask();
+  const TransferOperators ops = transferOperators(fine, coarse);
   return create(ops, options);
 }
 
@@ -309,7 +268,7 @@ void FeaTransfer::restrictResidual(std::span<const float> r_fine, std::span<floa
   const Impl& m = *impl_;
   checkSpan(r_fine.size(), 3 * m.Nf, "r_fine");
   checkSpan(b_coarse.size(), 3 * m.Nc, "b_coarse");
-  if (m.backend == gpu::Backend::Cpu) return m.restrictNative(r_fine.data(), b_coarse.data());
+  if (m.backend == gpu::Backend::Cpu) return restrictMasked(m.view(), r_fine.data(), b_coarse.data());
   if (!m.vf) m.vf.emplace(*m.context, m.Nf, "fea_transfer/fine"), m.vc.emplace(*m.context, m.Nc, "fea_transfer/coarse");
   uploadNodal(r_fine, *m.vf);
   gpu::CommandRecorder rec(*m.context);
@@ -322,7 +281,7 @@ void FeaTransfer::prolongAdd(std::span<const float> x_coarse, std::span<float> x
   const Impl& m = *impl_;
   checkSpan(x_coarse.size(), 3 * m.Nc, "x_coarse");
   checkSpan(x_fine.size(), 3 * m.Nf, "x_fine");
-  if (m.backend == gpu::Backend::Cpu) return m.prolongAddNative(x_coarse.data(), x_fine.data());
+  if (m.backend == gpu::Backend::Cpu) return prolongMasked(m.view(), x_coarse.data(), x_fine.data(), ProlongWrite::Add);
   if (!m.vf) m.vf.emplace(*m.context, m.Nf, "fea_transfer/fine"), m.vc.emplace(*m.context, m.Nc, "fea_transfer/coarse");
   uploadNodal(x_coarse, *m.vc);
   uploadNodal(x_fine, *m.vf);

@@ -21,23 +21,10 @@
 #include <memory>
 #include <span>
 
+#include "fea/multigrid.h"  // TransferOperators
 #include "fea/stiffness_kernels.h"
 
 namespace castforge::fea {
-
-struct MultigridLevel;
-
-/// The CSR transfers between a fine level and the next coarser one, and their fixed masks (views).
-struct TransferOperators {
-  std::size_t fine_nodes = 0, coarse_nodes = 0;
-  /// By fine node: fine_nodes + 1 offsets into prolong_nodes / prolong_weights (coarse nodes).
-  std::span<const uint32_t> prolong_offsets, prolong_nodes;
-  std::span<const float> prolong_weights;
-  /// By coarse node: coarse_nodes + 1 offsets into restrict_nodes / restrict_weights (fine nodes).
-  std::span<const uint32_t> restrict_offsets, restrict_nodes;
-  std::span<const float> restrict_weights;
-  std::span<const uint8_t> fine_mask, coarse_mask;  ///< #N LoadCase bits each (empty = all free)
-};
 
 class FeaTransfer {
  public:

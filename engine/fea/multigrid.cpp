@@ -513,39 +513,66 @@ void Multigrid::restrictTo(std::size_t c) { restrictVector(c, work_[c - 1]->r.da
 
 void Multigrid::restrictVector(std::size_t c, const float* r, float* b) const {
   CASTFORGE_ASSERT(c >= 1 && c < levels_.size() && levels_[c]->op, "Multigrid::restrictVector: level or setup");
-  const MultigridLevel& coarse = *levels_[c];
-  const auto& fine_mask = levels_[c - 1]->op->fixedMask();
-  const auto& coarse_mask = coarse.op->fixedMask();
-  forChunks(coarse.hex.nodeCount(), [&](std::size_t m0, std::size_t m1) {
-    for (std::size_t m = m0; m < m1; ++m) {
-      float s[3] = {0, 0, 0};
-      for (uint32_t k = coarse.restrict_offsets[m]; k < coarse.restrict_offsets[m + 1]; ++k) {
-        const uint32_t nf = coarse.restrict_nodes[k];
-        const float wgt = coarse.restrict_weights[k];
-        const uint8_t fm = fine_mask[nf];
-        for (int d = 0; d < 3; ++d)
-          if (!(fm >> d & 1)) s[d] += wgt * r[3 * std::size_t(nf) + d];
-      }
-      for (int d = 0; d < 3; ++d) b[3 * m + d] = (coarse_mask[m] >> d & 1) ? 0.0f : s[d];
-    }
-  });
+  restrictMasked(transferOperators(*levels_[c - 1], *levels_[c]), r, b);
 }
 
 void Multigrid::prolongFrom(std::size_t c) { prolongVector(c, work_[c]->x.data(), work_[c - 1]->d.data()); }
 
 void Multigrid::prolongVector(std::size_t c, const float* xc, float* d) const {
   CASTFORGE_ASSERT(c >= 1 && c < levels_.size() && levels_[c]->op, "Multigrid::prolongVector: level or setup");
-  const MultigridLevel& fine = *levels_[c - 1];
-  const auto& fine_mask = fine.op->fixedMask();
-  forChunks(fine.hex.nodeCount(), [&](std::size_t n0, std::size_t n1) {
+  prolongMasked(transferOperators(*levels_[c - 1], *levels_[c]), xc, d, ProlongWrite::Overwrite);
+}
+
+TransferOperators transferOperators(const MultigridLevel& fine, const MultigridLevel& coarse) {
+  TransferOperators t;
+  t.fine_nodes = fine.hex.nodeCount();
+  t.coarse_nodes = coarse.hex.nodeCount();
+  t.prolong_offsets = fine.prolong_offsets;
+  t.prolong_nodes = fine.prolong_nodes;
+  t.prolong_weights = fine.prolong_weights;
+  t.restrict_offsets = coarse.restrict_offsets;
+  t.restrict_nodes = coarse.restrict_nodes;
+  t.restrict_weights = coarse.restrict_weights;
+  if (fine.op) t.fine_mask = fine.op->fixedMask();
+  if (coarse.op) t.coarse_mask = coarse.op->fixedMask();
+  return t;
+}
+
+void restrictMasked(const TransferOperators& t, const float* r, float* b) {
+  const std::span<const uint8_t> fine_mask = t.fine_mask, coarse_mask = t.coarse_mask;
+  forChunks(t.coarse_nodes, [&](std::size_t m0, std::size_t m1) {
+    for (std::size_t m = m0; m < m1; ++m) {
+      float s[3] = {0, 0, 0};
+      for (uint32_t k = t.restrict_offsets[m]; k < t.restrict_offsets[m + 1]; ++k) {
+        const uint32_t nf = t.restrict_nodes[k];
+        const float wgt = t.restrict_weights[k];
+        const uint8_t fm = fine_mask.empty() ? 0 : fine_mask[nf];
+        for (int d = 0; d < 3; ++d)
+          if (!(fm >> d & 1)) s[d] += wgt * r[3 * std::size_t(nf) + d];
+      }
+      const uint8_t cm = coarse_mask.empty() ? 0 : coarse_mask[m];
+      for (int d = 0; d < 3; ++d) b[3 * m + d] = (cm >> d & 1) ? 0.0f : s[d];
+    }
+  });
+}
+
+void prolongMasked(const TransferOperators& t, const float* xc, float* xf, ProlongWrite write) {
+  const std::span<const uint8_t> fine_mask = t.fine_mask;
+  forChunks(t.fine_nodes, [&](std::size_t n0, std::size_t n1) {
     for (std::size_t n = n0; n < n1; ++n) {
       float s[3] = {0, 0, 0};
-      for (uint32_t k = fine.prolong_offsets[n]; k < fine.prolong_offsets[n + 1]; ++k) {
-        const float* v = xc + 3 * std::size_t(fine.prolong_nodes[k]);
-        const float wgt = fine.prolong_weights[k];
+      for (uint32_t k = t.prolong_offsets[n]; k < t.prolong_offsets[n + 1]; ++k) {
+        const float* v = xc + 3 * std::size_t(t.prolong_nodes[k]);
+        const float wgt = t.prolong_weights[k];
         s[0] += wgt * v[0], s[1] += wgt * v[1], s[2] += wgt * v[2];
       }
-      for (int k = 0; k < 3; ++k) d[3 * n + k] = (fine_mask[n] >> k & 1) ? 0.0f : s[k];
+      const uint8_t fm = fine_mask.empty() ? 0 : fine_mask[n];
+      for (int d = 0; d < 3; ++d) {
+        if (write == ProlongWrite::Overwrite)
+          xf[3 * n + d] = (fm >> d & 1) ? 0.0f : s[d];
+        else if (!(fm >> d & 1))
+          xf[3 * n + d] += s[d];
+      }
     }
   });
 }

@@ -49,6 +49,7 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <span>
 #include <vector>
 
 #include "core/progress.h"
@@ -95,6 +96,32 @@ struct MultigridLevel {
 
   std::size_t dofCount() const { return 3 * hex.nodeCount(); }
 };
+
+/// The CSR transfers between a fine level and the next coarser one, and their fixed masks (views).
+struct TransferOperators {
+  std::size_t fine_nodes = 0, coarse_nodes = 0;
+  /// By fine node: fine_nodes + 1 offsets into prolong_nodes / prolong_weights (coarse nodes).
+  std::span<const uint32_t> prolong_offsets, prolong_nodes;
+  std::span<const float> prolong_weights;
+  /// By coarse node: coarse_nodes + 1 offsets into restrict_nodes / restrict_weights (fine nodes).
+  std::span<const uint32_t> restrict_offsets, restrict_nodes;
+  std::span<const float> restrict_weights;
+  std::span<const uint8_t> fine_mask, coarse_mask;  ///< #N LoadCase bits each (empty = all free)
+};
+
+/// The transfers between level `fine` and the next coarser level `coarse` (views into both; the masks
+/// of their operators, empty before setConstraints).
+TransferOperators transferOperators(const MultigridLevel& fine, const MultigridLevel& coarse);
+
+/// Restriction b_c = P~^T r_f: b_c[m] = Mc_m sum_k w_k Mf_{n_k} r_f[n_k], k over CSR row m, sums in
+/// CSR order (3 floats per node; b_c overwritten). The loop both Multigrid's cycle and FeaTransfer's
+/// native backend run; the arrays are trusted (FeaTransfer::create checks them).
+void restrictMasked(const TransferOperators& t, const float* r_fine, float* b_coarse);
+/// How prolongMasked writes the fine vector.
+enum class ProlongWrite { Overwrite, Add };
+/// Prolongation P~ x_c: per fine node n, s = sum_k w_k x_c[m_k] over CSR row n, then x_f[n] = Mf_n s
+/// (Overwrite: 0 at fixed DOFs) or x_f[n] += Mf_n s (Add: fixed DOFs untouched).
+void prolongMasked(const TransferOperators& t, const float* x_coarse, float* x_fine, ProlongWrite write);
 
 class Multigrid {
  public:
