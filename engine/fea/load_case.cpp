@@ -8,7 +8,6 @@
 #include <fstream>
 #include <limits>
 #include <map>
-#include <nlohmann/json.hpp>
 #include <numeric>
 #include <set>
 #include <sstream>
@@ -16,6 +15,7 @@
 
 #include "core/checks.h"
 #include "core/error.h"
+#include "core/json_fields.h"
 #include "core/text.h"
 #include "mesh/detail/disjoint_sets.h"
 #include "mesh/limb_axis.h"
@@ -71,142 +71,89 @@ void symmetricEigen6(Matrix6 a, Eigen::Matrix<double, 6, 1>& values, Matrix6& ve
 // ---------------------------------------------------------------------------------------------------
 // JSON parsing
 
-std::string shown(const json& value) {
-  std::string s = value.dump();
-  if (s.size() > 60) s = s.substr(0, 57) + "...";
-  return s;
-}
-
-struct Parser {
-  const std::string& source;
-
-  [[noreturn]] void fail(const std::string& path, const json& value, const std::string& problem) const {
-    throw InputError(source + ": " + path + " = " + shown(value) + ": " + problem);
-  }
-  [[noreturn]] void fail(const std::string& path, const std::string& problem) const {
-    throw InputError(source + ": " + path + ": " + problem);
-  }
-
-  void allowOnly(const json& object, const std::string& path, std::initializer_list<const char*> keys) const {
-    for (auto it = object.begin(); it != object.end(); ++it)
-      if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return it.key() == k; })) {
-        std::string list;
-        for (const char* k : keys) list += (list.empty() ? "" : ", ") + std::string(k);
-        fail((path.empty() ? "" : path + ".") + it.key(), "unknown key (expected one of " + list + ")");
-      }
-  }
-  const json& require(const json& object, const std::string& path, const char* key, const std::string& why) const {
-    if (!object.contains(key)) fail(path, std::string("missing \"") + key + "\" (" + why + ")");
-    return object.at(key);
-  }
-  double number(const json& value, const std::string& path) const {
-    if (!value.is_number()) fail(path, value, "must be a number");
-    const double v = value.get<double>();
-    if (!std::isfinite(v)) fail(path, value, "must be finite");
-    return v;
-  }
-  double positive(const json& value, const std::string& path) const {
-    const double v = number(value, path);
-    if (!(v > 0)) fail(path, value, "must be positive");
-    return v;
-  }
-  Vec3 vector3(const json& value, const std::string& path) const {
-    if (!value.is_array() || value.size() != 3) fail(path, value, "must be an array of 3 numbers [x, y, z]");
-    Vec3 v;
-    for (int a = 0; a < 3; ++a) v[a] = number(value[std::size_t(a)], path + "[" + std::to_string(a) + "]");
-    return v;
-  }
-  std::string string(const json& value, const std::string& path) const {
-    if (!value.is_string()) fail(path, value, "must be a string");
-    return value.get<std::string>();
-  }
-};
-
-uint8_t parseAxes(const Parser& p, const json& value, const std::string& path) {
-  const std::string s = p.string(value, path);
+uint8_t parseAxes(const JsonFields& f, const json& value, const std::string& path) {
+  if (!value.is_string()) f.fail(path, value, "must be a string");
   uint8_t bits = 0;
-  for (char c : s) {
+  for (char c : value.get<std::string>()) {
     const int a = c == 'x' ? 0 : c == 'y' ? 1 : c == 'z' ? 2 : -1;
-    if (a < 0 || (bits & (1 << a))) p.fail(path, value, "expected distinct axes from x, y, z, e.g. \"y\" or \"xz\"");
+    if (a < 0 || (bits & (1 << a))) f.fail(path, value, "must be distinct axes from x, y, z, e.g. \"y\" or \"xz\"");
     bits = uint8_t(bits | (1 << a));
   }
-  if (!bits) p.fail(path, value, "expected at least one axis of x, y, z");
+  if (!bits) f.fail(path, value, "must name at least one axis of x, y, z");
   return bits;
 }
 
-RegionSpec parseRegion(const Parser& p, const json& r, std::size_t index) {
+RegionSpec parseRegion(JsonFields r) {
   RegionSpec spec;
-  const std::string path = "regions[" + std::to_string(index) + "]";
-  if (!r.is_object()) p.fail(path, r, "must be an object with \"shape\" and \"support\" or \"load_n\"");
-  p.allowOnly(r, path,
-              {"name", "shape", "min_mm", "max_mm", "center_mm", "radius_mm", "vertices", "vertex_property", "support",
-               "axis", "load_n"});
+  const std::string& path = r.path();
+  r.allow({"name", "shape", "min_mm", "max_mm", "center_mm", "radius_mm", "vertices", "vertex_property", "support",
+           "axis", "load_n"});
+  r.finish();  // unknown keys first: a typo explains the errors it would cause below
   spec.label = path;
-  if (r.contains("name")) {
-    spec.name = p.string(r["name"], path + ".name");
-    spec.label += " (\"" + spec.name + "\")";
-  }
-  const std::string shape = p.string(p.require(r, path, "shape", "box, sphere or vertices"), path + ".shape");
+  r.string("name", spec.name);
+  if (!spec.name.empty()) spec.label += " (\"" + spec.name + "\")";
+  const json& shape_value = r.required("shape", "box, sphere or vertices");
+  std::string shape;
+  r.string("shape", shape);
   auto forbid = [&](std::initializer_list<const char*> keys) {
     for (const char* k : keys)
-      if (r.contains(k)) p.fail(path + "." + k, r[k], "does not apply to a " + shape + " region");
+      if (const json* v = r.value(k)) r.fail(r.name(k), *v, "does not apply to a " + shape + " region");
   };
   if (shape == "box") {
     spec.shape = RegionShape::kBox;
-    spec.min_mm = p.vector3(p.require(r, path, "min_mm", "a box needs min_mm and max_mm"), path + ".min_mm");
-    spec.max_mm = p.vector3(p.require(r, path, "max_mm", "a box needs min_mm and max_mm"), path + ".max_mm");
+    r.required("min_mm", "a box needs min_mm and max_mm");
+    r.required("max_mm", "a box needs min_mm and max_mm");
+    r.vector3("min_mm", spec.min_mm);
+    r.vector3("max_mm", spec.max_mm);
     for (int a = 0; a < 3; ++a)
       if (!(spec.max_mm[a] >= spec.min_mm[a]))
-        p.fail(path + ".max_mm[" + std::to_string(a) + "]", r["max_mm"][std::size_t(a)],
+        r.fail(r.name("max_mm") + "[" + std::to_string(a) + "]", (*r.value("max_mm"))[std::size_t(a)],
                "must be >= min_mm[" + std::to_string(a) + "] = " + formatNumber(spec.min_mm[a]));
     forbid({"center_mm", "radius_mm", "vertices", "vertex_property"});
   } else if (shape == "sphere") {
     spec.shape = RegionShape::kSphere;
-    spec.center_mm =
-        p.vector3(p.require(r, path, "center_mm", "a sphere needs center_mm and radius_mm"), path + ".center_mm");
-    spec.radius_mm =
-        p.positive(p.require(r, path, "radius_mm", "a sphere needs center_mm and radius_mm"), path + ".radius_mm");
+    r.required("center_mm", "a sphere needs center_mm and radius_mm");
+    r.required("radius_mm", "a sphere needs center_mm and radius_mm");
+    r.vector3("center_mm", spec.center_mm);
+    r.positive("radius_mm", spec.radius_mm);
     forbid({"min_mm", "max_mm", "vertices", "vertex_property"});
   } else if (shape == "vertices") {
     spec.shape = RegionShape::kVertices;
     forbid({"min_mm", "max_mm", "center_mm", "radius_mm"});
-    if (r.contains("vertices") == r.contains("vertex_property"))
-      p.fail(path, "a vertices region needs exactly one of \"vertices\" (indices) and \"vertex_property\" (a name)");
-    if (r.contains("vertices")) {
-      const json& list = r["vertices"];
-      if (!list.is_array() || list.empty())
-        p.fail(path + ".vertices", list, "must be a non-empty array of vertex indices");
-      for (std::size_t i = 0; i < list.size(); ++i) {
-        const json& v = list[i];
+    if (r.has("vertices") == r.has("vertex_property"))
+      r.fail(path, "needs exactly one of \"vertices\" (indices) and \"vertex_property\" (a name)");
+    if (const json* list = r.array("vertices")) {
+      if (list->empty()) r.fail(r.name("vertices"), *list, "must be a non-empty array of vertex indices");
+      for (std::size_t i = 0; i < list->size(); ++i) {
+        const json& v = (*list)[i];
         if (!v.is_number_integer() || v.get<long long>() < 0 ||
             v.get<long long>() > std::numeric_limits<uint32_t>::max())
-          p.fail(path + ".vertices[" + std::to_string(i) + "]", v, "must be a vertex index (an integer >= 0)");
+          r.fail(r.name("vertices") + "[" + std::to_string(i) + "]", v, "must be a vertex index (an integer >= 0)");
         spec.vertices.push_back(uint32_t(v.get<long long>()));
       }
     } else {
-      spec.vertex_property = p.string(r["vertex_property"], path + ".vertex_property");
-      if (spec.vertex_property.empty())
-        p.fail(path + ".vertex_property", r["vertex_property"], "must name a vertex property");
+      r.nonEmptyString("vertex_property", spec.vertex_property);
     }
   } else {
-    p.fail(path + ".shape", r["shape"], "expected box, sphere or vertices");
+    r.fail(r.name("shape"), shape_value, "must be box, sphere or vertices");
   }
-  if (r.contains("support") == r.contains("load_n"))
-    p.fail(path, "a region needs exactly one of \"support\" (fixed or roller) and \"load_n\" (a force vector)");
-  if (r.contains("support")) {
-    const std::string type = p.string(r["support"], path + ".support");
+  if (r.has("support") == r.has("load_n"))
+    r.fail(path, "needs exactly one of \"support\" (fixed or roller) and \"load_n\" (a force vector)");
+  if (const json* support = r.value("support")) {
+    std::string type;
+    r.string("support", type);
     if (type == "fixed") {
-      if (r.contains("axis"))
-        p.fail(path + ".axis", r["axis"], "a fixed support holds all axes; \"axis\" is for rollers");
+      if (const json* axis = r.value("axis"))
+        r.fail(r.name("axis"), *axis, "does not apply: a fixed support holds all axes (\"axis\" is for rollers)");
       spec.held_axes = kHoldAll;
     } else if (type == "roller") {
-      spec.held_axes = parseAxes(p, p.require(r, path, "axis", "the held axis of a roller: x, y or z"), path + ".axis");
+      spec.held_axes = parseAxes(r, r.required("axis", "the held axis of a roller: x, y or z"), r.name("axis"));
     } else {
-      p.fail(path + ".support", r["support"], "expected fixed or roller");
+      r.fail(r.name("support"), *support, "must be fixed or roller");
     }
   } else {
-    if (r.contains("axis")) p.fail(path + ".axis", r["axis"], "applies to roller supports only");
-    spec.load_n = p.vector3(r["load_n"], path + ".load_n");
+    if (const json* axis = r.value("axis")) r.fail(r.name("axis"), *axis, "applies to roller supports only");
+    r.vector3("load_n", spec.load_n);
   }
   return spec;
 }
@@ -466,7 +413,7 @@ void validate(const ThreePointBending& tp, std::string_view path) {
 std::pair<int, int> parseSide(const std::string& side, const std::string& field) {
   if (side.size() == 2 && (side[0] == '+' || side[0] == '-') && side[1] >= 'x' && side[1] <= 'z')
     return {side[1] - 'x', side[0] == '+' ? 1 : -1};
-  throw InputError(field + " = " + side + ": expected +x, -x, +y, -y, +z or -z");
+  throw InputError(field + " = " + side + " must be +x, -x, +y, -y, +z or -z");
 }
 
 LoadCaseSpec parseLoadCase(std::string_view json_text, const std::string& source) {
@@ -476,36 +423,30 @@ LoadCaseSpec parseLoadCase(std::string_view json_text, const std::string& source
   } catch (const json::parse_error& e) {
     throw InputError(source + ": not valid JSON: " + e.what());
   }
-  const Parser p{source};
   if (!doc.is_object())
     throw InputError(source + ": the load case must be a JSON object with \"regions\" and/or \"three_point_bending\"");
-  p.allowOnly(doc, "", {"regions", "three_point_bending", "description"});
+  JsonFields top(doc, "", source);
+  top.allow({"regions", "three_point_bending", "description"});
+  top.finish();
   LoadCaseSpec spec;
   spec.source = source;
-  if (!doc.contains("regions") && !doc.contains("three_point_bending"))
+  if (!top.has("regions") && !top.has("three_point_bending"))
     throw InputError(source + ": no \"regions\" and no \"three_point_bending\": nothing supports or loads the part");
-  if (doc.contains("regions")) {
-    const json& regions = doc["regions"];
-    if (!regions.is_array()) p.fail("regions", regions, "must be an array of regions");
-    for (std::size_t i = 0; i < regions.size(); ++i) spec.regions.push_back(parseRegion(p, regions[i], i));
-  }
-  if (doc.contains("three_point_bending")) {
-    const json& t = doc["three_point_bending"];
-    const std::string path = "three_point_bending";
-    if (!t.is_object()) p.fail(path, t, "must be an object (may be empty: {} takes every default)");
-    p.allowOnly(t, path, {"load_n", "side", "support_fraction", "patch_width_mm"});
+  if (const json* regions = top.array("regions"))
+    for (std::size_t i = 0; i < regions->size(); ++i) spec.regions.push_back(parseRegion(top.element(*regions, "regions", i)));
+  if (auto t = top.object("three_point_bending")) {
+    t->allow({"load_n", "side", "support_fraction", "patch_width_mm"});
+    t->finish();
     ThreePointBending tp;
-    if (t.contains("load_n")) tp.load_n = p.positive(t["load_n"], path + ".load_n");
-    if (t.contains("side")) {
-      tp.side = p.string(t["side"], path + ".side");
-      parseSide(tp.side, source + ": " + path + ".side");
+    t->number("load_n", tp.load_n);
+    t->string("side", tp.side);
+    t->number("support_fraction", tp.support_fraction);
+    t->number("patch_width_mm", tp.patch_width_mm);
+    try {
+      validate(tp, "three_point_bending");  // the preset's own checks, once
+    } catch (const InputError& e) {
+      throw InputError(source + ": " + e.what());
     }
-    if (t.contains("support_fraction")) {
-      tp.support_fraction = p.number(t["support_fraction"], path + ".support_fraction");
-      if (!(tp.support_fraction > 0 && tp.support_fraction < 0.5))
-        p.fail(path + ".support_fraction", t["support_fraction"], "must be in (0, 0.5)");
-    }
-    if (t.contains("patch_width_mm")) tp.patch_width_mm = p.positive(t["patch_width_mm"], path + ".patch_width_mm");
     spec.three_point = tp;
   }
   return spec;

@@ -17,6 +17,7 @@
 
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/json_fields.h"
 #include "core/text.h"
 
 namespace castforge::thermal {
@@ -29,19 +30,10 @@ constexpr const char* kFormat = "castforge-capture";
 constexpr int kVersion = 1;
 constexpr std::size_t kMaxViews = 8;
 
-// A JSON value as it appears in the file, cut so that a stray array does not flood the message.
-std::string show(const json& v) {
-  std::string s = v.dump();
-  if (s.size() > 60) s = s.substr(0, 57) + "...";
-  return s;
-}
-
 std::string sizeText(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
-std::string join(const std::string& parent, const std::string& key) { return parent.empty() ? key : parent + "." + key; }
-
-// Everything the loader reports goes through one place, so every message starts with the file and
-// the field path.
+// Everything the loader reports goes through core/json_fields.h, so every message starts with the
+// file and the field path ("capture.json: rig.camera.fx = 0 must be a positive number").
 class CaptureReader {
  public:
   CaptureReader(std::filesystem::path json_path, const mesh::TriangleMesh& mesh)
@@ -59,119 +51,64 @@ class CaptureReader {
     } catch (const json::parse_error& e) {
       throw InputError(file_ + ": not valid JSON: " + e.what());
     }
-    if (!root.is_object()) throw InputError(file_ + ": expected a JSON object at the top level, got " + show(root));
-    checkFields(root, "", {"format", "version", "body_part", "ambient_celsius", "rig", "T", "tau"});
+    JsonFields top(root, "", file_);
+    top.allow({"format", "version", "body_part", "ambient_celsius", "rig", "T", "tau"});
+    top.finish();
 
-    const json& format = required(root, "", "format");
+    const json& format = top.required("format", std::string("\"") + kFormat + "\"");
     if (!format.is_string() || format.get<std::string>() != kFormat)
-      fail("format", "expected \"" + std::string(kFormat) + "\", got " + show(format));
-    const json& version = required(root, "", "version");
+      top.fail("format", format, std::string("must be \"") + kFormat + "\"");
+    const json& version = top.required("version", std::to_string(kVersion));
     if (!version.is_number_integer() || version.get<long long>() != kVersion)
-      fail("version", "expected " + std::to_string(kVersion) + ", got " + show(version));
+      top.fail("version", version, "must be " + std::to_string(kVersion));
 
     Capture capture;
-    if (root.contains("body_part")) {
-      const json& v = root["body_part"];
-      if (!v.is_string() || v.get<std::string>().empty()) fail("body_part", "expected a non-empty string, got " + show(v));
-      capture.body_part = v.get<std::string>();
+    if (top.has("body_part")) {
+      std::string body_part;
+      top.nonEmptyString("body_part", body_part);
+      capture.body_part = body_part;
     }
-    if (root.contains("ambient_celsius"))
-      capture.ambient_celsius = number(root, "", "ambient_celsius", std::nullopt, -50, 150);
-    if (root.contains("rig")) readRig(root["rig"]);
-    capture.T = readSet(root, "T");
-    capture.tau = readSet(root, "tau");
+    if (top.has("ambient_celsius")) {
+      double ambient = 0;
+      top.numberIn("ambient_celsius", ambient, -50, 150);
+      capture.ambient_celsius = ambient;
+    }
+    if (auto rig = top.object("rig")) readRig(*rig);
+    capture.T = readSet(top, "T");
+    capture.tau = readSet(top, "tau");
     return capture;
   }
 
  private:
-  [[noreturn]] void fail(const std::string& field, const std::string& why) const {
-    throw InputError(file_ + ": " + field + ": " + why);
-  }
-
-  void checkFields(const json& object, const std::string& parent, std::initializer_list<const char*> allowed) const {
-    for (const auto& item : object.items()) {
-      if (std::any_of(allowed.begin(), allowed.end(), [&](const char* a) { return item.key() == a; })) continue;
-      std::string list;
-      for (const char* a : allowed) list += std::string(list.empty() ? "" : ", ") + a;
-      fail(join(parent, item.key()), "unknown field (expected one of: " + list + ")");
-    }
-  }
-
-  const json& required(const json& object, const std::string& parent, const char* key) const {
-    if (!object.contains(key)) fail(join(parent, key), "missing");
-    return object[key];
-  }
-
-  const json& object(const json& v, const std::string& field) const {
-    if (!v.is_object()) fail(field, "expected a JSON object, got " + show(v));
-    return v;
-  }
-
-  double number(const json& object, const std::string& parent, const char* key, std::optional<double> fallback,
-                double lo = -std::numeric_limits<double>::infinity(), double hi = std::numeric_limits<double>::infinity()) const {
-    const std::string field = join(parent, key);
-    if (!object.contains(key)) {
-      if (!fallback) fail(field, "missing");
-      return *fallback;
-    }
-    const json& v = object[key];
-    if (!v.is_number()) fail(field, "expected a number, got " + show(v));
-    const double d = v.get<double>();
-    if (!std::isfinite(d) || d < lo || d > hi)
-      fail(field, formatNumber(d) + " is outside [" + formatNumber(lo) + ", " + formatNumber(hi) + "]");
-    return d;
-  }
-
-  long long integer(const json& object, const std::string& parent, const char* key, long long lo, long long hi) const {
-    const std::string field = join(parent, key);
-    const json& v = required(object, parent, key);
-    // 4.0 is accepted: some JSON writers emit every number as floating point.
-    if (!v.is_number() || (v.is_number_float() && v.get<double>() != std::floor(v.get<double>())))
-      fail(field, "expected a whole number, got " + show(v));
-    const double d = v.get<double>();
-    if (d < double(lo) || d > double(hi))
-      fail(field, show(v) + " is outside " + std::to_string(lo) + " to " + std::to_string(hi));
-    return (long long)d;
-  }
-
-  std::string string(const json& object, const std::string& parent, const char* key) const {
-    const std::string field = join(parent, key);
-    const json& v = required(object, parent, key);
-    if (!v.is_string() || v.get<std::string>().empty()) fail(field, "expected a non-empty string, got " + show(v));
-    return v.get<std::string>();
-  }
-
-  void readRig(const json& rig) {
-    object(rig, "rig");
-    checkFields(rig, "rig", {"count", "distance_mm", "height_fraction", "start_angle_deg", "camera"});
+  void readRig(JsonFields& rig) {
+    rig.allow({"count", "distance_mm", "height_fraction", "start_angle_deg", "camera"});
+    rig.finish();
     RigOptions options;
-    options.count = int(integer(rig, "rig", "count", 1, long(kMaxViews)));
-    options.distance_mm = number(rig, "rig", "distance_mm", std::nullopt, 0);
-    if (options.distance_mm <= 0) fail("rig.distance_mm", formatNumber(options.distance_mm) + " is not positive");
-    options.height_fraction = number(rig, "rig", "height_fraction", 0.5, 0, 1);
-    options.start_angle_deg = number(rig, "rig", "start_angle_deg", 0.0);
-    const json& camera = object(required(rig, "rig", "camera"), "rig.camera");
-    const std::string cam = "rig.camera";
-    checkFields(camera, cam, {"fx", "fy", "cx", "cy", "distortion", "width", "height"});
+    rig.required("count", "the number of cameras around the limb");
+    rig.numberIn("count", options.count, 1, double(kMaxViews), false, /*whole_floats=*/true);
+    rig.required("distance_mm", "camera distance from the limb axis");
+    rig.positive("distance_mm", options.distance_mm);
+    options.height_fraction = 0.5;
+    rig.numberIn("height_fraction", options.height_fraction, 0, 1);
+    options.start_angle_deg = 0.0;
+    rig.number("start_angle_deg", options.start_angle_deg);
+    rig.required("camera", "the intrinsics every rig camera shares");
+    JsonFields camera = *rig.object("camera");
+    camera.allow({"fx", "fy", "cx", "cy", "distortion", "width", "height"});
+    camera.finish();
     auto& in = options.intrinsics;
-    in.fx = number(camera, cam, "fx", std::nullopt, 0);
-    in.fy = number(camera, cam, "fy", std::nullopt, 0);
-    if (in.fx <= 0) fail(cam + ".fx", "focal length " + formatNumber(in.fx) + " is not positive");
-    if (in.fy <= 0) fail(cam + ".fy", "focal length " + formatNumber(in.fy) + " is not positive");
-    in.cx = number(camera, cam, "cx", std::nullopt);
-    in.cy = number(camera, cam, "cy", std::nullopt);
-    in.width = int(integer(camera, cam, "width", 1, 1000000));
-    in.height = int(integer(camera, cam, "height", 1, 1000000));
+    for (const char* key : {"fx", "fy", "cx", "cy", "width", "height"}) camera.required(key);
+    camera.positive("fx", in.fx);
+    camera.positive("fy", in.fy);
+    camera.number("cx", in.cx);
+    camera.number("cy", in.cy);
+    camera.numberIn("width", in.width, 1, 1000000, false, /*whole_floats=*/true);
+    camera.numberIn("height", in.height, 1, 1000000, false, /*whole_floats=*/true);
     in.distortion = {};
-    if (camera.contains("distortion")) {
-      const json& d = camera["distortion"];
-      if (!d.is_array() || d.size() < 4 || d.size() > 5)
-        fail(cam + ".distortion", "expected 4 or 5 numbers (k1 k2 p1 p2 [k3]), got " + show(d));
-      for (std::size_t i = 0; i < d.size(); ++i) {
-        if (!d[i].is_number() || !std::isfinite(d[i].get<double>()))
-          fail(cam + ".distortion[" + std::to_string(i) + "]", "expected a finite number, got " + show(d[i]));
-        in.distortion[i] = d[i].get<double>();
-      }
+    if (const json* d = camera.array("distortion")) {
+      if (d->size() < 4 || d->size() > 5) camera.fail(camera.name("distortion"), *d, "must be 4 or 5 numbers (k1 k2 p1 p2 [k3])");
+      for (std::size_t i = 0; i < d->size(); ++i)
+        in.distortion[i] = camera.numberValue<double>((*d)[i], camera.name("distortion") + "[" + std::to_string(i) + "]");
     }
     rig_ = options;
   }
@@ -181,70 +118,83 @@ class CaptureReader {
       try {
         rig_cameras_ = rigCameras(mesh_, *rig_);
       } catch (const InputError& e) {
-        fail("rig", e.what());
+        throw InputError(file_ + ": rig: " + e.what());
       }
     }
     return *rig_cameras_;
   }
 
-  std::vector<ThermalView> readSet(const json& root, const char* set) {
+  std::vector<ThermalView> readSet(JsonFields& top, const char* set) {
     const std::string key = set;
-    const json& block = object(required(root, "", set), key);
-    checkFields(block, key, {"scale", "offset", "views"});
-    const double set_scale = number(block, key, "scale", 1.0);
-    const double set_offset = number(block, key, "offset", 0.0);
-    if (set_scale == 0) fail(key + ".scale", "must not be 0");
-    const json& views = required(block, key, "views");
-    if (!views.is_array()) fail(key + ".views", "expected an array of views, got " + show(views));
+    top.required(set, "an object with \"views\"");
+    JsonFields block = *top.object(set);
+    block.allow({"scale", "offset", "views"});
+    block.finish();
+    double set_scale = 1.0, set_offset = 0.0;
+    block.number("scale", set_scale);
+    block.number("offset", set_offset);
+    if (set_scale == 0) block.fail(block.name("scale"), *block.value("scale"), "must not be 0");
+    block.required("views", "an array of views");
+    const json& views = *block.array("views");
     if (views.empty() || views.size() > kMaxViews)
-      fail(key + ".views", std::to_string(views.size()) + " views, expected 1 to " + std::to_string(kMaxViews));
+      block.fail(block.name("views"), "has " + std::to_string(views.size()) + " views, expected 1 to " + std::to_string(kMaxViews));
 
     std::vector<ThermalView> result;
     std::map<std::string, std::size_t> seen;
     for (std::size_t i = 0; i < views.size(); ++i) {
-      const std::string vpath = key + ".views[" + std::to_string(i) + "]";
-      const json& v = object(views[i], vpath);
-      checkFields(v, vpath, {"name", "image", "camera", "rig_index", "scale", "offset"});
-      const std::string name = string(v, vpath, "name");
-      if (name.find_first_of("/\\") != std::string::npos) fail(vpath + ".name", "'" + name + "' must not contain '/' or '\\'");
+      JsonFields v = block.element(views, "views", i);
+      const std::string& vpath = v.path();
+      v.allow({"name", "image", "camera", "rig_index", "scale", "offset"});
+      v.finish();
+      std::string name, image_file;
+      v.required("name", "the view's name");
+      v.nonEmptyString("name", name);
+      if (name.find_first_of("/\\") != std::string::npos)
+        v.fail(v.name("name"), json(name), "must not contain '/' or '\\'");
       if (auto [it, inserted] = seen.emplace(name, i); !inserted)
-        fail(vpath + ".name", "duplicate view name '" + name + "' (also " + key + ".views[" + std::to_string(it->second) + "])");
-      const std::string image_file = string(v, vpath, "image");
-      const bool has_camera = v.contains("camera"), has_rig = v.contains("rig_index");
-      if (has_camera == has_rig) fail(vpath, has_camera ? "give either 'camera' or 'rig_index', not both" : "missing 'camera' (a camera file) or 'rig_index'");
+        v.fail(v.name("name"), json(name), "is a duplicate view name (also " + block.name("views") + "[" + std::to_string(it->second) + "])");
+      v.required("image", "the image file");
+      v.nonEmptyString("image", image_file);
+      const bool has_camera = v.has("camera"), has_rig = v.has("rig_index");
+      if (has_camera == has_rig)
+        v.fail(vpath, has_camera ? "gives both 'camera' and 'rig_index' (give one)" : "needs 'camera' (a camera file) or 'rig_index'");
 
       ThermalView view;
       view.name = key + "/" + name;
       std::string camera_label;
       if (has_camera) {
-        const std::string camera_file = string(v, vpath, "camera");
+        std::string camera_file;
+        v.nonEmptyString("camera", camera_file);
         try {
           view.camera = loadCamera(folder_ / camera_file);
         } catch (const InputError& e) {
-          fail(vpath + ".camera", e.what());
+          v.fail(v.name("camera"), std::string("cannot be read: ") + e.what());
         }
         camera_label = "camera " + camera_file;
       } else {
-        if (!rig_) fail(vpath + ".rig_index", show(v["rig_index"]) + " given but the file has no 'rig' block");
-        const long long index = integer(v, vpath, "rig_index", 0, rig_->count - 1);
+        if (!rig_) v.fail(v.name("rig_index"), *v.value("rig_index"), "is given but the file has no 'rig' block");
+        int index = 0;
+        v.numberIn("rig_index", index, 0, double(rig_->count - 1), false, /*whole_floats=*/true);
         view.camera = rigCamerasOnce()[std::size_t(index)];
         camera_label = "rig camera " + std::to_string(index);
       }
 
       ImageSource source;
       source.file = folder_ / image_file;
-      source.scale = number(v, vpath, "scale", set_scale);
-      source.offset = number(v, vpath, "offset", set_offset);
-      if (source.scale == 0) fail(vpath + ".scale", "must not be 0");
+      source.scale = set_scale;
+      source.offset = set_offset;
+      v.number("scale", source.scale);
+      v.number("offset", source.offset);
+      if (source.scale == 0) v.fail(v.name("scale"), *v.value("scale"), "must not be 0");  // set scales are checked above
       try {
         view.image = readThermalImage(source);
       } catch (const InputError& e) {
-        fail(vpath + ".image", e.what());
+        v.fail(v.name("image"), std::string("cannot be read: ") + e.what());
       }
       const auto& in = view.camera.intrinsics;
       if (view.image.width != in.width || view.image.height != in.height)
-        fail(vpath, "image " + image_file + " is " + sizeText(view.image.width, view.image.height) + " but " + camera_label +
-                        " expects " + sizeText(in.width, in.height));
+        v.fail(vpath, "has image " + image_file + " of " + sizeText(view.image.width, view.image.height) + " pixels, but " +
+                          camera_label + " expects " + sizeText(in.width, in.height));
       result.push_back(std::move(view));
     }
     return result;

@@ -91,14 +91,14 @@ TEST(CliDesign, bad_job_fields_are_rejected_before_any_work_naming_the_field) {
   };
   const Case cases[] = {
       {R"({"input": {"sample": "forearm"}, "pattern": {"cels": 10}})", "pattern.cels"},
-      {R"({"input": {"sample": "forearm"}, "pattern": {"lambda": "high"}})", "pattern.lambda must be a number"},
+      {R"({"input": {"sample": "forearm"}, "pattern": {"lambda": "high"}})", "pattern.lambda = \"high\" must be a number"},
       {R"({"input": {"sample": "forearm"}, "pattern": {"lambda": -1}})", "pattern.lambda"},
       {R"({"input": {"sample": "forearm"}, "thickness": {"t_min_mm": 7, "t_max_mm": 6}})", "thickness.t_min_mm"},
       {R"({"input": {"sample": "forearm"}, "pattern": {"r_mm": 6}})", "pattern.r_mm"},
       {R"({"input": {"sample": "elbow"}})", "elbow"},
       {R"({"input": {"mesh": "x.stl"}})", "input.body_part"},
       {R"({"input": {"sample": "forearm"}, "solid": {"voxel_size_mm": 1}})", "solid.voxel_size_mm"},
-      {R"([1, 2])", "must be an object"},
+      {R"([1, 2])", "the document = [1,2] must be a JSON object"},
   };
   int k = 0;
   for (const Case& c : cases) {

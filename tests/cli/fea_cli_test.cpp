@@ -190,7 +190,7 @@ TEST(CliFea, input_errors_exit_2_and_name_the_problem) {
   r = runCommand(exe() + " fea " + beam + " --load-case " + (dir / "bad.json").string() + " -o " +
                  (dir / "out").string());
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.output.find("bad.json: regions[0].radius_mm = -1: must be positive"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("bad.json: regions[0].radius_mm = -1 must be a positive number"), std::string::npos) << r.output;
   r = runCommand(exe() + " fea " + beam + " --three-point --voxel 0 -o " + (dir / "out").string());
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.output.find("--voxel 0"), std::string::npos) << r.output;

@@ -51,7 +51,7 @@ TEST(DesignJob, a_bad_field_is_refused_with_its_path_and_value_before_any_work) 
       {R"({"input": {"sample": "forearm"}, "thickness": {"t_min_mm": 7, "t_max_mm": 6}, "output": "o"})",
        "job.json: thickness.t_min_mm = 7 is above thickness.t_max_mm = 6"},
       {R"({"input": {"sample": "forearm"}, "pattern": {"lambda": -1}, "output": "o"})", "job.json: pattern.lambda = -1"},
-      {R"({"input": {"sample": "forearm"}, "pattern": {"cells": -5}, "output": "o"})", "pattern.cells must be a non-negative whole number"},
+      {R"({"input": {"sample": "forearm"}, "pattern": {"cells": -5}, "output": "o"})", "job.json: pattern.cells = -5 must be a non-negative whole number"},
       {R"({"input": {"sample": "forearm"}, "pattern": {"cells": 0}, "output": "o"})", "job.json: pattern.cells = 0 must be at least 1"},
       {R"({"input": {"sample": "forearm"}, "pattern": {"r_mm": 0}, "output": "o"})", "job.json: pattern.r_mm = 0 must be a positive number"},
       {R"({"input": {"sample": "forearm"}, "fea": {"side": "+w"}, "output": "o"})", "fea.side"},

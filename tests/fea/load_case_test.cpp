@@ -108,42 +108,42 @@ TEST(LoadCaseJson, errors_name_the_file_the_field_and_the_value) {
   const std::string box = R"({"shape": "box", "min_mm": [0, 0, 0], "max_mm": [1, 1, 1], "support": "fixed"})";
   EXPECT_EQ(error(R"({"regions": [)" + box + "," + box +
                   R"(, {"shape": "sphere", "center_mm": [0, 0, 0], "radius_mm": -1, "load_n": [0, 0, 1]}]})"),
-            "load_case.json: regions[2].radius_mm = -1: must be positive");
+            "load_case.json: regions[2].radius_mm = -1 must be a positive number");
   EXPECT_EQ(error(R"({"regions": [{"shape": "box", "min_mm": [0, 0], "max_mm": [1, 1, 1], "support": "fixed"}]})"),
-            "load_case.json: regions[0].min_mm = [0,0]: must be an array of 3 numbers [x, y, z]");
+            "load_case.json: regions[0].min_mm = [0,0] must be an array of 3 numbers [x, y, z]");
   EXPECT_EQ(error(R"({"regions": [{"shape": "box", "min_mm": [0, 0, 5], "max_mm": [1, 1, 1], "support": "fixed"}]})"),
-            "load_case.json: regions[0].max_mm[2] = 1: must be >= min_mm[2] = 5");
+            "load_case.json: regions[0].max_mm[2] = 1 must be >= min_mm[2] = 5");
   EXPECT_EQ(error(R"({"regions": [{"shape": "cone", "support": "fixed"}]})"),
-            "load_case.json: regions[0].shape = \"cone\": expected box, sphere or vertices");
+            "load_case.json: regions[0].shape = \"cone\" must be box, sphere or vertices");
   EXPECT_EQ(error(R"({"regions": [{"shape": "box", "min_mm": [0, 0, 0], "max_mm": [1, 1, 1], "support": "pinned"}]})"),
-            "load_case.json: regions[0].support = \"pinned\": expected fixed or roller");
+            "load_case.json: regions[0].support = \"pinned\" must be fixed or roller");
   EXPECT_NE(error(R"({"regions": [{"shape": "box", "min_mm": [0, 0, 0], "max_mm": [1, 1, 1], "support": "roller"}]})")
-                .find("regions[0]: missing \"axis\""),
+                .find("regions[0].axis is missing (the held axis of a roller"),
             std::string::npos);
   EXPECT_EQ(
       error(
           R"({"regions": [{"shape": "box", "min_mm": [0, 0, 0], "max_mm": [1, 1, 1], "support": "roller", "axis": "w"}]})"),
-      "load_case.json: regions[0].axis = \"w\": expected distinct axes from x, y, z, e.g. \"y\" or \"xz\"");
+      "load_case.json: regions[0].axis = \"w\" must be distinct axes from x, y, z, e.g. \"y\" or \"xz\"");
   EXPECT_NE(
       error(
           R"({"regions": [{"shape": "box", "min_mm": [0, 0, 0], "max_mm": [1, 1, 1], "support": "fixed", "load_n": [0, 0, 1]}]})")
-          .find("regions[0]: a region needs exactly one of"),
+          .find("regions[0] needs exactly one of \"support\""),
       std::string::npos);
   EXPECT_NE(error(R"({"regions": [{"shape": "box", "min_mm": [0, 0, 0], "max_mm": [1, 1, 1], "suport": "fixed"}]})")
-                .find("regions[0].suport: unknown key"),
+                .find("regions[0].suport is not a known field (expected one of: name, shape,"),
             std::string::npos);
   EXPECT_EQ(error(R"({"regions": [{"shape": "vertices", "vertices": [1, -2], "load_n": [0, 0, 1]}]})"),
-            "load_case.json: regions[0].vertices[1] = -2: must be a vertex index (an integer >= 0)");
+            "load_case.json: regions[0].vertices[1] = -2 must be a vertex index (an integer >= 0)");
   EXPECT_EQ(
       error(R"({"regions": [{"shape": "sphere", "center_mm": [0, 0, 0], "radius_mm": 2, "load_n": [0, "a", 1]}]})"),
-      "load_case.json: regions[0].load_n[1] = \"a\": must be a number");
+      "load_case.json: regions[0].load_n[1] = \"a\" must be a number");
   EXPECT_EQ(error(R"({"three_point_bending": {"side": "+w"}})"),
-            "load_case.json: three_point_bending.side = +w: expected +x, -x, +y, -y, +z or -z");
+            "load_case.json: three_point_bending.side = +w must be +x, -x, +y, -y, +z or -z");
   EXPECT_EQ(error(R"({"three_point_bending": {"support_fraction": 0.5}})"),
-            "load_case.json: three_point_bending.support_fraction = 0.5: must be in (0, 0.5)");
+            "load_case.json: three_point_bending.support_fraction = 0.5 must be in (0, 0.5)");
   EXPECT_EQ(error(R"({"three_point_bending": {"load_n": 0}})"),
-            "load_case.json: three_point_bending.load_n = 0: must be positive");
-  EXPECT_NE(error(R"({"regions": [], "loads": []})").find("loads: unknown key"), std::string::npos);
+            "load_case.json: three_point_bending.load_n = 0 must be a positive number");
+  EXPECT_NE(error(R"({"regions": [], "loads": []})").find("load_case.json: loads is not a known field (expected one of: regions, three_point_bending, description)"), std::string::npos);
   EXPECT_NE(error(R"({})").find("nothing supports or loads"), std::string::npos);
   EXPECT_NE(error(R"({"regions": [)").find("load_case.json: not valid JSON"), std::string::npos);
   EXPECT_NE(
@@ -339,7 +339,7 @@ TEST(ThreePointBending, patches_on_a_tube_are_the_outermost_faces_only) {
   // A tube along x: the load patch is on the outside of the +y half, never on the inside of the -y half.
   const HexLevel level = buildHexLevel(test::cylinderShell(15, 3, 150, 1.0));
   LoadCaseSpec spec;
-  spec.three_point = ThreePointBending{.load_n = 120, .side = "-y"};
+  spec.three_point = ThreePointBending{.load_n = 120, .side = "-y", .limb_direction = {}};
   LoadCaseReport report;
   const LoadCase load = buildLoadCase(level, spec, nullptr, &report);
   EXPECT_NEAR((report.three_point->axis - Vec3::UnitX()).norm(), 0, 1e-9);
