@@ -26,6 +26,16 @@ void addViewCommand(CLI::App& app);
 /// InputError naming the text for anything else.
 mesh::CuttingPlane parsePlane(const std::string& text);
 
+/// For options held in an unsigned type: "-5" is refused as negative (CLI11 would wrap it to
+/// 18446744073709551611). A validator runs on the text before the conversion.
+inline const CLI::Validator kNotNegative(
+    [](std::string& text) {
+      const auto first = text.find_first_not_of(" \t");
+      return first != std::string::npos && text[first] == '-' ? std::string("must not be negative (got " + text + ")")
+                                                             : std::string();
+    },
+    "NOT NEGATIVE");
+
 /// Prints `figures` as one JSON object when --json was given, else the human-readable `text`.
 void printResult(bool json, const nlohmann::json& figures, const std::string& text);
 

@@ -13,6 +13,7 @@
 
 #include "commands.h"
 #include "core/error.h"
+#include "core/output_folder.h"
 #include "design/design.h"
 #include "design/design_folder.h"
 #include "design/design_job.h"
@@ -35,7 +36,7 @@ class ProgressPrinter {
   Progress callback() {
     return [this](std::string_view stage, double fraction) {
       report(stage, fraction);
-      return true;
+      return !interruptRequested();  // Ctrl-C / SIGTERM: the stage throws Cancelled, the folder stays
     };
   }
   void report(std::string_view stage, double fraction) {
@@ -176,7 +177,7 @@ void addDesignCommand(CLI::App& app) {
   auto f = std::make_shared<Flags>();
   cmd->add_option("JOB", f->job_file, "Job file (JSON, docs/design-job.md); flags override its fields");
   cmd->add_option("--sample", f->sample, "A generated sample with its synthetic capture: forearm, lower-leg or neck");
-  cmd->add_option("--triangles", f->triangles, "--sample: triangles of the sample (default 120000)");
+  cmd->add_option("--triangles", f->triangles, "--sample: triangles of the sample (default 120000)")->check(kNotNegative);
   cmd->add_option("--mesh", f->mesh, "A scan (STL, OBJ, PLY, OFF; mm)");
   cmd->add_option("--body-part", f->body_part, "--mesh: forearm, lower-leg or neck (alpha of Eq. 2)");
   cmd->add_option("--capture", f->capture, "--mesh: capture.json of the thermal images (docs/capture-format.md)");
@@ -186,10 +187,10 @@ void addDesignCommand(CLI::App& app) {
                   "length off each end), none, or cutting planes 'px,py,pz,nx,ny,nz;px,py,pz,nx,ny,nz' (mm, the side the "
                   "normal points to is kept)");
   cmd->add_option("-o,--out,--output", f->output, "Output folder (created if missing)");
-  cmd->add_option("--cells", f->cells, "pattern.cells: generators at the start (default 1000)");
+  cmd->add_option("--cells", f->cells, "pattern.cells: generators at the start (default 1000)")->check(kNotNegative);
   cmd->add_option("-r,--r", f->r, "pattern.r_mm: band half-width, mm (default 1.5)");
   cmd->add_option("--lambda", f->lambda, "pattern.lambda: contrast coefficient (default 75)");
-  cmd->add_option("--seed", f->seed, "pattern.seed (default 0)");
+  cmd->add_option("--seed", f->seed, "pattern.seed (default 0)")->check(kNotNegative);
   cmd->add_option("--t-min", f->t_min, "thickness.t_min_mm (default 4)");
   cmd->add_option("--t-max", f->t_max, "thickness.t_max_mm (default 6)");
   cmd->add_option("--delta-t", f->delta_t, "thickness.delta_t_mm (default 0.5)");
@@ -207,14 +208,15 @@ void addDesignCommand(CLI::App& app) {
     const design::DesignJob job = jobFrom(*f);
     design::validate(job);
     const fs::path out = job.output;
-    if (fs::exists(out) && !fs::is_directory(out)) throw InputError("--out " + out.string() + ": exists and is not a folder");
+    // Locked and known writable before the work; written all or nothing after it.
+    OutputFolder folder(out);
     design::DesignResult result;
     {
       ProgressPrinter printer;
       result = design::runDesign(job, printer.callback());
     }
     if (!result.region_report.empty()) std::cerr << "castforge design: " << result.region_report << "\n";
-    design::writeDesignFolder(result, out);
+    design::writeDesignFolder(result, folder);
     for (const auto& w : result.warnings) std::cerr << "castforge: warning: " << w << "\n";
     std::cout << summary(result, out);
   });

@@ -12,6 +12,7 @@
 #include "design/folder_format.h"
 #include "core/timer.h"
 #include "core/atomic_file.h"
+#include "core/checks.h"
 #include "core/error.h"
 #include "core/text.h"
 #include "fea/elasticity_solver.h"
@@ -19,6 +20,7 @@
 #include "fea/load_case.h"
 #include "fea/voxelize.h"
 #include "gpu/backend.h"
+#include "mesh/limb_axis.h"
 #include "mesh/mesh_io.h"
 
 namespace castforge::cli {
@@ -111,6 +113,7 @@ void addFeaCommand(CLI::App& app) {
     // Options first: a bad value fails before the mesh is read.
     if (!(args->voxel_mm > 0) || !std::isfinite(args->voxel_mm))
       throw InputError("--voxel " + formatNumber(args->voxel_mm) + ": the voxel size must be a positive number of mm");
+    check::voxelSize(args->voxel_mm, "", "--voxel");
     if (args->shell_mm && (!(*args->shell_mm > 0) || !std::isfinite(*args->shell_mm)))
       throw InputError("--shell " + formatNumber(*args->shell_mm) +
                        ": the shell thickness must be a positive number of mm");
@@ -140,6 +143,7 @@ void addFeaCommand(CLI::App& app) {
 
     Timer t;
     mesh::TriangleMesh surface = mesh::readMesh(args->mesh);
+    mesh::checkLimbExtent(surface, args->mesh);  // a cast part is limb-sized: a unit mistake is refused here
     const double read_ms = t.milliseconds();
 
     t = Timer();

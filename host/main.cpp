@@ -7,6 +7,7 @@
 
 #include "commands.h"
 #include "core/error.h"
+#include "core/output_folder.h"
 #include "gpu/backend.h"
 
 namespace castforge::cli {
@@ -42,6 +43,7 @@ int main(int argc, char** argv) {
   castforge::cli::addFeaCommand(app);
   castforge::cli::addDesignCommand(app);
   castforge::cli::addViewCommand(app);
+  castforge::installInterruptHandlers();  // Ctrl-C cancels through the pipeline (core/output_folder.h)
   try {
     std::vector<std::string> names;
     for (const auto* sub : app.get_subcommands({})) names.push_back(sub->get_name());
@@ -58,6 +60,9 @@ int main(int argc, char** argv) {
   } catch (const castforge::InputError& e) {
     std::cerr << "castforge: " << e.what() << "\n";
     return 2;
+  } catch (const castforge::Cancelled& e) {
+    std::cerr << "castforge: " << e.what() << " (interrupted: the output folder was left as it was)\n";
+    return 130;  // the shell's code for a run ended by SIGINT
   } catch (const std::filesystem::filesystem_error& e) {
     // A path the user gave cannot be created or read (a file where a folder is expected, no permission).
     std::cerr << "castforge: " << e.what() << "\n";

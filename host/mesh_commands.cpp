@@ -91,8 +91,9 @@ mesh::CuttingPlane parsePlane(const std::string& text) {
   }
   if (v.size() != 6) throw InputError("--plane " + text + ": expected 6 numbers px,py,pz,nx,ny,nz, got " + std::to_string(v.size()));
   mesh::CuttingPlane plane{{v[0], v[1], v[2]}, {v[3], v[4], v[5]}};
-  if (!(plane.normal.norm() > 0) || !plane.point.allFinite() || !plane.normal.allFinite())
-    throw InputError("--plane " + text + ": the normal must be a finite non-zero vector");
+  if (!plane.point.allFinite()) throw InputError("--plane " + text + ": the point (px, py, pz) must be finite");
+  if (!(plane.normal.norm() > 0) || !plane.normal.allFinite())
+    throw InputError("--plane " + text + ": the normal (nx, ny, nz) must be a finite non-zero vector");
   plane.normal.normalize();
   return plane;
 }

@@ -6,6 +6,7 @@
 
 #include "commands.h"
 #include "core/error.h"
+#include "core/output_folder.h"
 #include "core/text.h"
 #include "core/timer.h"
 #include "design/pattern_job.h"
@@ -40,7 +41,7 @@ void addPatternCommand(CLI::App& app) {
   cmd->add_option("--cells", args->cells, "Generators at the start, n (1 to #triangles / 4)")->capture_default_str();
   cmd->add_option("-r,--r", args->r, "Band half-width r of Eq. 3, mm: material within r of a cell boundary")->capture_default_str();
   cmd->add_option("--lambda", args->lambda, "Contrast coefficient of Eq. 7 (0 = uniform CVT)")->capture_default_str();
-  cmd->add_option("--seed", args->seed, "Seed of the initial generators")->capture_default_str();
+  cmd->add_option("--seed", args->seed, "Seed of the initial generators")->capture_default_str()->check(kNotNegative);
   cmd->add_option("--max-iterations", args->max_iterations, "Cap on Lloyd iterations")->capture_default_str();
   cmd->add_option("--density", args->density,
                   "CVT density rho of Eqs. 5-6: uniform (rho = 1, paper 1) or thermal (the mesh's 'rho' vertex property, "
@@ -74,8 +75,10 @@ void addPatternCommand(CLI::App& app) {
     job.pattern.seed = args->seed;
     job.pattern.max_iterations = args->max_iterations;
     // Backend auto: --backend / CASTFORGE_BACKEND decide inside resolveBackend.
-    const design::PatternJobResult r = design::runPatternJob(job);
-    const nlohmann::json metrics = design::writePatternFolder(job, r, start);
+    OutputFolder folder(job.output);  // locked and known writable before the work
+    const design::PatternJobResult r =
+        design::runPatternJob(job, [](std::string_view, double) { return !interruptRequested(); });
+    const nlohmann::json metrics = design::writePatternFolder(job, r, folder, start);
     const auto& result = r.optimized;
     const auto& band = r.band;
     const auto& baseline = r.baseline;

@@ -5,6 +5,7 @@
 
 #include "commands.h"
 #include "core/error.h"
+#include "core/output_folder.h"
 #include "mesh/mesh_io.h"
 #include "mesh/mesh_repair.h"
 #include "sample/body_part.h"
@@ -29,9 +30,10 @@ void addSampleCommand(CLI::App& app) {
   cmd->add_option("PART", args->part, "forearm, lower-leg or neck")->required();
   cmd->add_option("-o,--output", args->output, "Output mesh (.ply, .stl or .obj)")->required();
   cmd->add_option("--triangles", args->triangles, "Approximate number of triangles (within 3%), 500 to 20,000,000")
-      ->capture_default_str();
+      ->capture_default_str()->check(kNotNegative);
   cmd->add_option("--seed", args->seed, "0 = the nominal shape; other values a deterministic individual variation")
-      ->capture_default_str();
+      ->capture_default_str()
+      ->check(kNotNegative);
   cmd->add_option("--thermal", args->thermal_dir,
                   "Also write a synthetic thermal capture into this folder: <part>.ply with the true per-vertex T and tau "
                   "(degC), and capture/ with capture.json, 16-bit radiometric PNGs (0.01 degC per unit) and camera files "
@@ -42,6 +44,9 @@ void addSampleCommand(CLI::App& app) {
   cmd->add_flag("--json", args->json, "Print a JSON object of the figures");
   cmd->callback([args] {
     auto part = sample::parseBodyPart(args->part);
+    // The capture folder is written all or nothing, and known writable before the work.
+    std::optional<OutputFolder> capture_folder;
+    if (!args->thermal_dir.empty()) capture_folder.emplace(args->thermal_dir, std::vector<std::string>{"capture/capture.json"});
     auto m = sample::generateSample(part, {.target_triangles = args->triangles, .seed = args->seed});
     std::optional<thermal::Capture> capture;
     if (!args->thermal_dir.empty()) {
@@ -57,12 +62,11 @@ void addSampleCommand(CLI::App& app) {
     }
     // The capture first (it checks every image before writing any), the meshes last.
     if (capture) {
-      const std::filesystem::path dir = args->thermal_dir;
-      if (std::filesystem::exists(dir) && !std::filesystem::is_directory(dir))
-        throw InputError("--thermal " + args->thermal_dir + ": exists and is not a folder");
+      const std::filesystem::path& dir = capture_folder->staging();
       // Offset -100 degC: 16-bit PNGs at 0.01 degC per unit then hold -100 to 555 degC, noise included.
       thermal::writeCapture(dir / "capture", *capture, {.scale = 0.01, .offset = -100.0, .float_tiff = false});
       mesh::writeMesh(dir / (std::string(sample::bodyPartName(part)) + ".ply"), m);
+      capture_folder->commit();
     }
     mesh::writeMesh(args->output, m);
     auto report = mesh::inspectMesh(m, {.self_intersections = false});

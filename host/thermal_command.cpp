@@ -9,6 +9,8 @@
 #include "commands.h"
 #include "core/atomic_file.h"
 #include "core/error.h"
+#include "core/output_folder.h"
+#include "mesh/limb_axis.h"
 #include "mesh/mesh_io.h"
 #include "sample/body_part.h"
 #include "thermal/capture.h"
@@ -116,7 +118,9 @@ void addThermalCommand(CLI::App& app) {
   cmd->add_flag("--json", args->json, "Print metrics.json to stdout too");
   cmd->callback([args] {
     auto start = std::chrono::steady_clock::now();
+    OutputFolder folder(args->output);  // locked and known writable before the work; all or nothing after it
     mesh::TriangleMesh scan = mesh::readMesh(args->mesh);
+    mesh::checkLimbExtent(scan, args->mesh);  // a unit mistake is refused before any work
     const auto areas = thermal::vertexAreas(scan);
     std::vector<std::string> warnings;
     nlohmann::json metrics;
@@ -246,16 +250,18 @@ void addThermalCommand(CLI::App& app) {
         }
       metrics["previews"] = previews;
     }
-    if (fs::exists(out) && !fs::is_directory(out)) throw InputError("-o " + out.string() + ": exists and is not a folder");
-    fs::create_directories(out);
-    if (!pngs.empty()) fs::create_directories(out / "previews");
+    // Into the staging folder; metrics.json names the target's files.
+    const fs::path& staging = folder.staging();
+    if (!pngs.empty()) fs::create_directories(staging / "previews");
     for (const auto& [file, png] : pngs)
-      writeFileAtomically(file, [&](std::ostream& os) { os.write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size())); });
-    mesh::writeMesh(out / "thermal.ply", scan);
+      writeFileAtomically(staging / fs::relative(file, out),
+                          [&](std::ostream& os) { os.write(reinterpret_cast<const char*>(png.data()), std::streamsize(png.size())); });
+    mesh::writeMesh(staging / "thermal.ply", scan);
     metrics["time_ms"]["total"] = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     const std::string text = metrics.dump(2);
     // Written last: a metrics.json on disk means every other output is complete.
-    writeFileAtomically(out / "metrics.json", [&](std::ostream& os) { os << text << "\n"; });
+    writeFileAtomically(staging / "metrics.json", [&](std::ostream& os) { os << text << "\n"; });
+    folder.commit();
     for (const auto& w : warnings) std::cerr << "castforge: warning: " << w << "\n";
     std::ostringstream summary;
     summary.setf(std::ios::fixed);

@@ -78,7 +78,7 @@ void addViewCommand(CLI::App& app) {
   cmd->add_option("--device", args->device, "Vulkan device index or name substring (default CASTFORGE_DEVICE, then automatic)");
   cmd->add_option("--exit-after-frames", args->exit_after_frames, "Close the window after this many frames (scripts and tests; 0 = stay open)");
   cmd->add_option("--lambda", args->lambda, "Pattern panel: lambda (Eq. 7) of a re-run (default: the folder's)");
-  cmd->add_option("--cells", args->cells, "Pattern panel: initial cells of a re-run (default: the folder's)");
+  cmd->add_option("--cells", args->cells, "Pattern panel: initial cells of a re-run (default: the folder's)")->check(kNotNegative);
   cmd->add_option("--r", args->r, "Pattern panel: band half-width r of a re-run, mm (default: the folder's)");
   cmd->add_flag("--run-pattern", args->run_pattern,
                 "Window: run the pattern stage at once with the panel's inputs (scripts; --exit-after-frames then counts from its end)");

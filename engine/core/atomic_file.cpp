@@ -1,7 +1,9 @@
 #include "core/atomic_file.h"
 
+#include <signal.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <fstream>
 #include <string>
 
@@ -9,10 +11,31 @@
 
 namespace castforge {
 
+namespace {
+
+/// Removes "<path>.tmp-<pid>" files of processes that are gone (a run killed while writing `path`).
+void removeStaleTemporaries(const std::filesystem::path& path) {
+  namespace fs = std::filesystem;
+  const fs::path folder = path.has_parent_path() ? path.parent_path() : fs::path(".");
+  const std::string prefix = path.filename().string() + ".tmp-";
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(folder, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind(prefix, 0) != 0) continue;
+    const std::string pid = name.substr(prefix.size());
+    if (pid.empty() || pid.size() > 9 || pid.find_first_not_of("0123456789") != std::string::npos) continue;
+    const pid_t owner = pid_t(std::stol(pid));
+    if (owner != ::getpid() && ::kill(owner, 0) != 0 && errno == ESRCH) fs::remove(entry.path(), ec);
+  }
+}
+
+}  // namespace
+
 void writeFileAtomically(const std::filesystem::path& path, const std::function<void(std::ostream&)>& write) {
   namespace fs = std::filesystem;
   if (path.has_parent_path() && !fs::exists(path.parent_path()))
     throw InputError(path.string() + ": output folder " + path.parent_path().string() + " does not exist");
+  removeStaleTemporaries(path);
   fs::path tmp = path;
   tmp += ".tmp-" + std::to_string(::getpid());
   try {

@@ -5,6 +5,8 @@
 //
 // The content goes to "<path>.tmp-<pid>" next to the target, is flushed and checked, then renamed
 // over the target. On any exception the temporary file is removed and the exception propagates.
+// Temporaries of earlier runs that were killed while writing the same file (their pid is gone) are
+// removed first.
 
 #include <filesystem>
 #include <functional>

@@ -52,4 +52,17 @@ inline void ordered(double a, double b, std::string_view path, std::string_view 
                      formatNumber(b));
 }
 
+/// Physical sanity bounds that every command applies to what it is given (docs/reliability.md): they
+/// turn a unit mistake (a scan in metres, a voxel of 1e-6 mm) into a refusal before any work, where it
+/// would otherwise run for minutes and exhaust the memory.
+inline constexpr double kMinVoxelMm = 0.1, kMaxVoxelMm = 5.0;   ///< a voxel of a cast's grids
+inline constexpr double kMinLimbMm = 50.0, kMaxLimbMm = 1500.0;  ///< the largest extent of a limb scan
+
+/// A voxel edge in [kMinVoxelMm, kMaxVoxelMm].
+inline void voxelSize(double value, std::string_view path, std::string_view field) {
+  if (!(value >= kMinVoxelMm && value <= kMaxVoxelMm) || !std::isfinite(value))
+    fail(path, field, value,
+         "must be in [" + formatNumber(kMinVoxelMm) + ", " + formatNumber(kMaxVoxelMm) + "] mm (a voxel of the cast's grid)");
+}
+
 }  // namespace castforge::check

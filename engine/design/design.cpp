@@ -50,6 +50,7 @@ mesh::TriangleMesh castRegion(const DesignJob& job, std::string& report, const P
   // castforge trim does, so the region's orientation and components are those of the limb.
   mesh::repairMesh(scan, {.keep_largest_component = true});
   const std::string name = scan_input.mesh.string();
+  mesh::checkLimbExtent(scan, name);  // a unit mistake is refused here, not minutes into the FEA
   if (const auto* a = std::get_if<AutoRegion>(&scan_input.region)) {
     mesh::LimbRegion region = mesh::limbRegion(scan, a->margin_fraction);
     report = region.report;
@@ -69,21 +70,6 @@ mesh::TriangleMesh castRegion(const DesignJob& job, std::string& report, const P
   }
   mesh::requireOpenTube(scan, name + " (input.region = none)");
   return scan;
-}
-
-/// What depends on the region's size, checked before the thermal and pattern work starts.
-void checkPatternFitsRegion(const DesignJob& job, const mesh::TriangleMesh& region) {
-  const std::size_t cells = job.pattern.initial_cells;
-  if (cells * 4 > region.faceCount())
-    throw InputError(job.source + ": pattern.cells = " + std::to_string(cells) + " must be at most " +
-                     std::to_string(region.faceCount() / 4) + " (" + std::to_string(region.faceCount()) + " triangles, 4 per cell)");
-  // A band of half-width r fills a cell whose typical size sqrt(A / n) is at most 2 r: no hole left.
-  const double area = mesh::totalArea(region);
-  const double cell_mm = std::sqrt(area / double(cells));
-  if (2 * job.pattern.band_width_mm >= cell_mm)
-    throw InputError(job.source + ": pattern.r_mm = " + formatNumber(job.pattern.band_width_mm) + " is too large for " +
-                     std::to_string(cells) + " cells on " + formatNumber(area) + " mm^2: cells are about " + formatNumber(cell_mm) +
-                     " mm across, so 2 r must stay below that");
 }
 
 }  // namespace
@@ -112,7 +98,12 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
 
   // 1. Scan and cast region, thermal fields, C and rho.
   r.region = castRegion(job, r.region_report, progress);
-  checkPatternFitsRegion(job, r.region);
+  try {
+    // What depends on the region's size, before the thermal and pattern work starts (job file names).
+    pattern::validateFit(job.pattern, r.region, "pattern", {.cells = "cells", .band_width = "r_mm"});
+  } catch (const InputError& e) {
+    throw InputError(job.source + ": " + e.what());
+  }
   const BodyPart part = bodyPart(job);
   const std::string part_name(sample::bodyPartName(part));
   thermal::Capture capture;

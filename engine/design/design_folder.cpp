@@ -26,9 +26,14 @@ std::vector<std::string> designFolderFiles(const DesignResult& r) {
   return names;
 }
 
-void writeDesignFolder(DesignResult& r, const fs::path& out) {
+void writeDesignFolder(DesignResult& r, const fs::path& folder) {
+  OutputFolder out(folder);
+  writeDesignFolder(r, out);
+}
+
+void writeDesignFolder(DesignResult& r, OutputFolder& folder) {
   const Timer timer;
-  fs::create_directories(out);
+  const fs::path& out = folder.staging();
   // Independent files, each written to a temporary name and renamed: side by side.
   const auto& a = r.structural.analysis;
   tbb::parallel_invoke([&] { mesh::writeMesh(out / files::kHalfA, r.halves.half_a); },
@@ -44,8 +49,9 @@ void writeDesignFolder(DesignResult& r, const fs::path& out) {
                        [&] { fea::writeFieldsVdb(out / files::kStressVdb, a.level, a.von_mises_mpa, a.displacement_mm); });
   r.timings.write_s = timer.seconds();
   r.timings.total_s += r.timings.write_s;
-  const std::string text = designMetrics(r, out).dump(2);
+  const std::string text = designMetrics(r, folder.target()).dump(2);
   writeFileAtomically(out / files::kMetrics, [&](std::ostream& os) { os << text << "\n"; });
+  folder.commit();
 }
 
 std::vector<Eigen::Vector3d> readGeneratorsCsv(const fs::path& path) {

@@ -14,16 +14,22 @@
 #include <optional>
 #include <vector>
 
+#include "core/output_folder.h"
 #include "mesh/triangle_mesh.h"
 
 namespace castforge::design {
 
 struct DesignResult;
 
-/// Writes the design's outputs into `folder` (created if missing): half_a.stl, half_b.stl, cast.3mf,
-/// solid.ply, pattern.ply, surface.ply, generators.csv, stress.vdb, uniform_band.ply (when there is
-/// a baseline) and metrics.json. Each file is written under a temporary name and renamed; metrics.json,
-/// written last, marks the folder complete. Sets result.timings.write_s and total_s.
+/// Writes the design's outputs: half_a.stl, half_b.stl, cast.3mf, solid.ply, pattern.ply,
+/// surface.ply, generators.csv, stress.vdb, uniform_band.ply (when there is a baseline) and
+/// metrics.json (last; its "outputs" name the target's files) into `out`'s staging folder, then
+/// commits it (core/output_folder.h): the target is the previous complete folder or this one, never a
+/// mix, and an interrupt before the commit leaves the previous one. Sets result.timings.write_s and
+/// total_s. Open the OutputFolder before runDesign, so that a folder that cannot be written, or one
+/// another run holds, is refused before the work.
+void writeDesignFolder(DesignResult& result, OutputFolder& out);
+/// The same through an OutputFolder opened on `folder` here.
 void writeDesignFolder(DesignResult& result, const std::filesystem::path& folder);
 /// The files writeDesignFolder writes for `result`, in order (metrics.json last).
 std::vector<std::string> designFolderFiles(const DesignResult& result);

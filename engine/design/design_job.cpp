@@ -154,7 +154,11 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
       throw InputError(source + ": input needs exactly one of input.sample (--sample) and input.mesh (--mesh)");
     if (!sample.empty()) {
       s.part = sample::parseBodyPart(sample);
-      // A sample brings its own body part and synthetic capture; the scan-only fields are not read.
+      // A sample brings its own body part, region and synthetic capture: a scan-only field given with it
+      // would be silently unused, so it is refused.
+      for (const char* scan_only : {"units", "body_part", "thermal", "capture", "region", "region_margin_fraction"})
+        if (const json* v = in->value(scan_only))
+          in->fail(in->name(scan_only), *v, "applies to input.mesh only (input.sample brings its own)");
       job.input = s;
     } else {
       ScanInput scan;

@@ -8,6 +8,7 @@
 #include "core/timer.h"
 #include "design/design.h"
 #include "design/folder_format.h"
+#include "mesh/limb_axis.h"
 #include "mesh/mesh_io.h"
 #include "pattern/geodesic_voronoi.h"
 
@@ -46,10 +47,9 @@ PatternJobResult runPatternJob(const PatternJob& job, const Progress& progress) 
   r.surface = mesh::readMesh(job.mesh);
   r.read_ms = t.milliseconds();
   mesh::TriangleMesh& surface = r.surface;
-  const std::size_t V = surface.vertexCount(), F = surface.faceCount();
-  if (job.pattern.initial_cells * 4 > F)
-    throw InputError("pattern.initial_cells = " + std::to_string(job.pattern.initial_cells) + " must be between 1 and " +
-                     std::to_string(F / 4) + " (" + std::to_string(F) + " triangles, at least 4 per cell)");
+  const std::size_t V = surface.vertexCount();
+  mesh::checkLimbExtent(surface, job.mesh.string());
+  pattern::validateFit(job.pattern, surface, "pattern");
   const std::vector<double> C = vertexProperty(
       job, surface, job.C_name, "the thermal-comfort sensitivity: run castforge thermal first, or name it with --C-name");
   std::vector<double> rho(V, 1.0);
@@ -142,21 +142,20 @@ std::vector<std::string> patternFolderFiles(const PatternJobResult& r) {
   return files;
 }
 
-nlohmann::json writePatternFolder(const PatternJob& job, const PatternJobResult& r, const Timer& started) {
+nlohmann::json writePatternFolder(const PatternJob& job, const PatternJobResult& r, OutputFolder& folder,
+                                  const Timer& started) {
   nlohmann::json metrics = patternJobMetrics(job, r);
   // pattern.ply: the surface with both tessellations.
   const mesh::TriangleMesh patterned =
       tessellatedSurface(r.surface, r.band, r.optimized.tessellation, r.uniform_band ? &*r.uniform_band : nullptr,
                          r.baseline ? &r.baseline->pattern.tessellation : nullptr);
   const std::string generators = generatorsCsv(r.surface, r.optimized.tessellation, r.band.cells);
-  const fs::path& out = job.output;
+  const fs::path& out = folder.staging();
   nlohmann::json outputs = nlohmann::json::array();
-  for (const auto& f : patternFolderFiles(r)) outputs.push_back((out / f).string());
+  for (const auto& f : patternFolderFiles(r)) outputs.push_back((folder.target() / f).string());
   metrics["outputs"] = outputs;
   metrics["warnings"] = r.warnings;
 
-  if (fs::exists(out) && !fs::is_directory(out)) throw InputError(out.string() + ": exists and is not a folder");
-  fs::create_directories(out);
   mesh::writeMesh(out / files::kPattern, patterned);
   mesh::writeMesh(out / files::kBand, r.band.surface);
   mesh::writeMesh(out / files::kBandObj, r.band.surface);
@@ -165,6 +164,7 @@ nlohmann::json writePatternFolder(const PatternJob& job, const PatternJobResult&
   metrics["time_ms"]["total"] = started.milliseconds();
   const std::string text = metrics.dump(2);
   writeFileAtomically(out / files::kMetrics, [&](std::ostream& os) { os << text << "\n"; });
+  folder.commit();
   return metrics;
 }
 

@@ -7,8 +7,9 @@
 //
 //   PatternJob job{.mesh = "thermal.ply", .output = "out/pattern"};
 //   job.pattern.initial_cells = 400;
+//   OutputFolder out(job.output);                           // locked, writable: before the work
 //   PatternJobResult r = runPatternJob(job, progress);
-//   nlohmann::json m = writePatternFolder(job, r, started);   // metrics.json last; returns what it wrote
+//   nlohmann::json m = writePatternFolder(job, r, out, started);   // all or nothing; returns what it wrote
 
 #include <nlohmann/json.hpp>
 
@@ -17,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "core/output_folder.h"
 #include "core/progress.h"
 #include "core/timer.h"
 #include "mesh/triangle_mesh.h"
@@ -69,9 +71,11 @@ nlohmann::json patternJobMetrics(const PatternJob& job, const PatternJobResult& 
 /// The files writePatternFolder writes, in order (metrics.json last).
 std::vector<std::string> patternFolderFiles(const PatternJobResult& result);
 
-/// Writes the pattern folder (created if missing; each file under a temporary name, metrics.json
-/// last, so that on disk it means every other output is complete) and returns the metrics written
-/// (with "outputs" and time_ms.total: the time since `started`, when the job began).
-nlohmann::json writePatternFolder(const PatternJob& job, const PatternJobResult& result, const Timer& started);
+/// Writes the pattern folder into `out`'s staging folder (metrics.json last) and commits it (core/
+/// output_folder.h: all or nothing); returns the metrics written (with "outputs" under the target
+/// and time_ms.total: the time since `started`, when the job began). `out` is opened on job.output
+/// before runPatternJob, so that an unwritable or busy folder is refused before the work.
+nlohmann::json writePatternFolder(const PatternJob& job, const PatternJobResult& result, OutputFolder& out,
+                                  const Timer& started);
 
 }  // namespace castforge::design

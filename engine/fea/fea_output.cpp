@@ -4,12 +4,15 @@
 #include <openvdb/openvdb.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <sstream>
 #include <string>
 #include <tuple>
 #include <unordered_map>
 
 #include "core/atomic_file.h"
+#include "core/content_id.h"
 #include "core/error.h"
 #include "core/text.h"
 
@@ -129,6 +132,35 @@ SurfaceSample sampleToSurface(const HexLevel& level, const std::vector<double>& 
   return out;
 }
 
+namespace {
+
+/// OpenVDB draws a random UUID for every file it writes (the header's 36-character "xxxxxxxx-xxxx-
+/// ...") and offers no way to set it: it is replaced by one derived from the rest of the file, so the
+/// same fields give the same bytes.
+void replaceFileUuid(std::string& bytes, const std::filesystem::path& path) {
+  // The header: magic (8 bytes), file version (4), library version (4 + 4), "has grid offsets" (1),
+  // then the UUID as text. Found by its shape in the header rather than trusted to that offset.
+  auto isUuidAt = [&](std::size_t at) {
+    if (at + 36 > bytes.size()) return false;
+    for (std::size_t i = 0; i < 36; ++i) {
+      const char c = bytes[at + i];
+      const bool dash = i == 8 || i == 13 || i == 18 || i == 23;
+      if (dash ? c != '-' : !std::isxdigit(static_cast<unsigned char>(c))) return false;
+    }
+    return true;
+  };
+  std::size_t at = std::string::npos;
+  for (std::size_t i = 0; i < std::min<std::size_t>(bytes.size(), 64) && at == std::string::npos; ++i)
+    if (isUuidAt(i)) at = i;
+  if (at == std::string::npos) throw Error(path.string() + ": OpenVDB's header has no file UUID where it was expected");
+  ContentHash hash;
+  hash.add(bytes.data(), at).add(bytes.data() + at + 36, bytes.size() - at - 36);
+  const std::string uuid = hash.uuid();
+  bytes.replace(at, 36, uuid);
+}
+
+}  // namespace
+
 void writeFieldsVdb(const std::filesystem::path& path, const HexLevel& level,
                     const std::vector<double>& element_von_mises_mpa,
                     const std::vector<Eigen::Vector3d>& nodal_displacement_mm) {
@@ -159,7 +191,11 @@ void writeFieldsVdb(const std::filesystem::path& path, const HexLevel& level,
     grid->insertMeta("unit", openvdb::StringMetadata(unit));
   }
   openvdb::GridPtrVec grids{stress, displacement};
-  writeFileAtomically(path, [&](std::ostream& os) { openvdb::io::Stream(os).write(grids); });
+  std::ostringstream buffer;
+  openvdb::io::Stream(buffer).write(grids);
+  std::string bytes = std::move(buffer).str();
+  replaceFileUuid(bytes, path);
+  writeFileAtomically(path, [&](std::ostream& os) { os.write(bytes.data(), std::streamsize(bytes.size())); });
 }
 
 }  // namespace castforge::fea

@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <exception>
 
 #include "core/error.h"
 #include "gpu/detail/vulkan_context.h"
@@ -127,16 +128,22 @@ std::shared_ptr<Context> sharedContext(std::string* why) {
   static std::mutex mutex;
   static std::shared_ptr<Context> context;
   static std::string failure;
+  static std::exception_ptr bad_selection;
   static bool tried = false;
   std::lock_guard lock(mutex);
   if (!tried) {
     tried = true;
     try {
       context = Context::create();
+    } catch (const InputError&) {
+      // CASTFORGE_DEVICE names no usable device: the user's setting is wrong, which "no Vulkan
+      // device is available" would hide (lavapipe may well be there). Refused on every call.
+      bad_selection = std::current_exception();
     } catch (const std::exception& e) {
       failure = e.what();
     }
   }
+  if (bad_selection) std::rethrow_exception(bad_selection);
   if (why) *why = failure;
   return context;
 }

@@ -6,6 +6,7 @@
 #include <limits>
 #include <string>
 
+#include "core/checks.h"
 #include "core/error.h"
 #include "core/text.h"
 #include "mesh/detail/disjoint_sets.h"
@@ -155,6 +156,19 @@ LimbAxis principalAxisOfPoints(const std::vector<Eigen::Vector3d>& points, const
   LimbAxis axis = fromCovariance(mean, cov / total, "limb axis");
   measure(axis, points);
   return axis;
+}
+
+void checkLimbExtent(const TriangleMesh& mesh, const std::string& source) {
+  if (mesh.positions.empty()) throw InputError(source + ": the mesh has no vertices");
+  Eigen::Vector3d lo = mesh.positions[0], hi = mesh.positions[0];
+  for (const auto& p : mesh.positions) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+  const Eigen::Vector3d size = hi - lo;
+  const double extent = size.maxCoeff();
+  if (!(extent >= check::kMinLimbMm && extent <= check::kMaxLimbMm))
+    throw InputError(source + ": the mesh spans " + formatNumber(extent) + " mm (bounding box " + formatNumber(size.x()) +
+                     " x " + formatNumber(size.y()) + " x " + formatNumber(size.z()) + " mm); a limb is " +
+                     formatNumber(check::kMinLimbMm) + " to " + formatNumber(check::kMaxLimbMm) +
+                     " mm long: is it in metres or inches? (castforge reads millimetres)");
 }
 
 }  // namespace castforge::mesh

@@ -13,6 +13,7 @@
 // axis of its surface (exact area-weighted second moment).
 
 #include <Eigen/Core>
+#include <string>
 #include <vector>
 
 #include "mesh/triangle_mesh.h"
@@ -29,6 +30,10 @@ struct LimbAxis {
 /// indices out of range, or (principal-axis case) one whose two largest principal variances are
 /// equal within 1e-9 (a sphere or a cube has no long axis).
 LimbAxis limbAxis(const TriangleMesh& mesh);
+
+/// Refuses a mesh whose largest bounding-box extent is outside [check::kMinLimbMm, kMaxLimbMm] (50 to
+/// 1500 mm): a scan in metres, inches or micrometres, before any work. InputError names `source`.
+void checkLimbExtent(const TriangleMesh& mesh, const std::string& source);
 
 /// The principal axis of the surface (the eigenvector of the largest eigenvalue of its exact,
 /// area-weighted second moment), whatever its boundary. Same sign rule and errors as limbAxis.

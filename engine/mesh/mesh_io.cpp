@@ -364,7 +364,32 @@ RawMesh readStl(const std::string& content, const std::string& name) {
   return raw;
 }
 
+/// The face lines' vertex indices, checked before CGAL reads them: CGAL reads index 0 (OBJ counts
+/// from 1) and an index too large for 64 bits as other, misleading errors.
+void checkObjFaceIndices(const std::string& content, const std::string& name) {
+  std::istringstream in(content);
+  std::string line;
+  std::size_t number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    if (line.size() < 2 || line[0] != 'f' || (line[1] != ' ' && line[1] != '\t')) continue;
+    std::istringstream words(line.substr(2));
+    std::string word;
+    while (words >> word) {
+      const std::string index = word.substr(0, word.find('/'));
+      const std::string digits = index.substr(!index.empty() && (index[0] == '-' || index[0] == '+') ? 1 : 0);
+      if (digits.empty() || digits.find_first_not_of("0123456789") != std::string::npos) continue;  // CGAL reports it
+      const std::string where = name + ": line " + std::to_string(number);
+      if (digits.size() > 18)
+        throw InputError(where + ": vertex index '" + index.substr(0, 40) + "' is far beyond any vertex count");
+      if (std::stoll(digits) == 0)
+        throw InputError(where + ": vertex index 0 (OBJ indices start at 1; negative ones count back from the last vertex)");
+    }
+  }
+}
+
 RawMesh readObj(const std::string& content, const std::string& name) {
+  checkObjFaceIndices(content, name);
   detail::CgalSoup soup;
   std::string failure;
   if (!detail::cgalReadSoup(detail::CgalFormat::kObj, content, soup, failure)) explainObj(content, name, failure);
@@ -538,6 +563,10 @@ std::vector<std::string> ReadReport::messages() const {
 TriangleMesh readMesh(const std::filesystem::path& path, const ReadOptions& options, ReadReport* report) {
   const std::string name = path.string();
   const std::string ext = lowerExtension(path);
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw InputError(name + ": is a folder, not a mesh file");
+  if (ext.empty())
+    throw InputError(name + ": the file name has no extension (castforge reads .stl, .obj, .off and .ply)");
   if (ext != ".stl" && ext != ".obj" && ext != ".off" && ext != ".ply")
     throw InputError(name + ": unknown mesh file extension '" + ext + "' (castforge reads .stl, .obj, .off and .ply)");
   if (!(options.scale > 0) || !std::isfinite(options.scale))

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "core/atomic_file.h"
+#include "core/content_id.h"
 #include "core/error.h"
 #include "mesh/mesh_repair.h"
 
@@ -103,6 +104,9 @@ void write3mf(const fs::path& path, const std::vector<std::pair<std::string, con
   Handle model;
   check(NMR::lib3mf_createmodel(model.out()), nullptr, name + ": creating the 3MF model");
   check(NMR::lib3mf_model_setunit(model.get(), NMR::MODELUNIT_MILLIMETER), model.get(), name + ": setting the unit");
+  // Identifiers from the content (core/content_id.h): the same meshes give the same package, byte for
+  // byte; lib3mf would draw random p:UUIDs.
+  ContentHash build_hash;
   for (const auto& [object_name, mesh] : objects) {
     const std::string context = name + ": object '" + object_name + "'";
     std::vector<NMR::MODELMESHVERTEX> vertices(mesh->vertexCount());
@@ -117,10 +121,21 @@ void write3mf(const fs::path& path, const std::vector<std::pair<std::string, con
     check(NMR::lib3mf_meshobject_setgeometry(object.get(), vertices.data(), DWORD(vertices.size()), triangles.data(),
                                              DWORD(triangles.size())),
           object.get(), context + ": setting the geometry");
+    ContentHash object_hash;
+    object_hash.add(object_name)
+        .add(vertices.data(), vertices.size() * sizeof(NMR::MODELMESHVERTEX))
+        .add(triangles.data(), triangles.size() * sizeof(NMR::MODELMESHTRIANGLE));
+    const std::string object_uuid = object_hash.uuid();
+    check(NMR::lib3mf_object_setuuidutf8(object.get(), object_uuid.c_str()), object.get(), context + ": its UUID");
     Handle item;
     check(NMR::lib3mf_model_addbuilditem(model.get(), object.get(), nullptr, item.out()), model.get(),
           context + ": adding the build item");
+    const std::string item_uuid = ContentHash(object_hash).add("build item").uuid();
+    check(NMR::lib3mf_builditem_setuuidutf8(item.get(), item_uuid.c_str()), item.get(), context + ": its build item's UUID");
+    build_hash.add(object_uuid);
   }
+  const std::string build_uuid = build_hash.add("build").uuid();
+  check(NMR::lib3mf_model_setbuilduuidutf8(model.get(), build_uuid.c_str()), model.get(), name + ": the build's UUID");
   // lib3mf writes the zip package to memory; the bytes then go through the atomic writer, so a
   // failure never leaves a partial .3mf behind.
   Handle writer;

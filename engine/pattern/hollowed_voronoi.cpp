@@ -16,6 +16,7 @@
 
 #include "core/timer.h"
 #include "core/checks.h"
+#include "core/text.h"
 #include "core/error.h"
 #include "core/random.h"
 #include "mesh/mesh_topology.h"
@@ -559,6 +560,20 @@ void validate(const PatternOptions& o, std::string_view path) {
   check::nonNegative(o.energy_tolerance, path, "energy_tolerance");
   check::atLeast(o.reassignment_passes, 0, path, "reassignment_passes");
   check::atLeast(o.min_owned_neighbors, 0, path, "min_owned_neighbors");
+}
+
+void validateFit(const PatternOptions& o, const mesh::TriangleMesh& surface, std::string_view path,
+                 const PatternFieldNames& names) {
+  const std::size_t F = surface.faceCount();
+  if (o.initial_cells * 4 > F)
+    throw InputError(check::fieldPath(path, names.cells) + " = " + std::to_string(o.initial_cells) + " must be at most " +
+                     std::to_string(F / 4) + " (" + std::to_string(F) + " triangles, 4 per cell)");
+  const double area = mesh::totalArea(surface);
+  const double cell_mm = std::sqrt(area / double(std::max<std::size_t>(o.initial_cells, 1)));
+  if (2 * o.band_width_mm >= cell_mm)
+    throw InputError(check::fieldPath(path, names.band_width) + " = " + formatNumber(o.band_width_mm) + " is too large for " +
+                     std::to_string(o.initial_cells) + " cells on " + formatNumber(area) + " mm^2: cells are about " +
+                     formatNumber(cell_mm) + " mm across, so 2 r must stay below that");
 }
 
 PatternResult PatternOptimizer::run(const PatternOptions& options) {

@@ -62,6 +62,18 @@ struct PatternOptions {
 /// per cell) is checked by the run.
 void validate(const PatternOptions& options, std::string_view path);
 
+/// The field names a caller spells the cell count and r with (the job file says "cells" and "r_mm").
+struct PatternFieldNames {
+  std::string_view cells = "initial_cells";
+  std::string_view band_width = "band_width_mm";
+};
+/// The options' fit to one surface, checked before any work (the run's time and memory grow with
+/// the band r covers): n <= #F / 4 (four triangles per cell) and 2 r below the typical cell size
+/// sqrt(A / n), since a band of half-width r fills a smaller cell and leaves no hole. InputError
+/// names "<path>.<field> = <value>" and the limit.
+void validateFit(const PatternOptions& options, const mesh::TriangleMesh& surface, std::string_view path,
+                 const PatternFieldNames& names = {});
+
 /// A tessellation: cells as sets of triangles.
 struct Tessellation {
   std::vector<GeodesicSource> generators;  ///< one per cell

@@ -440,11 +440,11 @@ std::vector<fea::IntCoord> sampleInside(const openvdb::FloatGrid& phi, double h,
 }  // namespace
 
 void validate(const CastSolidOptions& o, std::string_view path) {
-  check::positive(o.voxel_size_mm, path, "voxel_size_mm");
+  check::voxelSize(o.voxel_size_mm, path, "voxel_size_mm");
   check::nonNegative(o.clearance_mm, path, "clearance_mm");
   check::nonNegative(o.rim_radius_mm, path, "rim_radius_mm");
   check::positive(o.density_g_per_cm3, path, "density_g_per_cm3");
-  check::nonNegative(o.analysis_voxel_size_mm, path, "analysis_voxel_size_mm");
+  if (o.analysis_voxel_size_mm != 0) check::voxelSize(o.analysis_voxel_size_mm, path, "analysis_voxel_size_mm");  // 0: auto
   check::atLeast(o.analysis_max_dimension, 2, path, "analysis_max_dimension");
 }
 

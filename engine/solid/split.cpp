@@ -36,7 +36,7 @@ std::string where(std::string_view path, const char* field) { return check::fiel
 
 void validate(const SplitOptions& o, std::string_view path) {
   check::finite(o.angle_deg, path, "angle_deg");
-  check::positive(o.voxel_size_mm, path, "voxel_size_mm");
+  check::voxelSize(o.voxel_size_mm, path, "voxel_size_mm");
   check::positive(o.pin_diameter_mm, path, "pin_diameter_mm");
   check::positive(o.pin_length_mm, path, "pin_length_mm");
   check::nonNegative(o.fit_clearance_mm, path, "fit_clearance_mm");

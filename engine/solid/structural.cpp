@@ -80,7 +80,7 @@ Eigen::Vector3d voxelCentre(const fea::HexLevel& level, std::size_t e) {
 void validate(const CastAnalysisOptions& o, std::string_view path) {
   fea::validate(o.material, check::fieldPath(path, "material"));
   fea::validate(o.three_point, path);
-  check::positive(o.voxel_size_mm, path, "voxel_size_mm");
+  check::voxelSize(o.voxel_size_mm, path, "voxel_size_mm");
   check::atLeast(o.max_dimension, 2, path, "max_dimension");
   check::nonNegative(o.contact_zone_mm, path, "contact_zone_mm");
 }

@@ -32,8 +32,14 @@ TemperatureMap blend(const mesh::TriangleMesh& mesh, const ViewAccumulation& acc
                      std::vector<std::string>& warnings) {
   for (std::size_t v = 0; v < views.size(); ++v)
     if (acc.vertices_seen_per_view[v] == 0) {
-      if (views[v].image.invalidPixels() == views[v].image.celsius.size())
-        throw InputError("view " + views[v].name + ": every pixel of its image is NaN (no data)");
+      const std::size_t invalid = views[v].image.invalidPixels(), pixels = views[v].image.celsius.size();
+      if (invalid == pixels) throw InputError("view " + views[v].name + ": every pixel of its image is NaN (no data)");
+      // Samples are bilinear: NaN scattered over the image (every other column, say) spoils them all,
+      // and the camera is then not what is wrong.
+      if (4 * invalid > pixels)
+        throw InputError("view " + views[v].name + " sees no vertex: " + percent(double(invalid) / double(pixels)) +
+                         " of its image's pixels are NaN (no data), so no vertex finds four valid pixels to sample; "
+                         "check the image before the camera");
       throw InputError("view " + views[v].name + " sees no vertex of the mesh: is its camera looking away from it or misplaced?");
     }
   const std::size_t V = mesh.vertexCount();

@@ -169,7 +169,7 @@ TEST(CliPattern, bad_inputs_are_one_line_errors_and_leave_no_output) {
       {ply + " --r -1.5", "--r -1.5"},
       {ply + " --lambda -1", "--lambda -1"},
       {ply + " --cells 0", "--cells 0"},
-      {ply + " --cells 100000", "initial_cells = 100000 must be between 1 and"},
+      {ply + " --cells 100000", "initial_cells = 100000 must be at most"},
       {ply + " --max-iterations 0", "--max-iterations 0"},
       {ply + " --density rho", "--density rho"},
       {ply + " --cells many", "--cells"},

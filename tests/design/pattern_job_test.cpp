@@ -50,6 +50,7 @@ TEST(PatternJob, writes_a_folder_the_viewer_reads_with_a_baseline_of_the_same_co
   job.pattern.initial_cells = 60;
   job.pattern.max_iterations = 15;
   const Timer started;
+  OutputFolder out(job.output);
   const PatternJobResult r = runPatternJob(job);
   ASSERT_TRUE(r.baseline.has_value()) << (r.baseline_error ? *r.baseline_error : "");
   // The baseline is searched for the optimized pattern's A(P): within its stated tolerance or warned.
@@ -62,7 +63,7 @@ TEST(PatternJob, writes_a_folder_the_viewer_reads_with_a_baseline_of_the_same_co
   EXPECT_EQ(r.surface.vertex_properties.count(keys::kSensitivity), 1u);
   EXPECT_EQ(r.surface.vertex_properties.count(keys::kDensity), 1u);
 
-  const nlohmann::json m = writePatternFolder(job, r, started);
+  const nlohmann::json m = writePatternFolder(job, r, out, started);
   EXPECT_EQ(m["kind"], "pattern");
   EXPECT_EQ(m["format"], kFolderFormat);
   EXPECT_EQ(m["options"]["cells"], 60);
@@ -94,7 +95,11 @@ TEST(PatternJob, refusals_name_the_field_or_the_file) {
   EXPECT_NE(refusal(bad).find("pattern.band_width_mm = -1 must be a positive number"), std::string::npos) << refusal(bad);
   bad = job;
   bad.pattern.initial_cells = 100000;  // 6000 triangles hold at most 1500 cells
-  EXPECT_NE(refusal(bad).find("pattern.initial_cells = 100000 must be between 1 and"), std::string::npos) << refusal(bad);
+  EXPECT_NE(refusal(bad).find("pattern.initial_cells = 100000 must be at most"), std::string::npos) << refusal(bad);
+  bad = job;
+  bad.pattern.band_width_mm = 1e6;  // a band wider than the limb: refused at once, not minutes of work
+  EXPECT_NE(refusal(bad).find("pattern.band_width_mm = "), std::string::npos) << refusal(bad);
+  EXPECT_NE(refusal(bad).find("is too large for 1000 cells"), std::string::npos) << refusal(bad);
   bad = job;
   bad.mesh = meshWithSensitivity(dir, false);
   EXPECT_NE(refusal(bad).find("arm_no_C.ply: no vertex property 'C'"), std::string::npos) << refusal(bad);

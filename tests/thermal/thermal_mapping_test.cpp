@@ -130,6 +130,22 @@ TEST(ThermalMapping, a_camera_looking_away_is_an_error_naming_the_view) {
   }
 }
 
+TEST(ThermalMapping, nan_in_every_other_column_is_blamed_on_the_image_not_the_camera) {
+  const auto& rt = forearmRoundTrip();
+  Capture capture = rt.capture;
+  auto& img = capture.T[0].image;
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; x += 2) img.celsius[std::size_t(y) * img.width + x] = NAN;
+  try {
+    mapCapture(rt.arm, capture, on(gpu::Backend::Cpu));
+    FAIL() << "expected an error";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(capture.T[0].name), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("50% of its image's pixels are NaN"), std::string::npos) << e.what();
+    EXPECT_EQ(std::string(e.what()).find("looking away"), std::string::npos) << e.what();
+  }
+}
+
 TEST(ThermalMapping, nan_pixels_are_a_warning_and_are_not_used) {
   const auto& rt = forearmRoundTrip();
   Capture capture = rt.capture;
