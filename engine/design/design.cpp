@@ -1,6 +1,7 @@
 #include "design/design.h"
 
 #include <tbb/parallel_invoke.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -74,6 +75,40 @@ mesh::TriangleMesh castRegion(const DesignJob& job, std::string& report, const P
 
 }  // namespace
 
+ResourceEstimate estimateResources(const DesignJob& job, double area_mm2) {
+  // Measured (docs/reliability.md): castforge design --sample forearm --triangles 24000, region
+  // 52,600 mm^2, t_max 4 mm: peak RSS 0.78 GB at h = 0.5 mm, 1.80 GB at h = 0.3 mm, 14.8 s / 30.7 s.
+  constexpr double kBaseBytes = 0.4e9, kBytesPerSolidVoxel = 122, kBytesPerFeaElement = 1024;
+  constexpr double kSecondsPerSolidVoxel = 1.9e-6;
+  const double h = job.structural.solid.voxel_size_mm, t = job.structural.t_max_mm;
+  const double h_fea = job.structural.analysis.voxel_size_mm;
+  ResourceEstimate e;
+  e.solid_voxels = area_mm2 * (t + 6 * h) / (h * h * h);
+  e.fea_elements = area_mm2 * t / (h_fea * h_fea * h_fea);
+  e.peak_memory_bytes = kBaseBytes + std::max(kBytesPerSolidVoxel * e.solid_voxels, kBytesPerFeaElement * e.fea_elements);
+  e.solid_seconds = kSecondsPerSolidVoxel * e.solid_voxels;
+  return e;
+}
+
+double physicalMemoryBytes() {
+  const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGE_SIZE);
+  return pages > 0 && page > 0 ? double(pages) * double(page) : 0.0;
+}
+
+void checkResources(const DesignJob& job, double area_mm2, double available_bytes) {
+  if (available_bytes <= 0) available_bytes = 0.9 * physicalMemoryBytes();
+  if (available_bytes <= 0) return;  // unknown: nothing to compare with
+  const ResourceEstimate e = estimateResources(job, area_mm2);
+  if (e.peak_memory_bytes <= available_bytes) return;
+  const auto gb = [](double bytes) { return formatNumber(std::round(bytes / 1e8) / 10) + " GB"; };
+  throw InputError(job.source + ": this job needs about " + gb(e.peak_memory_bytes) + " (" +
+                   formatNumber(std::round(e.solid_voxels / 1e5) / 10) + " M solid voxels at solid.voxel_size_mm = " +
+                   formatNumber(job.structural.solid.voxel_size_mm) + ", " + formatNumber(std::round(e.fea_elements / 1e5) / 10) +
+                   " M FEA elements at fea.voxel_size_mm = " + formatNumber(job.structural.analysis.voxel_size_mm) + ", on " +
+                   formatNumber(std::round(area_mm2)) + " mm^2 of cast region), over the " + gb(available_bytes) +
+                   " this machine can give it: use coarser voxels or a smaller region");
+}
+
 /// The structural options of the job with the material's constants in place.
 solid::StructuralOptions structuralOptions(const DesignJob& job, const Progress& progress) {
   solid::StructuralOptions so = job.structural;
@@ -104,6 +139,7 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   } catch (const InputError& e) {
     throw InputError(job.source + ": " + e.what());
   }
+  checkResources(job, mesh::totalArea(r.region));
   const BodyPart part = bodyPart(job);
   const std::string part_name(sample::bodyPartName(part));
   thermal::Capture capture;

@@ -77,6 +77,27 @@ struct DesignResult {
   Timings timings;
 };
 
+/// What a job's grids will need, estimated from the cast region's area before any heavy work. The
+/// peak is the solid stage's narrow-band level sets or the FEA's multigrid, whichever is larger, over
+/// a base; the constants were measured on this project's forearm designs (docs/reliability.md):
+///   solid voxels = A (t_max + 6 h) / h^3 (the shell and OpenVDB's 3-voxel bands on both sides),
+///                  ~122 bytes each at the peak, ~1.9 us each on 2 cores;
+///   FEA elements = A t_max / h_fea^3 (an upper bound: the band P covers part of the region), ~1 KB each;
+///   base ~0.4 GB.
+struct ResourceEstimate {
+  double solid_voxels = 0;
+  double fea_elements = 0;
+  double peak_memory_bytes = 0;
+  double solid_seconds = 0;  ///< the level-set work of one solid build, on this project's 2-core machine
+};
+ResourceEstimate estimateResources(const DesignJob& job, double region_area_mm2);
+/// This machine's physical memory, bytes.
+double physicalMemoryBytes();
+/// Refuses (InputError naming the fields and both figures) a job whose estimated peak exceeds
+/// `available_bytes` (default: 90 % of this machine's physical memory). runDesign calls it once the
+/// region is known, before the thermal, pattern and solid work.
+void checkResources(const DesignJob& job, double region_area_mm2, double available_bytes = 0);
+
 /// The structural options runDesign uses: the job's, with the material's constants in place (its
 /// yield for sigma_bar, its density for the weight, E and nu for the FEA), the level set kept for the
 /// split and the final solid's checks left to runDesign (beside the uniform comparison).

@@ -149,6 +149,23 @@ TEST(Faults, a_scan_in_metres_and_a_micrometre_voxel_are_refused_at_once) {
   EXPECT_EQ(r.output.find("ArithmeticError"), std::string::npos) << r.output;
 }
 
+TEST(Faults, a_job_larger_than_this_machine_is_refused_before_the_work) {
+  // A 0.1 mm solid on the forearm sample needs ~42 GB (design::estimateResources): refused on a
+  // machine with less than ~47 GB; elsewhere the job would run, so the test is skipped.
+  const double memory_gb = double(::sysconf(_SC_PHYS_PAGES)) * double(::sysconf(_SC_PAGE_SIZE)) / 1e9;
+  if (memory_gb > 40) GTEST_SKIP() << "this machine has " << memory_gb << " GB: the job would fit";
+  const fs::path dir = scratchDir("cli_faults_memory");
+  castforge::test::CommandResult r;
+  const double s = secondsOf([&] {
+    r = runCommand(exe() + " design --sample forearm --solid-voxel 0.1 -o " + (dir / "o").string() + " 2>&1");
+  });
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("this job needs about"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("solid.voxel_size_mm = 0.1"), std::string::npos) << r.output;
+  EXPECT_LT(s, 5.0);  // the sample and its region first (~1 s), then the refusal
+  EXPECT_FALSE(fs::exists(dir / "o"));
+}
+
 TEST(Faults, contradictions_negative_counts_and_folders_are_refused_with_exit_2) {
   const fs::path dir = scratchDir("cli_faults_refusals");
   struct Case {

@@ -139,3 +139,39 @@ TEST(DesignJob, the_material_sets_stiffness_density_and_yield_for_every_stage) {
   }
   EXPECT_THROW(fea::parseMaterialPreset("steel", "--material"), InputError);
 }
+
+namespace castforge::design {
+namespace {
+
+TEST(DesignResources, the_estimate_refuses_what_cannot_fit_before_any_work) {
+  DesignJob job;
+  job.input = SampleInput{};
+  job.output = "o";
+  // The measurement behind the constants: the 24k-triangle forearm region, 52,600 mm^2, t_max 4 mm,
+  // h = 0.5 mm peaked at 0.78 GB and h = 0.3 mm at 1.80 GB (docs/reliability.md).
+  job.structural.t_max_mm = 4;
+  job.structural.solid.voxel_size_mm = 0.5;
+  ResourceEstimate e = estimateResources(job, 52600);
+  EXPECT_NEAR(e.peak_memory_bytes / 1e9, 0.78, 0.1);
+  job.structural.solid.voxel_size_mm = 0.3;
+  e = estimateResources(job, 52600);
+  EXPECT_NEAR(e.peak_memory_bytes / 1e9, 1.80, 0.15);
+  // The defaults fit 8 GB; a 0.1 mm solid on the same region (~350 M voxels) does not, and the
+  // message names the field and both figures.
+  job.structural.t_max_mm = 6;
+  job.structural.solid.voxel_size_mm = 0.5;
+  EXPECT_NO_THROW(checkResources(job, 52600, 8e9));
+  job.structural.solid.voxel_size_mm = 0.1;
+  try {
+    checkResources(job, 52600, 8e9);
+    FAIL() << "a 0.1 mm solid should not fit 8 GB";
+  } catch (const InputError& error) {
+    const std::string what = error.what();
+    EXPECT_NE(what.find("solid.voxel_size_mm = 0.1"), std::string::npos) << what;
+    EXPECT_NE(what.find("over the 8 GB"), std::string::npos) << what;
+  }
+  EXPECT_GT(physicalMemoryBytes(), 1e9);
+}
+
+}  // namespace
+}  // namespace castforge::design
