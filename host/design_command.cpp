@@ -18,6 +18,7 @@
 #include "design/design_folder.h"
 #include "design/design_job.h"
 #include "fea/material.h"
+#include "mesh/mesh_io.h"
 #include "sample/body_part.h"
 
 namespace castforge::cli {
@@ -86,6 +87,8 @@ std::string summary(const design::DesignResult& r, const fs::path& out) {
   std::snprintf(line, sizeof line, "  uniform thickness   %8s %8s %10.1f %9.2f %15.0f   (t = %.2f mm)\n", "", "", r.uniform.solid.weight_g,
                 r.uniform.analysis.peak_von_mises_mpa, r.uniform.analysis.stiffness_n_per_mm, r.uniform.thickness_mm);
   s << line;
+  if (const auto* scan = std::get_if<design::ScanInput>(&r.job.input); scan && scan->synthetic_thermal)
+    s << "  temperatures        synthetic (--thermal synthetic): not measured on this patient\n";
   const auto& t = r.structural.thickness_mm;
   std::snprintf(line, sizeof line, "  thickness %.2f..%.2f mm after %zu FEA runs (%s); %d pins, %d strap slots; %.1f s\n",
                 *std::min_element(t.begin(), t.end()), *std::max_element(t.begin(), t.end()), r.structural.history.size(),
@@ -97,7 +100,7 @@ std::string summary(const design::DesignResult& r, const fs::path& out) {
 /// The command line's flags; each one given overrides the job file's field.
 struct Flags {
   std::string job_file;
-  std::optional<std::string> sample, mesh, body_part, capture, thermal, region, output, material, side;
+  std::optional<std::string> sample, mesh, units, body_part, capture, thermal, region, output, material, side;
   std::optional<std::size_t> cells, triangles;
   std::optional<double> r, lambda, t_min, t_max, delta_t, sigma_bar, safety_factor, load_n, split_angle, solid_voxel, fea_voxel;
   std::optional<uint64_t> seed;
@@ -129,17 +132,18 @@ design::DesignJob jobFrom(const Flags& f) {
   }
   if (auto* s = std::get_if<design::SampleInput>(&job.input)) {
     set(s->triangles, f.triangles);
-    if (f.body_part || f.capture || f.thermal || f.region)
-      throw InputError("--body-part, --capture, --thermal and --region are for --mesh; a sample brings its own");
+    if (f.body_part || f.capture || f.thermal || f.region || f.units)
+      throw InputError("--body-part, --units, --capture, --thermal and --region are for --mesh; a sample brings its own");
   } else if (auto* scan = std::get_if<design::ScanInput>(&job.input)) {
     if (f.triangles) throw InputError("--triangles is for --sample");
     if (f.body_part) scan->part = sample::parseBodyPart(*f.body_part);
+    if (f.units) scan->scale_to_mm = mesh::unitScaleToMm(*f.units, "--units");
     if (f.capture && f.thermal && *f.thermal == "synthetic")
       throw InputError("--capture " + *f.capture + " contradicts --thermal synthetic (give one of them)");
     if (f.thermal && *f.thermal != "synthetic" && *f.thermal != "capture")
       throw InputError("--thermal " + *f.thermal + ": must be synthetic or capture");
-    if (f.thermal && *f.thermal == "synthetic") scan->capture.reset();
-    if (f.capture) scan->capture = fs::path(*f.capture);
+    if (f.thermal && *f.thermal == "synthetic") scan->capture.reset(), scan->synthetic_thermal = true;
+    if (f.capture) scan->capture = fs::path(*f.capture), scan->synthetic_thermal = false;
     if (f.thermal && *f.thermal == "capture" && !scan->capture) throw InputError("--thermal capture needs --capture capture.json");
     if (f.region) scan->region = regionFlag(*f.region);
   }
@@ -180,8 +184,9 @@ void addDesignCommand(CLI::App& app) {
   cmd->add_option("--triangles", f->triangles, "--sample: triangles of the sample (default 120000)")->check(kNotNegative);
   cmd->add_option("--mesh", f->mesh, "A scan (STL, OBJ, PLY, OFF; mm)");
   cmd->add_option("--body-part", f->body_part, "--mesh: forearm, lower-leg or neck (alpha of Eq. 2)");
+  cmd->add_option("--units", f->units, "input.units: the scan's unit, mm (default), cm, m or in");
   cmd->add_option("--capture", f->capture, "--mesh: capture.json of the thermal images (docs/capture-format.md)");
-  cmd->add_option("--thermal", f->thermal, "--mesh: 'synthetic' to generate a plausible capture instead of --capture");
+  cmd->add_option("--thermal", f->thermal, "--mesh: 'synthetic' to invent a plausible capture (for trying the tool; every output says so); a scan needs this or --capture");
   cmd->add_option("--region", f->region,
                   "--mesh: auto (trim to the tube along the limb axis, cutting input.region_margin_fraction of the "
                   "length off each end), none, or cutting planes 'px,py,pz,nx,ny,nz;px,py,pz,nx,ny,nz' (mm, the side the "

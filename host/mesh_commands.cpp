@@ -12,13 +12,7 @@ namespace castforge::cli {
 
 namespace {
 
-double unitScale(const std::string& units) {
-  if (units == "mm") return 1.0;
-  if (units == "cm") return 10.0;
-  if (units == "m") return 1000.0;
-  if (units == "in") return 25.4;
-  throw InputError("--units " + units + ": expected mm, cm, m or in");
-}
+double unitScale(const std::string& units) { return mesh::unitScaleToMm(units, "--units"); }
 
 nlohmann::json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 

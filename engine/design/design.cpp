@@ -145,6 +145,9 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   thermal::Capture capture;
   const auto* scan_input = std::get_if<ScanInput>(&job.input);
   if (scan_input && scan_input->capture) capture = thermal::loadCapture(*scan_input->capture, r.region);
+  if (scan_input && scan_input->synthetic_thermal)
+    r.warnings.push_back("thermal: the temperatures are synthetic (input.thermal = synthetic): the pattern follows "
+                         "invented skin temperatures, not this patient's");
   r.timings.input_s = lap.lap();
   if (!scan_input || !scan_input->capture) {
     reportProgress(progress, "synthetic capture", 0);
@@ -193,7 +196,11 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
 
   reportProgress(progress, "uniform pattern", 0);
   try {
-    r.baseline = pattern::uniformBaseline(optimizer, po, r.optimized.energies.covered_area);
+    r.baseline = pattern::uniformBaselineAnyWidth(optimizer, sensitivity.C, uniform_rho, po, r.optimized.energies.covered_area);
+    if (r.baseline->band_width_mm != po.band_width_mm)
+      r.warnings.push_back("uniform pattern: no cell count reaches A(P) at r = " + formatNumber(po.band_width_mm) +
+                           " mm on this region; the baseline uses r = " + formatNumber(r.baseline->band_width_mm) +
+                           " mm to expose the same skin area");
   } catch (const InputError& e) {
     r.warnings.push_back(std::string("no uniform pattern baseline: ") + e.what());
   }
@@ -237,7 +244,8 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   r.solid_fields = r.structural.solid.solid;
   tbb::parallel_invoke(
       [&] {
-        if (r.baseline) r.uniform_band = pattern::makeCellBand(solver, r.region, r.baseline->pattern.tessellation, po.band_width_mm, fixings);
+        if (r.baseline)
+          r.uniform_band = pattern::makeCellBand(solver, r.region, r.baseline->pattern.tessellation, r.baseline->band_width_mm, fixings);
         r.surface = tessellatedSurface(r.region, r.band, r.optimized.tessellation, r.uniform_band ? &*r.uniform_band : nullptr,
                                        r.baseline ? &r.baseline->pattern.tessellation : nullptr);
       },

@@ -8,6 +8,7 @@
 #include "core/json_fields.h"
 #include "core/text.h"
 #include "fea/load_case.h"
+#include "mesh/mesh_io.h"
 
 namespace castforge::design {
 
@@ -22,14 +23,6 @@ DesignJob::DesignJob() {
 
 BodyPart bodyPart(const DesignJob& job) {
   return std::visit([](const auto& in) { return in.part; }, job.input);
-}
-
-double unitScale(const std::string& units, const std::string& field) {
-  if (units == "mm") return 1.0;
-  if (units == "cm") return 10.0;
-  if (units == "m") return 1000.0;
-  if (units == "in") return 25.4;
-  throw InputError(field + " = " + units + " must be mm, cm, m or in");
 }
 
 namespace {
@@ -60,6 +53,11 @@ void validateJobFields(const DesignJob& job) {
     check::positive(scan.scale_to_mm, "input", "scale_to_mm");
     if (scan.capture && scan.capture->empty()) throw InputError("input.capture must name a capture.json");
     validateRegion(scan.region);
+    if (!scan.capture && !scan.synthetic_thermal)
+      throw InputError("input.mesh needs thermal input: input.capture (--capture capture.json: the patient's thermal "
+                       "images) or input.thermal = synthetic (--thermal synthetic: invented temperatures, for trying the tool)");
+    if (scan.capture && scan.synthetic_thermal)
+      throw InputError("input.capture contradicts input.thermal = synthetic (give one of them)");
   }
   // The job file spells two of PatternOptions' fields its own way (cells, r_mm): checked under those
   // names first, so a message names the field the user wrote.
@@ -163,7 +161,7 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
     } else {
       ScanInput scan;
       scan.mesh = mesh;
-      scan.scale_to_mm = unitScale(units, source + ": input.units");
+      scan.scale_to_mm = mesh::unitScaleToMm(units, source + ": input.units");
       if (body_part.empty())
         throw InputError(source + ": input.body_part is required with input.mesh (forearm, lower-leg or neck: it sets alpha of Eq. 2)");
       scan.part = sample::parseBodyPart(body_part);
@@ -173,6 +171,7 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
       if (thermal == "synthetic" && !capture.empty())
         throw InputError(source + ": input.capture = " + capture + " contradicts input.thermal = synthetic (give one of them)");
       if (!capture.empty()) scan.capture = fs::path(capture);
+      scan.synthetic_thermal = thermal == "synthetic";
       scan.region = region;
       job.input = scan;
     }

@@ -64,9 +64,12 @@ struct ScanInput {
   double scale_to_mm = 1;             ///< the file's unit in mm: mm 1, cm 10, m 1000, in 25.4
   BodyPart part = BodyPart::Forearm;  ///< sets alpha of Eq. 2 and the synthetic capture's anatomy
   Region region = AutoRegion{};
-  /// The thermal capture (capture.json, docs/capture-format.md); none: a synthetic capture is
-  /// rendered for the scan (for trying the tool without a thermal camera).
+  /// The thermal capture (capture.json, docs/capture-format.md).
   std::optional<std::filesystem::path> capture;
+  /// input.thermal = synthetic (--thermal synthetic): a synthetic capture is rendered for the scan
+  /// (for trying the tool without a thermal camera), and every output says so. A scan needs this or
+  /// a capture: temperatures are never invented silently.
+  bool synthetic_thermal = false;
 };
 
 using Input = std::variant<SampleInput, ScanInput>;
@@ -104,7 +107,5 @@ DesignJob readDesignJob(const std::filesystem::path& path);
 /// The same from JSON text; `source` names it in messages.
 DesignJob parseDesignJob(const std::string& json_text, const std::string& source);
 
-/// "mm", "cm", "m", "in" -> mm per unit; InputError naming `field` for anything else.
-double unitScale(const std::string& units, const std::string& field);
 
 }  // namespace castforge::design

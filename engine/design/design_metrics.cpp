@@ -141,6 +141,7 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
                                                  {"E_T", r.baseline->pattern.energies.E_T},
                                                  {"cells", r.baseline->pattern.cells_end},
                                                  {"initial_cells", r.baseline->cells},
+                                                 {"band_width_mm", r.baseline->band_width_mm},
                                                  {"lambda", 0},
                                                  {"tolerance_met", r.baseline->tolerance_met},
                                                  {"trials", baseline_trials}}

@@ -76,7 +76,11 @@ PatternJobResult runPatternJob(const PatternJob& job, const Progress& progress) 
   if (job.baseline) {
     t = Timer();
     try {
-      r.baseline = pattern::uniformBaseline(surface, C, rho, options, r.optimized.energies.covered_area);
+      pattern::PatternOptimizer optimizer(surface, C, rho, options.band_width_mm, options.backend);
+      r.baseline = pattern::uniformBaselineAnyWidth(optimizer, C, rho, options, r.optimized.energies.covered_area);
+      if (r.baseline->band_width_mm != options.band_width_mm)
+        r.warnings.push_back("uniform baseline: no cell count reaches A(P) at r = " + formatNumber(options.band_width_mm) +
+                             " mm; it uses r = " + formatNumber(r.baseline->band_width_mm) + " mm to cover the same area");
     } catch (const InputError& e) {
       // The optimized pattern stands on its own; say why there is nothing to compare it with.
       r.baseline_error = e.what();
@@ -84,7 +88,7 @@ PatternJobResult runPatternJob(const PatternJob& job, const Progress& progress) 
     }
     r.search_ms = t.milliseconds();
     if (r.baseline) {
-      r.uniform_band = pattern::makeCellBand(solver, surface, r.baseline->pattern.tessellation, options.band_width_mm);
+      r.uniform_band = pattern::makeCellBand(solver, surface, r.baseline->pattern.tessellation, r.baseline->band_width_mm);
       r.baseline_ms = r.search_ms + r.uniform_band->ms;
       if (!r.baseline->tolerance_met)
         r.warnings.push_back("uniform baseline: no cell count matched A(P) within 1 %; the closest (" +
@@ -107,6 +111,7 @@ nlohmann::json patternJobMetrics(const PatternJob& job, const PatternJobResult& 
                         {"max_iterations", trial.max_iterations},
                         {"covered_area_mm2", std::isnan(trial.covered_area_mm2) ? json(nullptr) : json(trial.covered_area_mm2)}});
     uniform["lambda"] = 0;
+    uniform["band_width_mm"] = r.baseline->band_width_mm;
     uniform["target_covered_area_mm2"] = r.baseline->target_covered_area_mm2;
     uniform["relative_error"] = r.baseline->relativeError();
     uniform["tolerance"] = 0.01;

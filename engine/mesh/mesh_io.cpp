@@ -560,6 +560,14 @@ std::vector<std::string> ReadReport::messages() const {
   return m;
 }
 
+double unitScaleToMm(const std::string& units, const std::string& field) {
+  if (units == "mm") return 1.0;
+  if (units == "cm") return 10.0;
+  if (units == "m") return 1000.0;
+  if (units == "in") return 25.4;
+  throw InputError(field + " = " + units + " must be mm, cm, m or in");
+}
+
 TriangleMesh readMesh(const std::filesystem::path& path, const ReadOptions& options, ReadReport* report) {
   const std::string name = path.string();
   const std::string ext = lowerExtension(path);

@@ -25,6 +25,11 @@ namespace castforge::mesh {
 /// millimetres and no limb is 5 mm across, so such a file is almost surely in metres.
 inline constexpr double kMinMeshDiagonalMm = 5.0;
 
+/// "mm", "cm", "m", "in" -> mm per unit (ReadOptions::scale); InputError "<field> = <units> must be
+/// mm, cm, m or in" for anything else. The one rule behind the job file's input.units and every
+/// command's --units.
+double unitScaleToMm(const std::string& units, const std::string& field);
+
 struct ReadOptions {
   /// Multiplies every coordinate: file units -> mm (a file in metres needs 1000, the CLI's `--units m`).
   double scale = 1.0;

@@ -136,10 +136,12 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
           past_peak |= n > peak && !std::isnan(f) && f + aim < 0.9 * (tried[peak] + aim);
         const std::size_t limit = infeasible_from - 1;
         if (*lo >= limit || past_peak)
-          throw InputError("uniform baseline: target A(P) = " + area(target) + " is above what 1.." + std::to_string(max_cells) +
-                           " cells reach: the most any of " + std::to_string(result.history.size()) + " trials covered is " +
-                           area(tried[peak] + aim) + " (" + std::to_string(peak) + " cells)" +
-                           (infeasible_from <= max_cells ? "; from " + std::to_string(infeasible_from) + " cells on none can be hollowed" : ""));
+          throw BaselineOutOfReach(
+              "uniform baseline: target A(P) = " + area(target) + " is above what 1.." + std::to_string(max_cells) +
+                  " cells reach: the most any of " + std::to_string(result.history.size()) + " trials covered is " +
+                  area(tried[peak] + aim) + " (" + std::to_string(peak) + " cells)" +
+                  (infeasible_from <= max_cells ? "; from " + std::to_string(infeasible_from) + " cells on none can be hollowed" : ""),
+              tried[peak] + aim);
         const double grow = std::sqrt(double(*lo)) * aim / (tried[*lo] + aim);  // A ~ sqrt(n) through 0
         double s = secant && *secant > std::sqrt(double(*lo)) ? *secant : grow;
         s = std::min(s, 2 * std::sqrt(double(*lo)));  // at most 4x the cells per step
@@ -178,7 +180,10 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
       bracket(lo, hi);
       const std::string trials = " (" + std::to_string(result.history.size()) + " trials; the closest: " + std::to_string(closest) +
                                  " cells give " + area(tried[closest] + aim) + ")";
-      if (!hi) throw InputError("uniform baseline: target A(P) = " + area(target) + " is above what 1.." + std::to_string(max_cells) + " cells reach" + trials);
+      if (!hi)
+        throw BaselineOutOfReach("uniform baseline: target A(P) = " + area(target) + " is above what 1.." +
+                                     std::to_string(max_cells) + " cells reach" + trials,
+                                 tried[closest] + aim);
       if (!lo) throw InputError("uniform baseline: target A(P) = " + area(target) + " is below what 1.." + std::to_string(max_cells) + " cells reach" + trials);
     }
     return closest;
@@ -200,8 +205,34 @@ UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOption
   CASTFORGE_ASSERT(best.has_value(), "uniform baseline: no feasible trial");
   result.pattern = std::move(*best);
   result.cells = best_cells;
+  result.band_width_mm = options.band_width_mm;
   result.tolerance_met = std::abs(result.pattern.energies.covered_area - target) <= tolerance * target;
   return result;
+}
+
+UniformBaselineResult uniformBaselineAnyWidth(PatternOptimizer& optimizer, const std::vector<double>& C,
+                                              const std::vector<double>& rho, PatternOptions options,
+                                              double target_covered_area_mm2, double tolerance, int search_iterations,
+                                              int max_widenings) {
+  try {
+    return uniformBaseline(optimizer, options, target_covered_area_mm2, tolerance, search_iterations);
+  } catch (const BaselineOutOfReach& first) {
+    double most = first.most_covered_mm2;
+    std::string last = first.what();
+    for (int k = 0; k < max_widenings && most > 0; ++k) {
+      // A(P) grows about linearly with r at a fixed cell count (the band is ~2 r wide along the
+      // boundaries): widen by the shortfall, 5 % over so that the search can bracket the target.
+      options.band_width_mm *= 1.05 * target_covered_area_mm2 / most;
+      PatternOptimizer wider(optimizer.mesh(), C, rho, options.band_width_mm, options.backend);
+      try {
+        return uniformBaseline(wider, options, target_covered_area_mm2, tolerance, search_iterations);
+      } catch (const BaselineOutOfReach& again) {
+        most = again.most_covered_mm2;
+        last = again.what();
+      }
+    }
+    throw BaselineOutOfReach(last + " (also with the band widened to r = " + formatNumber(options.band_width_mm) + " mm)", most);
+  }
 }
 
 }  // namespace castforge::pattern

@@ -18,8 +18,10 @@
 // found (usually one); only a full-length trial is returned.
 
 #include <cstddef>
+#include <string>
 #include <vector>
 
+#include "core/error.h"
 #include "mesh/triangle_mesh.h"
 #include "pattern/hollowed_voronoi.h"
 
@@ -33,6 +35,7 @@ struct UniformBaselineTrial {
 
 struct UniformBaselineResult {
   PatternResult pattern;                     ///< the trial returned: lambda = 0, options.initial_cells = cells
+  double band_width_mm = 0;                  ///< the r it used (wider than asked when uniformBaselineAnyWidth widened it)
   std::size_t cells = 0;                     ///< its initial cells n
   double target_covered_area_mm2 = 0;        ///< what was asked, mm^2
   std::vector<UniformBaselineTrial> history; ///< every trial, in the order run
@@ -42,6 +45,16 @@ struct UniformBaselineResult {
   double relativeError() const {
     return target_covered_area_mm2 > 0 ? (pattern.energies.covered_area - target_covered_area_mm2) / target_covered_area_mm2 : 0;
   }
+};
+
+/// The target is above what any cell count reaches at the band width tried (a finely resolved scan
+/// whose optimized pattern covers more than every uniform CVT of that r): `most_covered_mm2` is the
+/// largest A(P) a trial reached.
+class BaselineOutOfReach : public InputError {
+ public:
+  BaselineOutOfReach(const std::string& message, double most_covered_mm2)
+      : InputError(message), most_covered_mm2(most_covered_mm2) {}
+  double most_covered_mm2;
 };
 
 /// Searches the initial cell count n in 1..F/4, starting from options.initial_cells (clamped to that
@@ -62,5 +75,16 @@ UniformBaselineResult uniformBaseline(const mesh::TriangleMesh& mesh, const std:
 /// options.backend must match it): every trial reuses its preparation.
 UniformBaselineResult uniformBaseline(PatternOptimizer& optimizer, PatternOptions options, double target_covered_area_mm2,
                                       double tolerance = 0.01, int search_iterations = 12);
+
+/// uniformBaseline on `optimizer` (prepared for options.band_width_mm), and, when the target is out of
+/// reach there (BaselineOutOfReach), again with the band widened by the shortfall (r x 1.05 target /
+/// most covered, each width with its own preparation) up to `max_widenings` times, so that the
+/// comparison at equal covered area exists on every input; `band_width_mm` of the result says which r
+/// it took. A cell band of half-width r and its uniform twin of half-width r' then expose the same
+/// skin area; the optimized pattern keeps its r.
+UniformBaselineResult uniformBaselineAnyWidth(PatternOptimizer& optimizer, const std::vector<double>& C,
+                                              const std::vector<double>& rho, PatternOptions options,
+                                              double target_covered_area_mm2, double tolerance = 0.01,
+                                              int search_iterations = 12, int max_widenings = 3);
 
 }  // namespace castforge::pattern

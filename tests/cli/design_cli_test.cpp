@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <nlohmann/json.hpp>
 
@@ -124,7 +125,16 @@ TEST(CliDesign, a_real_lower_leg_scan_with_a_synthetic_capture_gives_a_cast) {
                             " --body-part lower-leg --thermal synthetic --cells 300 --fea-voxel 2 -o " + out.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("region auto"), std::string::npos) << r.output;  // says what it cut
+  // Invented temperatures are said so: on stderr, in the table and in metrics.json.
+  EXPECT_NE(r.output.find("warning: thermal: the temperatures are synthetic"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("temperatures        synthetic (--thermal synthetic): not measured on this patient"),
+            std::string::npos)
+      << r.output;
   const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  EXPECT_EQ(m["input"]["thermal"], "synthetic");
+  bool said = false;
+  for (const auto& w : m["warnings"]) said = said || w.get<std::string>().find("temperatures are synthetic") != std::string::npos;
+  EXPECT_TRUE(said) << m["warnings"].dump();
   EXPECT_EQ(m["input"]["body_part"], "lower-leg");
   EXPECT_GT(m["input"]["triangles"].get<int>(), 10000);  // the auto region keeps most of the 15k-triangle scan
   EXPECT_GT(m["optimized"]["weight_g"].get<double>(), 0);
@@ -149,4 +159,56 @@ TEST(CliDesign, the_neck_sample_gives_two_closed_halves_with_pins_and_slots_on_e
   EXPECT_NEAR(m["halves"]["plane_normal"][2].get<double>(), 0.0, 1e-6);
   expectClosedManifold(mesh::readMesh(out / "half_a.stl"), "neck half_a.stl");
   expectClosedManifold(mesh::readMesh(out / "half_b.stl"), "neck half_b.stl");
+}
+
+TEST(CliDesign, a_scan_in_metres_is_read_with_units_m) {
+  const fs::path dir = scratchDir("cli_design_units");
+  auto r = runCommand(exe() + " sample forearm --triangles 6000 -o " + (dir / "arm.obj").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  {  // the same forearm in metres
+    std::ifstream in(dir / "arm.obj");
+    std::ofstream out(dir / "arm_m.obj");
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.rfind("v ", 0) == 0) {
+        std::istringstream s(line.substr(2));
+        double x, y, z;
+        s >> x >> y >> z;
+        out << "v " << x / 1000 << " " << y / 1000 << " " << z / 1000 << "\n";
+      } else {
+        out << line << "\n";
+      }
+    }
+  }
+  const std::string scan = " design --mesh " + (dir / "arm_m.obj").string() + " --body-part forearm --thermal synthetic";
+  r = runCommand(exe() + scan + " -o " + (dir / "o1").string() + " 2>&1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--units m"), std::string::npos) << r.output;  // the advice names a flag design has
+  // With --units m the scan reads as the forearm it is: the region is cut, and a cell count too large
+  // for it is then refused (before any thermal or pattern work), naming the region's own triangle count.
+  r = runCommand(exe() + scan + " --units m --cells 100000 -o " + (dir / "o2").string() + " 2>&1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("pattern.cells = 100000 must be at most"), std::string::npos) << r.output;
+  r = runCommand(exe() + " design --sample forearm --units m -o " + (dir / "o3").string() + " 2>&1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("are for --mesh"), std::string::npos) << r.output;
+}
+
+TEST(CliDesign, the_openlimb_skin_gets_a_uniform_baseline_of_the_same_covered_area) {
+  // Its optimized pattern covers more than any uniform CVT at r = 1.5 mm reaches: the baseline widens
+  // its band (pattern::uniformBaselineAnyWidth) rather than leaving the comparison out.
+  CASTFORGE_SKIP_WITHOUT_SHARED_DATA();
+  const fs::path scan = CASTFORGE_SHARED_MESH("lower-leg-openlimb-mean-skin.stl");
+  const fs::path out = scratchDir("cli_design_openlimb") / "out";
+  const auto r = runCommand(exe() + " design --mesh " + scan.string() +
+                            " --body-part lower-leg --thermal synthetic --fea-voxel 2 --sigma-bar 40 -o " + out.string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  ASSERT_FALSE(m["uniform_pattern"].is_null()) << m["warnings"].dump();
+  EXPECT_TRUE(m["uniform_pattern"]["tolerance_met"].get<bool>());
+  EXPECT_NEAR(m["uniform_pattern"]["coverage"].get<double>(), m["optimized"]["coverage"].get<double>(),
+              0.01 * m["optimized"]["coverage"].get<double>());
+  EXPECT_GE(m["uniform_pattern"]["band_width_mm"].get<double>(), 1.5);
+  // The paper's claim on a real scan: less covered sensitivity than the uniform pattern of equal area.
+  EXPECT_LT(m["optimized"]["E_T"].get<double>(), m["uniform_pattern"]["E_T"].get<double>());
 }

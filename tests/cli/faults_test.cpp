@@ -179,6 +179,9 @@ TEST(Faults, contradictions_negative_counts_and_folders_are_refused_with_exit_2)
       {" design " + (dir / "margin.json").string(), "input.region_margin_fraction = 0.6 applies to input.mesh only"},
       {" design --mesh x.stl --body-part forearm --capture c.json --thermal synthetic -o " + (dir / "o").string(),
        "contradicts --thermal synthetic"},
+      {" design --mesh x.stl --body-part forearm -o " + (dir / "o").string(),
+       "input.mesh needs thermal input: input.capture (--capture capture.json: the patient's thermal images) or "
+       "input.thermal = synthetic (--thermal synthetic"},
   };
   for (const Case& c : cases) {
     const auto r = runCommand(exe() + c.args + " 2>&1");

@@ -67,6 +67,8 @@ TEST(DesignJob, a_bad_field_is_refused_with_its_path_and_value_before_any_work) 
       {R"({"input": {"mesh": "x.stl", "body_part": "forearm", "thermal": "synthetic", "capture": "c.json"}, "output": "o"})",
        "contradicts"},
       {R"({"input": {"sample": "forearm"}})", "output is required"},
+      {R"({"input": {"mesh": "x.stl", "body_part": "forearm"}, "output": "o"})",
+       "job.json: input.mesh needs thermal input: input.capture (--capture capture.json"},
   };
   for (const Case& c : cases) {
     const auto start = std::chrono::steady_clock::now();
@@ -108,9 +110,9 @@ TEST(DesignJob, the_job_file_maps_onto_the_stage_options) {
   EXPECT_DOUBLE_EQ(job.split.angle_deg, 30);
   EXPECT_NO_THROW(validate(job));
 
-  const DesignJob masked = parseDesignJob(R"({"input": {"mesh": "s.ply", "body_part": "neck", "region": {"mask": "keep"}}, "output": "o"})", "j");
+  const DesignJob masked = parseDesignJob(R"({"input": {"mesh": "s.ply", "body_part": "neck", "thermal": "synthetic", "region": {"mask": "keep"}}, "output": "o"})", "j");
   EXPECT_EQ(std::get<MaskRegion>(std::get<ScanInput>(masked.input).region).property, "keep");
-  const DesignJob whole = parseDesignJob(R"({"input": {"mesh": "s.ply", "body_part": "neck", "region": "none"}, "output": "o"})", "j");
+  const DesignJob whole = parseDesignJob(R"({"input": {"mesh": "s.ply", "body_part": "neck", "thermal": "synthetic", "region": "none"}, "output": "o"})", "j");
   EXPECT_TRUE(std::holds_alternative<WholeScan>(std::get<ScanInput>(whole.input).region));
 }
 
