@@ -165,21 +165,9 @@ TEST(CliDesign, a_scan_in_metres_is_read_with_units_m) {
   const fs::path dir = scratchDir("cli_design_units");
   auto r = runCommand(exe() + " sample forearm --triangles 6000 -o " + (dir / "arm.obj").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  {  // the same forearm in metres
-    std::ifstream in(dir / "arm.obj");
-    std::ofstream out(dir / "arm_m.obj");
-    std::string line;
-    while (std::getline(in, line)) {
-      if (line.rfind("v ", 0) == 0) {
-        std::istringstream s(line.substr(2));
-        double x, y, z;
-        s >> x >> y >> z;
-        out << "v " << x / 1000 << " " << y / 1000 << " " << z / 1000 << "\n";
-      } else {
-        out << line << "\n";
-      }
-    }
-  }
+  // the same forearm in metres
+  castforge::test::writeScaledObj(dir / "arm.obj", dir / "arm_m.obj", 1.0 / 1000);
+
   const std::string scan = " design --mesh " + (dir / "arm_m.obj").string() + " --body-part forearm --thermal synthetic";
   r = runCommand(exe() + scan + " -o " + (dir / "o1").string() + " 2>&1");
   EXPECT_EQ(r.exit_code, 2) << r.output;

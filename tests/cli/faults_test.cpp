@@ -114,21 +114,9 @@ TEST(Faults, a_scan_in_metres_and_a_micrometre_voxel_are_refused_at_once) {
   const fs::path dir = scratchDir("cli_faults_units");
   auto r = runCommand(exe() + " sample forearm --triangles 4000 -o " + (dir / "arm.obj").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  {  // The same forearm 40 times larger: 10 m long (a unit mistake).
-    std::ifstream in(dir / "arm.obj");
-    std::ofstream out(dir / "big.obj");
-    std::string line;
-    while (std::getline(in, line)) {
-      if (line.rfind("v ", 0) == 0) {
-        std::istringstream s(line.substr(2));
-        double x, y, z;
-        s >> x >> y >> z;
-        out << "v " << 40 * x << " " << 40 * y << " " << 40 * z << "\n";
-      } else {
-        out << line << "\n";
-      }
-    }
-  }
+  // The same forearm 40 times larger: 10 m long (a unit mistake).
+  castforge::test::writeScaledObj(dir / "arm.obj", dir / "big.obj", 40);
+
   double s = secondsOf([&] {
     r = runCommand(exe() + " design --mesh " + (dir / "big.obj").string() + " --body-part forearm --thermal synthetic -o " +
                    (dir / "big").string() + " 2>&1");

@@ -1,12 +1,12 @@
 #include "support/test_support.h"
 
-#include <fstream>
-#include <sstream>
-
 #include <sys/wait.h>
 
 #include <array>
 #include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <string>
 
 namespace castforge::test {
 
@@ -39,6 +39,23 @@ std::string readFile(const std::filesystem::path& path) {
   std::stringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+void writeScaledObj(const std::filesystem::path& in_path, const std::filesystem::path& out_path, double factor) {
+  std::ifstream in(in_path);
+  std::ofstream out(out_path);
+  out.precision(12);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind("v ", 0) == 0) {
+      std::istringstream s(line.substr(2));
+      double x, y, z;
+      s >> x >> y >> z;
+      out << "v " << factor * x << " " << factor * y << " " << factor * z << "\n";
+    } else {
+      out << line << "\n";
+    }
+  }
 }
 
 }  // namespace castforge::test

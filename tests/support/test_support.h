@@ -34,6 +34,10 @@ struct CommandResult {
 };
 CommandResult runCommand(const std::string& command);
 
+/// Copies the OBJ `in` to `out` with every vertex coordinate multiplied by `factor` (a scan in other
+/// units: 1 / 1000 for metres, 40 for a unit mistake).
+void writeScaledObj(const std::filesystem::path& in, const std::filesystem::path& out, double factor);
+
 /// The whole content of a file (empty when it cannot be read).
 std::string readFile(const std::filesystem::path& path);
 
