@@ -11,6 +11,8 @@
 
 namespace castforge {
 
+bool processIsGone(long pid) { return pid > 0 && ::kill(pid_t(pid), 0) != 0 && errno == ESRCH; }
+
 namespace {
 
 /// Removes "<path>.tmp-<pid>" files of processes that are gone (a run killed while writing `path`).
@@ -25,7 +27,7 @@ void removeStaleTemporaries(const std::filesystem::path& path) {
     const std::string pid = name.substr(prefix.size());
     if (pid.empty() || pid.size() > 9 || pid.find_first_not_of("0123456789") != std::string::npos) continue;
     const pid_t owner = pid_t(std::stol(pid));
-    if (owner != ::getpid() && ::kill(owner, 0) != 0 && errno == ESRCH) fs::remove(entry.path(), ec);
+    if (owner != ::getpid() && processIsGone(owner)) fs::remove(entry.path(), ec);
   }
 }
 

@@ -14,6 +14,10 @@
 
 namespace castforge {
 
+/// True when no process has this pid: the run that left a "*.tmp-<pid>" file or staging folder was
+/// killed, so the leftover can go (writeFileAtomically and OutputFolder use this one rule).
+bool processIsGone(long pid);
+
 void writeFileAtomically(const std::filesystem::path& path, const std::function<void(std::ostream&)>& write);
 
 }  // namespace castforge

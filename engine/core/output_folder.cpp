@@ -12,6 +12,7 @@
 #include <fstream>
 #include <string>
 
+#include "core/atomic_file.h"
 #include "core/error.h"
 
 namespace castforge {
@@ -46,8 +47,6 @@ pid_t stagingPid(const std::string& name, const std::string& prefix) {
     if (rest[i] < '0' || rest[i] > '9') return 0;
   return pid_t(std::stol(rest.substr(0, dash)));
 }
-
-bool processAlive(pid_t pid) { return ::kill(pid, 0) == 0 || errno == EPERM; }
 
 }  // namespace
 
@@ -112,7 +111,7 @@ OutputFolder::OutputFolder(fs::path target, std::vector<std::string> markers) : 
   const std::string prefix = stagingPrefix(target_);
   for (const auto& entry : fs::directory_iterator(parent, ec)) {
     const pid_t owner = stagingPid(entry.path().filename().string(), prefix);
-    if (owner > 0 && (owner == ::getpid() || !processAlive(owner))) fs::remove_all(entry.path(), ec);
+    if (owner > 0 && (owner == ::getpid() || processIsGone(owner))) fs::remove_all(entry.path(), ec);
   }
 
   staging_ = parent / (prefix + std::to_string(::getpid()) + "-" + std::to_string(g_staging_counter++));

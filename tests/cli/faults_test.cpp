@@ -92,16 +92,25 @@ const fs::path& previousDesign() {
   return dir;
 }
 
-TEST(Faults, a_band_wider_than_the_cells_is_refused_at_once) {
-  const fs::path dir = scratchDir("cli_faults_r");
-  auto r = runCommand(exe() + " sample forearm --triangles 6000 -o " + (dir / "arm.ply").string() + " --thermal " +
-                      (dir / "cap").string() + " 2>&1");
+/// A forearm of `triangles` with castforge thermal's C and rho, as a user makes it: sample --thermal,
+/// then thermal. Returns the thermal.ply (ASSERTs inside: call through ASSERT_NO_FATAL_FAILURE).
+void makeThermalPly(const fs::path& dir, int triangles, fs::path& ply) {
+  auto r = runCommand(exe() + " sample forearm --triangles " + std::to_string(triangles) + " -o " + (dir / "arm.ply").string() +
+                      " --thermal " + (dir / "cap").string() + " 2>&1");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   r = runCommand(exe() + " thermal " + (dir / "cap/forearm.ply").string() + " --body-part forearm --no-previews -o " +
                  (dir / "th").string() + " 2>&1");
   ASSERT_EQ(r.exit_code, 0) << r.output;
+  ply = dir / "th/thermal.ply";
+}
+
+TEST(Faults, a_band_wider_than_the_cells_is_refused_at_once) {
+  const fs::path dir = scratchDir("cli_faults_r");
+  fs::path ply;
+  ASSERT_NO_FATAL_FAILURE(makeThermalPly(dir, 6000, ply));
+  castforge::test::CommandResult r;
   const double s = secondsOf([&] {
-    r = runCommand(exe() + " pattern " + (dir / "th/thermal.ply").string() + " --cells 100 --r 1e6 --out " +
+    r = runCommand(exe() + " pattern " + ply.string() + " --cells 100 --r 1e6 --out " +
                    (dir / "p").string() + " 2>&1");
   });
   EXPECT_EQ(r.exit_code, 2) << r.output;
@@ -293,15 +302,11 @@ TEST(Faults, an_interrupted_rerun_leaves_the_previous_folder_or_the_new_one_and_
 
 TEST(Faults, an_interrupted_pattern_write_leaves_no_partial_folder_20_times) {
   const fs::path parent = scratchDir("cli_faults_pattern_sigint");
-  auto r = runCommand(exe() + " sample forearm --triangles 8000 -o " + (parent / "arm.ply").string() + " --thermal " +
-                      (parent / "cap").string() + " 2>&1");
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  r = runCommand(exe() + " thermal " + (parent / "cap/forearm.ply").string() + " --body-part forearm --no-previews -o " +
-                 (parent / "th").string() + " 2>&1");
-  ASSERT_EQ(r.exit_code, 0) << r.output;
+  fs::path ply;
+  ASSERT_NO_FATAL_FAILURE(makeThermalPly(parent, 8000, ply));
   const std::string command =
-      exe() + " pattern " + (parent / "th/thermal.ply").string() + " --cells 150 --max-iterations 15 --out " + (parent / "p").string();
-  r = runCommand(command + " 2>&1");
+      exe() + " pattern " + ply.string() + " --cells 150 --max-iterations 15 --out " + (parent / "p").string();
+  const auto r = runCommand(command + " 2>&1");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   // The pattern folder's write stage takes a few tens of ms here.
   interruptWriteStages(command, parent / "p", 20, 0.03);
