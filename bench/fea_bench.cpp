@@ -1,7 +1,7 @@
 // The voxel elasticity solver (engine/fea/elasticity_solver.h) on the forearm sample's 3 mm shell
 // (engine/sample, 120k triangles, 250 mm long; fea::voxelizeShell) at 1 mm voxels (a 256^3 grid) and
 // at 2 mm (the same shape in a 128^3 grid), under the 3-point bending preset (200 N at mid-length on
-// +y, pinned and roller supports at 15 % from the ends, 10 mm contact patches).
+// +y, two roller supports at 15 % from the ends, 10 mm contact patches).
 //   - solveMultigrid/h: the solver from the voxel grid (hierarchy, Galerkin operators, PCG to 1e-6);
 //   - solveEigenCG/h: the same system assembled (Eigen::SparseMatrix) and solved by Eigen's
 //     ConjugateGradient with IncompleteCholesky to the same tolerance (assembly not timed);

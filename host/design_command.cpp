@@ -137,7 +137,10 @@ design::DesignJob jobFrom(const Flags& f) {
   } else if (auto* scan = std::get_if<design::ScanInput>(&job.input)) {
     if (f.triangles) throw InputError("--triangles is for --sample");
     if (f.body_part) scan->part = sample::parseBodyPart(*f.body_part);
-    if (f.units) scan->scale_to_mm = mesh::unitScaleToMm(*f.units, "--units");
+    if (f.units) {
+      if (*f.units != "auto") mesh::unitScaleToMm(*f.units, "--units");
+      scan->units = *f.units;
+    }
     if (f.capture && f.thermal && *f.thermal == "synthetic")
       throw InputError("--capture " + *f.capture + " contradicts --thermal synthetic (give one of them)");
     if (f.thermal && *f.thermal != "synthetic" && *f.thermal != "capture")
@@ -184,7 +187,7 @@ void addDesignCommand(CLI::App& app) {
   cmd->add_option("--triangles", f->triangles, "--sample: triangles of the sample (default 120000)")->check(kNotNegative);
   cmd->add_option("--mesh", f->mesh, "A scan (STL, OBJ, PLY, OFF; mm)");
   cmd->add_option("--body-part", f->body_part, "--mesh: forearm, lower-leg or neck (alpha of Eq. 2)");
-  cmd->add_option("--units", f->units, "input.units: the scan's unit, mm (default), cm, m or in");
+  cmd->add_option("--units", f->units, "input.units: the scan's unit, auto (default: mm unless only cm, m or in make it a limb), mm, cm, m or in");
   cmd->add_option("--capture", f->capture, "--mesh: capture.json of the thermal images (docs/capture-format.md)");
   cmd->add_option("--thermal", f->thermal, "--mesh: 'synthetic' to invent a plausible capture (for trying the tool; every output says so); a scan needs this or --capture");
   cmd->add_option("--region", f->region,
@@ -220,6 +223,7 @@ void addDesignCommand(CLI::App& app) {
       ProgressPrinter printer;
       result = design::runDesign(job, printer.callback());
     }
+    for (const auto& line : result.scan_preparation) std::cerr << "castforge design: scan: " << line << "\n";
     if (!result.region_report.empty()) std::cerr << "castforge design: " << result.region_report << "\n";
     design::writeDesignFolder(result, folder);
     for (const auto& w : result.warnings) std::cerr << "castforge: warning: " << w << "\n";

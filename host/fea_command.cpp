@@ -63,7 +63,7 @@ void addFeaCommand(CLI::App& app) {
       "OUT/stress.vdb (OpenVDB grids von_mises_mpa and displacement_mm), OUT/surface.ply (per-vertex von_mises_mpa and "
       "displacement) and OUT/metrics.json (docs/fea.md)");
   struct Args {
-    std::string mesh, output, load_case, side = "+y", material = "pla", backend = "auto";
+    std::string mesh, output, load_case, side = "+y", material = "pla", backend = "auto", units = "auto";
     double voxel_mm = 1.0, load_n = 200, tolerance = 1e-6;
     std::optional<double> shell_mm;
     int max_iterations = 200, max_dimension = 256;
@@ -74,6 +74,7 @@ void addFeaCommand(CLI::App& app) {
                   "The cast (mm): a closed solid (STL, PLY, OBJ, OFF), or an open surface with --shell")
       ->required();
   cmd->add_option("-o,--out,--output", args->output, "Output folder (created if missing)")->required();
+  cmd->add_option("--units", args->units, "Units of the mesh: auto (mm unless only cm, m or in make it a limb of 50-1500 mm; a warning names the choice), mm, cm, m or in")->capture_default_str();
   cmd->add_option("--voxel", args->voxel_mm,
                   "Voxel size, mm (finer than 1 allowed; at most --max-dimension voxels per axis)")
       ->capture_default_str();
@@ -142,8 +143,9 @@ void addFeaCommand(CLI::App& app) {
       throw InputError("--out " + out.string() + ": exists and is not a folder");
 
     Timer t;
-    mesh::TriangleMesh surface = mesh::readMesh(args->mesh);
-    mesh::checkLimbExtent(surface, args->mesh);  // a cast part is limb-sized: a unit mistake is refused here
+    mesh::LimbUnits units;
+    mesh::TriangleMesh surface = mesh::readLimbMesh(args->mesh, args->units, "--units", &units);  // a cast part is limb-sized
+    if (units.guessed) std::cerr << "castforge fea: warning: " << units.warning << "\n";
     const double read_ms = t.milliseconds();
 
     t = Timer();
@@ -256,11 +258,15 @@ void addFeaCommand(CLI::App& app) {
                                              {"side", std::string(tp.side_sign > 0 ? "+" : "-") + axes[tp.side_axis]},
                                              {"support_fraction", spec.three_point->support_fraction},
                                              {"patch_width_mm", spec.three_point->patch_width_mm},
+                                             {"support_width_mm", spec.three_point->support_width_mm},
                                              {"axis", vec(tp.axis)},
                                              {"centroid_mm", vec(tp.centroid_mm)},
                                              {"length_mm", tp.length()},
                                              {"support_s_mm", {tp.support_s_mm[0], tp.support_s_mm[1]}},
-                                             {"load_s_mm", tp.load_s_mm}};
+                                             {"load_s_mm", tp.load_s_mm},
+                                             {"span_mm", tp.support_s_mm[1] - tp.support_s_mm[0]},
+                                             {"pins", {{{"at_mm", vec(tp.pin_node_mm[0])}, {"held", tp.pin_held[0]}},
+                                                       {{"at_mm", vec(tp.pin_node_mm[1])}, {"held", tp.pin_held[1]}}}}};
     }
     nlohmann::json metrics;
     metrics["input"] = {

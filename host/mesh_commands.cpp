@@ -1,9 +1,11 @@
 // castforge info / trim: inspect a scan, and cut it to the region to be cast.
 #include <cmath>
+#include <iostream>
 #include <sstream>
 
 #include "commands.h"
 #include "core/error.h"
+#include "mesh/limb_axis.h"
 #include "mesh/mesh_io.h"
 #include "mesh/mesh_repair.h"
 #include "mesh/trim.h"
@@ -12,7 +14,15 @@ namespace castforge::cli {
 
 namespace {
 
-double unitScale(const std::string& units) { return mesh::unitScaleToMm(units, "--units"); }
+/// The mesh at `path` in mm for --units `units` (auto: mesh::resolveLimbUnits, its choice on stderr).
+mesh::TriangleMesh readInUnits(const std::string& path, const std::string& units, mesh::ReadReport* read = nullptr) {
+  if (units != "auto") return mesh::readMesh(path, {.scale = mesh::unitScaleToMm(units, "--units")}, read);
+  mesh::TriangleMesh m = mesh::readMesh(path, {.refuse_tiny = false}, read);
+  const mesh::LimbUnits u = mesh::resolveLimbUnits(m, units, path, "--units");
+  if (u.guessed) std::cerr << "castforge: warning: " << u.warning << "\n";
+  mesh::scaleToMm(m, u);
+  return m;
+}
 
 nlohmann::json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
@@ -101,14 +111,16 @@ void addInfoCommand(CLI::App& app) {
   };
   auto args = std::make_shared<Args>();
   cmd->add_option("MESH", args->path, "Mesh file")->required();
-  cmd->add_option("--units", args->units, "Units of the file's coordinates: mm, cm, m or in (scaled to mm)")->capture_default_str();
+  cmd->add_option("--units", args->units,
+                  "Units of the file's coordinates, scaled to mm: mm, cm, m, in, or auto (a limb: mm unless only cm, m or in "
+                  "make it 50-1500 mm)")->capture_default_str();
   cmd->add_flag("--no-self-intersections", args->skip_self_intersections, "Skip the self-intersection test (the costly check)");
   cmd->add_flag("--repair", args->repair,
                 "Also repair (remove degenerate and duplicate faces, orient consistently) and report the mesh after it");
   cmd->add_flag("--json", args->json, "Print a JSON object of the figures");
   cmd->callback([args] {
     mesh::ReadReport read;
-    auto m = mesh::readMesh(args->path, {.scale = unitScale(args->units)}, &read);
+    auto m = readInUnits(args->path, args->units, &read);
     const mesh::InspectOptions inspect{.self_intersections = !args->skip_self_intersections};
     auto report = mesh::inspectMesh(m, inspect);
     auto j = reportJson(report);
@@ -145,13 +157,15 @@ void addTrimCommand(CLI::App& app) {
   auto* mask = cmd->add_option("--mask", args->mask, "Per-vertex PLY property: faces whose three vertices have it > 0.5 are kept");
   plane->excludes(mask);
   mask->excludes(plane);
-  cmd->add_option("--units", args->units, "Units of the input's coordinates: mm, cm, m or in")->capture_default_str();
+  cmd->add_option("--units", args->units,
+                  "Units of the input's coordinates: mm, cm, m, in or auto (mm unless only cm, m or in make it a limb of 50-1500 mm; a warning "
+                  "names the choice)")->capture_default_str();
   cmd->add_flag("--keep-all-components", args->keep_all_components,
                 "Do not drop the scan's smaller components (loose scan fragments) before cutting");
   cmd->add_flag("--json", args->json, "Print a JSON object of the result's figures");
   cmd->callback([args] {
     if (args->planes.empty() && args->mask.empty()) throw InputError("trim: give --plane (twice, one per end) or --mask");
-    auto m = mesh::readMesh(args->path, {.scale = unitScale(args->units)});
+    auto m = readInUnits(args->path, args->units);
     // Scans come with flipped faces, duplicates and loose fragments: repair before cutting so the
     // region's orientation and components are those of the limb.
     auto fixed = mesh::repairMesh(m, {.keep_largest_component = !args->keep_all_components});

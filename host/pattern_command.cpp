@@ -28,7 +28,7 @@ void addPatternCommand(CLI::App& app) {
       "(lambda = 0, same A(P)). Writes OUT/pattern.ply, band.ply, band.obj, generators.csv, uniform_band.ply and metrics.json "
       "(docs/pattern.md)");
   struct Args {
-    std::string mesh, output, C_name = "C", density = "uniform";
+    std::string mesh, output, C_name = "C", density = "uniform", units = "auto";
     long long cells = 1000;
     double r = 1.5, lambda = 75;
     uint64_t seed = 0;
@@ -38,6 +38,7 @@ void addPatternCommand(CLI::App& app) {
   auto args = std::make_shared<Args>();
   cmd->add_option("MESH", args->mesh, "The cast region (mm) with a per-vertex sensitivity property")->required();
   cmd->add_option("-o,--out,--output", args->output, "Output folder (created if missing)")->required();
+  cmd->add_option("--units", args->units, "Units of the mesh: auto (mm unless only cm, m or in make it a limb of 50-1500 mm; a warning names the choice), mm, cm, m or in")->capture_default_str();
   cmd->add_option("--cells", args->cells, "Generators at the start, n (1 to #triangles / 4)")->capture_default_str();
   cmd->add_option("-r,--r", args->r, "Band half-width r of Eq. 3, mm: material within r of a cell boundary")->capture_default_str();
   cmd->add_option("--lambda", args->lambda, "Contrast coefficient of Eq. 7 (0 = uniform CVT)")->capture_default_str();
@@ -65,6 +66,7 @@ void addPatternCommand(CLI::App& app) {
 
     design::PatternJob job;
     job.mesh = args->mesh;
+    job.units = args->units;
     job.output = args->output;
     job.C_name = args->C_name;
     job.density = args->density == "thermal" ? design::PatternDensity::Thermal : design::PatternDensity::Uniform;

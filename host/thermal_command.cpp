@@ -93,7 +93,7 @@ void addThermalCommand(CLI::App& app) {
       "files (--T-csv/--tau-csv: vertex_index,celsius), or from the mesh's own PLY vertex properties (--T-name/--tau-name). "
       "Writes OUT/thermal.ply (T, tau, C, rho per vertex, degC), OUT/previews/*.png and OUT/metrics.json");
   struct Args {
-    std::string mesh, output, capture, T_csv, tau_csv, T_name = "T", tau_name = "tau", body_part;
+    std::string mesh, output, capture, T_csv, tau_csv, T_name = "T", tau_name = "tau", body_part, units = "auto";
     std::optional<double> alpha;
     double tolerance_mm = 1.0, min_cosine = 0.1, border_ramp_px = 16;
     bool json = false, no_previews = false;
@@ -101,6 +101,7 @@ void addThermalCommand(CLI::App& app) {
   auto args = std::make_shared<Args>();
   cmd->add_option("MESH", args->mesh, "The scan (mm), e.g. the trimmed cast region")->required();
   cmd->add_option("-o,--output", args->output, "Output folder (created if missing)")->required();
+  cmd->add_option("--units", args->units, "Units of the mesh: auto (mm unless only cm, m or in make it a limb of 50-1500 mm; a warning names the choice), mm, cm, m or in")->capture_default_str();
   auto* capture = cmd->add_option("--capture", args->capture, "Capture JSON: T and tau views with images and cameras");
   auto* tcsv = cmd->add_option("--T-csv", args->T_csv, "CSV vertex_index,celsius of T (skin after 30 min under plastic film)");
   auto* taucsv = cmd->add_option("--tau-csv", args->tau_csv, "CSV vertex_index,celsius of tau (neutral nude skin)");
@@ -119,8 +120,9 @@ void addThermalCommand(CLI::App& app) {
   cmd->callback([args] {
     auto start = std::chrono::steady_clock::now();
     OutputFolder folder(args->output);  // locked and known writable before the work; all or nothing after it
-    mesh::TriangleMesh scan = mesh::readMesh(args->mesh);
-    mesh::checkLimbExtent(scan, args->mesh);  // a unit mistake is refused before any work
+    mesh::LimbUnits units;
+    mesh::TriangleMesh scan = mesh::readLimbMesh(args->mesh, args->units, "--units", &units);  // before any work
+    if (units.guessed) std::cerr << "castforge thermal: warning: " << units.warning << "\n";
     const auto areas = thermal::vertexAreas(scan);
     std::vector<std::string> warnings;
     nlohmann::json metrics;

@@ -56,7 +56,7 @@ if(CASTFORGE_BUILD_VIEWER)
   target_compile_definitions(castforge_viewer_tests PRIVATE CASTFORGE_EXE="$<TARGET_FILE:castforge>"
                              CASTFORGE_VIEWER_DESIGN_DIR="${viewer_design_dir}")
   add_test(NAME viewer_design_folder
-           COMMAND $<TARGET_FILE:castforge> design --sample forearm --triangles 24000 --cells 200 --fea-voxel 2 --sigma-bar 6.5
+           COMMAND $<TARGET_FILE:castforge> design --sample forearm --triangles 24000 --cells 200 --fea-voxel 2 --sigma-bar 8
                    -o ${viewer_design_dir})
   set_tests_properties(viewer_design_folder PROPERTIES FIXTURES_SETUP viewer_design
                        ENVIRONMENT "XDG_RUNTIME_DIR=${PROJECT_BINARY_DIR}/xdg")

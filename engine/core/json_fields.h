@@ -101,6 +101,13 @@ class JsonFields {
   void vector3(const char* key, V& out) {
     if (const nlohmann::json* v = find(key)) vector3Value(*v, name(key), out);
   }
+  /// true or false into `out` (unchanged when absent).
+  void boolean(const char* key, bool& out) {
+    const nlohmann::json* v = find(key);
+    if (!v) return;
+    if (!v->is_boolean()) fail(name(key), *v, "must be true or false");
+    out = v->get<bool>();
+  }
   void string(const char* key, std::string& out) {
     const nlohmann::json* v = find(key);
     if (!v) return;

@@ -36,22 +36,26 @@ std::vector<double> toDouble(const std::vector<float>& v) { return {v.begin(), v
 std::vector<double> toDouble(const std::vector<uint32_t>& v) { return {v.begin(), v.end()}; }
 std::vector<double> toDouble(const std::vector<uint8_t>& v) { return {v.begin(), v.end()}; }
 
-/// The cast region of the job's input, with the report of how it was cut.
-mesh::TriangleMesh castRegion(const DesignJob& job, std::string& report, const Progress& progress) {
+/// The cast region of the job's input, with the report of how it was cut and, for a scan, how it was
+/// read and prepared.
+mesh::TriangleMesh castRegion(const DesignJob& job, DesignResult& result, const Progress& progress) {
+  std::string& report = result.region_report;
   if (const auto* s = std::get_if<SampleInput>(&job.input)) {
     reportProgress(progress, "sample", 0);
     return sample::generateSample(s->part, {.target_triangles = s->triangles, .seed = s->seed});
   }
   const auto& scan_input = std::get<ScanInput>(job.input);
   reportProgress(progress, "read scan", 0);
-  mesh::ReadOptions read;
-  read.scale = scan_input.scale_to_mm;
-  mesh::TriangleMesh scan = mesh::readMesh(scan_input.mesh, read);
-  // Scans come with flipped faces, duplicates and loose fragments: repaired before cutting, as
-  // castforge trim does, so the region's orientation and components are those of the limb.
-  mesh::repairMesh(scan, {.keep_largest_component = true});
   const std::string name = scan_input.mesh.string();
-  mesh::checkLimbExtent(scan, name);  // a unit mistake is refused here, not minutes into the FEA
+  mesh::LimbUnits units;
+  mesh::TriangleMesh scan = mesh::readLimbMesh(scan_input.mesh, scan_input.units, "input.units", &units);
+  result.scan_units = units.unit;
+  if (units.guessed) result.warnings.push_back("units: " + units.warning);
+  // Scans come with flipped faces, duplicates, loose fragments, scanner holes and uneven triangles:
+  // prepared before cutting, so the region's orientation, components and resolution are the limb's.
+  mesh::ScanPreparationOptions preparation = scan_input.preparation;
+  preparation.progress = progress;
+  result.scan_preparation = mesh::prepareScan(scan, preparation, name).lines();
   if (const auto* a = std::get_if<AutoRegion>(&scan_input.region)) {
     mesh::LimbRegion region = mesh::limbRegion(scan, a->margin_fraction);
     report = region.report;
@@ -132,7 +136,7 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   Timer lap;
 
   // 1. Scan and cast region, thermal fields, C and rho.
-  r.region = castRegion(job, r.region_report, progress);
+  r.region = castRegion(job, r, progress);
   try {
     // What depends on the region's size, before the thermal and pattern work starts (job file names).
     pattern::validateFit(job.pattern, r.region, "pattern", {.cells = "cells", .band_width = "r_mm"});

@@ -58,6 +58,10 @@ struct DesignResult {
   mesh::TriangleMesh region;
   /// "region auto: axis (...), ..." or "region: 2 planes; ...": how the scan was cut (empty for a sample).
   std::string region_report;
+  /// A scan's unit as read (mm, cm, m or in; empty for a sample) and what its preparation changed
+  /// (mesh::ScanPreparation::lines: dropped parts, filled holes, remeshing).
+  std::string scan_units;
+  std::vector<std::string> scan_preparation;
   ThermalSummary thermal;
   pattern::PatternResult optimized;
   /// Where the split's pins and strap slots go (solid::fixingSites on the region): P is solid there.

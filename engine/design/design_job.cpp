@@ -50,7 +50,8 @@ void validateJobFields(const DesignJob& job) {
   } else {
     const auto& scan = std::get<ScanInput>(job.input);
     if (scan.mesh.empty()) throw InputError("input.mesh must name a scan file");
-    check::positive(scan.scale_to_mm, "input", "scale_to_mm");
+    if (scan.units != "auto") mesh::unitScaleToMm(scan.units, "input.units");
+    mesh::validate(scan.preparation, "input");
     if (scan.capture && scan.capture->empty()) throw InputError("input.capture must name a capture.json");
     validateRegion(scan.region);
     if (!scan.capture && !scan.synthetic_thermal)
@@ -116,8 +117,12 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
   std::optional<double> yield_override;
   std::string material = std::string(fea::materialPresetName(fea::MaterialPreset::PLA));
   if (auto in = top.object("input")) {
-    std::string sample, mesh, units = "mm", body_part, thermal, capture;
+    std::string sample, mesh, units = "auto", body_part, thermal, capture;
     SampleInput s;
+    mesh::ScanPreparationOptions preparation;
+    in->number("max_hole_perimeter_mm", preparation.max_hole_perimeter_mm);
+    in->number("target_edge_mm", preparation.target_edge_mm);
+    in->boolean("remesh", preparation.remesh);
     in->string("sample", sample);
     in->number("sample_seed", s.seed);
     in->number("sample_triangles", s.triangles);
@@ -154,14 +159,22 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
       s.part = sample::parseBodyPart(sample);
       // A sample brings its own body part, region and synthetic capture: a scan-only field given with it
       // would be silently unused, so it is refused.
-      for (const char* scan_only : {"units", "body_part", "thermal", "capture", "region", "region_margin_fraction"})
+      for (const char* scan_only : {"units", "body_part", "thermal", "capture", "region", "region_margin_fraction",
+                                    "max_hole_perimeter_mm", "target_edge_mm", "remesh"})
         if (const json* v = in->value(scan_only))
           in->fail(in->name(scan_only), *v, "applies to input.mesh only (input.sample brings its own)");
       job.input = s;
     } else {
       ScanInput scan;
       scan.mesh = mesh;
-      scan.scale_to_mm = mesh::unitScaleToMm(units, source + ": input.units");
+      if (units != "auto") mesh::unitScaleToMm(units, source + ": input.units");
+      scan.units = units;
+      try {
+        mesh::validate(preparation, "input");
+      } catch (const InputError& e) {
+        throw InputError(source + ": " + e.what());
+      }
+      scan.preparation = preparation;
       if (body_part.empty())
         throw InputError(source + ": input.body_part is required with input.mesh (forearm, lower-leg or neck: it sets alpha of Eq. 2)");
       scan.part = sample::parseBodyPart(body_part);
@@ -211,6 +224,7 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
     f->string("side", s.analysis.three_point.side);
     f->number("support_fraction", s.analysis.three_point.support_fraction);
     f->number("patch_width_mm", s.analysis.three_point.patch_width_mm);
+    f->number("support_width_mm", s.analysis.three_point.support_width_mm);
     f->number("contact_zone_mm", s.analysis.contact_zone_mm);
     f->finish();
   }

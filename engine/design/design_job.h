@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "fea/material.h"
+#include "mesh/scan_preparation.h"
 #include "mesh/trim.h"
 #include "pattern/hollowed_voronoi.h"
 #include "sample/body_part.h"
@@ -61,7 +62,12 @@ struct SampleInput {
 /// A scan of the patient.
 struct ScanInput {
   std::filesystem::path mesh;         ///< STL, OBJ, PLY or OFF
-  double scale_to_mm = 1;             ///< the file's unit in mm: mm 1, cm 10, m 1000, in 25.4
+  /// The file's unit: auto (default: mm unless the scan is a limb only in cm, m or in, which is then
+  /// used with a warning; mesh::resolveLimbUnits), mm, cm, m or in.
+  std::string units = "auto";
+  /// Repair, hole filling and remeshing of the scan before the region is cut (mesh::prepareScan):
+  /// input.max_hole_perimeter_mm (40), input.target_edge_mm (1.5), input.remesh (true).
+  mesh::ScanPreparationOptions preparation;
   BodyPart part = BodyPart::Forearm;  ///< sets alpha of Eq. 2 and the synthetic capture's anatomy
   Region region = AutoRegion{};
   /// The thermal capture (capture.json, docs/capture-format.md).

@@ -44,11 +44,12 @@ PatternJobResult runPatternJob(const PatternJob& job, const Progress& progress) 
     throw InputError(job.output.string() + ": the output exists and is not a folder");
   PatternJobResult r;
   Timer t;
-  r.surface = mesh::readMesh(job.mesh);
+  mesh::LimbUnits units;
+  r.surface = mesh::readLimbMesh(job.mesh, job.units, "--units", &units);
+  if (units.guessed) r.warnings.push_back(units.warning);
   r.read_ms = t.milliseconds();
   mesh::TriangleMesh& surface = r.surface;
   const std::size_t V = surface.vertexCount();
-  mesh::checkLimbExtent(surface, job.mesh.string());
   pattern::validateFit(job.pattern, surface, "pattern");
   const std::vector<double> C = vertexProperty(
       job, surface, job.C_name, "the thermal-comfort sensitivity: run castforge thermal first, or name it with --C-name");

@@ -35,7 +35,8 @@ enum class PatternDensity {
 };
 
 struct PatternJob {
-  std::filesystem::path mesh;          ///< the cast region (mm) with per-vertex C
+  std::filesystem::path mesh;          ///< the cast region with per-vertex C
+  std::string units = "auto";          ///< its unit: auto, mm, cm, m or in (mesh::readLimbMesh)
   std::string C_name = "C";            ///< the vertex property holding C
   PatternDensity density = PatternDensity::Uniform;
   pattern::PatternOptions pattern;     ///< cells, r (band_width_mm), lambda, seed, iterations, backend

@@ -174,6 +174,11 @@ Vec3 elementCentre(const HexLevel& level, std::size_t e) {
   return level.origin_mm + level.element_size_mm * (Vec3(c[0], c[1], c[2]) + Vec3::Constant(0.5));
 }
 
+Vec3 nodePosition(const HexLevel& level, uint32_t n) {
+  const IntCoord& c = level.node_coords[n];
+  return level.origin_mm + level.element_size_mm * Vec3(c[0], c[1], c[2]);
+}
+
 std::vector<ExposedFace> exposedFaces(const HexLevel& level) {
   std::vector<ExposedFace> faces;
   const double h = level.element_size_mm;
@@ -367,11 +372,15 @@ void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std:
       it->second.second = std::max(it->second.second, c[side_axis]);
     }
   }
-  auto patch = [&](double centre_s, int facing) {
+  // A support's contact is a line across the part (a roller), at least one voxel row wide: a wide
+  // support held along the rig restrains the part's turning there, and a beam on 10 mm patches
+  // deflects about half of a simply supported one (tests/cli/fea_cli_test.cpp).
+  const double support_half_width = 0.5 * std::max(tp.support_width_mm, level.element_size_mm) * (1 + 1e-9);
+  auto patch = [&](double centre_s, int facing, double half_width) {
     std::vector<const ExposedFace*> out;
     for (std::size_t i = 0; i < faces.size(); ++i) {
       const ExposedFace& f = faces[i];
-      if (f.axis != side_axis || f.sign != facing || std::abs(s[i] - centre_s) > 0.5 * tp.patch_width_mm) continue;
+      if (f.axis != side_axis || f.sign != facing || std::abs(s[i] - centre_s) > half_width) continue;
       const IntCoord& c = level.element_coords[f.element];
       const auto& range = extent.at(column(c));
       if (c[side_axis] == (facing > 0 ? range.second : range.first)) out.push_back(&f);
@@ -380,17 +389,50 @@ void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std:
   };
   const std::string side_name = std::string(side_sign > 0 ? "+" : "-") + kAxisName[side_axis];
   const std::string opposite_name = std::string(side_sign > 0 ? "-" : "+") + kAxisName[side_axis];
-  const auto support_1 = patch(t.support_s_mm[0], -side_sign);
-  const auto support_2 = patch(t.support_s_mm[1], -side_sign);
-  const auto load = patch(t.load_s_mm, side_sign);
+  const auto support_1 = patch(t.support_s_mm[0], -side_sign, support_half_width);
+  const auto support_2 = patch(t.support_s_mm[1], -side_sign, support_half_width);
+  const auto load = patch(t.load_s_mm, side_sign, 0.5 * tp.patch_width_mm);
   requireNonEmpty(support_1, spec.source, "three_point_bending support_1",
                   "the " + opposite_name + " side at s = " + formatNumber(t.support_s_mm[0]) + " mm", level);
   requireNonEmpty(support_2, spec.source, "three_point_bending support_2",
                   "the " + opposite_name + " side at s = " + formatNumber(t.support_s_mm[1]) + " mm", level);
   requireNonEmpty(load, spec.source, "three_point_bending load",
                   "the " + side_name + " side at s = " + formatNumber(t.load_s_mm) + " mm", level);
-  applier.apply(support_1, "support_1", kHoldAll, Vec3::Zero(), "pinned");
-  applier.apply(support_2, "support_2", uint8_t(1 << side_axis), Vec3::Zero(), heldName(uint8_t(1 << side_axis)));
+  // Both patches are rollers: they hold only the component along the rig (the side axis), as a
+  // straight support nose does. Holding more on a whole patch would clamp the section (holding the
+  // axial component on the lower half of a rod stops the section turning, and the beam deflects
+  // less than half as much as a simply supported one). The rigid modes that rollers leave free
+  // (translation across the side axis in two directions, rotation about the side axis) are removed
+  // by the fewest extra constraints: the two other components at the node nearest support_1's
+  // centre, and at the node nearest support_2's centre the component that rotation about the side
+  // axis moves it along most. They are statically determinate: with loads and roller reactions all
+  // along the side axis they carry no force.
+  const uint8_t roller = uint8_t(1 << side_axis);
+  const RegionReport r1 = applier.apply(support_1, "support_1", roller, Vec3::Zero(), heldName(roller));
+  const RegionReport r2 = applier.apply(support_2, "support_2", roller, Vec3::Zero(), heldName(roller));
+  const int across[2] = {(side_axis + 1) % 3, (side_axis + 2) % 3};
+  Vec3 side_direction = Vec3::Zero();
+  side_direction[side_axis] = 1;
+  const Vec3 turn = side_direction.cross(t.axis);  // how rotation about the side axis moves support_2 from support_1
+  const int turn_axis = std::abs(turn[across[0]]) >= std::abs(turn[across[1]]) ? across[0] : across[1];
+  const uint8_t pin_bits[2] = {uint8_t((1 << across[0]) | (1 << across[1])), uint8_t(1 << turn_axis)};
+  const std::vector<const ExposedFace*>* patches[2] = {&support_1, &support_2};
+  const Vec3 centres[2] = {r1.centroid_mm, r2.centroid_mm};
+  for (int k = 0; k < 2; ++k) {
+    uint32_t best = kNone;
+    double best_d2 = std::numeric_limits<double>::infinity();
+    for (const ExposedFace* f : *patches[k])
+      for (uint32_t n : f->nodes) {
+        const double d2 = (nodePosition(level, n) - centres[k]).squaredNorm();
+        if (d2 < best_d2 || (d2 == best_d2 && n < best)) {
+          best_d2 = d2;
+          best = n;
+        }
+      }
+    applier.out.fixed_mask[best] = uint8_t(applier.out.fixed_mask[best] | pin_bits[k]);
+    t.pin_node_mm[k] = nodePosition(level, best);
+    t.pin_held[k] = heldName(pin_bits[k]).substr(heldName(pin_bits[k]).find(' ') + 1);
+  }
   Vec3 force = Vec3::Zero();
   force[side_axis] = -side_sign * tp.load_n;
   applier.apply(load, "load", 0, force, "load");
@@ -406,6 +448,7 @@ void validate(const ThreePointBending& tp, std::string_view path) {
   parseSide(tp.side, check::fieldPath(path, "side"));
   check::inRange(tp.support_fraction, 0, 0.5, path, "support_fraction", /*open=*/true);
   check::positive(tp.patch_width_mm, path, "patch_width_mm");
+  check::nonNegative(tp.support_width_mm, path, "support_width_mm");
   if (tp.limb_direction && (!tp.limb_direction->allFinite() || !(tp.limb_direction->norm() > 0)))
     throw InputError(check::fieldPath(path, "limb_direction") + " must be a finite non-zero vector");
 }
@@ -435,13 +478,14 @@ LoadCaseSpec parseLoadCase(std::string_view json_text, const std::string& source
   if (const json* regions = top.array("regions"))
     for (std::size_t i = 0; i < regions->size(); ++i) spec.regions.push_back(parseRegion(top.element(*regions, "regions", i)));
   if (auto t = top.object("three_point_bending")) {
-    t->allow({"load_n", "side", "support_fraction", "patch_width_mm"});
+    t->allow({"load_n", "side", "support_fraction", "patch_width_mm", "support_width_mm"});
     t->finish();
     ThreePointBending tp;
     t->number("load_n", tp.load_n);
     t->string("side", tp.side);
     t->number("support_fraction", tp.support_fraction);
     t->number("patch_width_mm", tp.patch_width_mm);
+    t->number("support_width_mm", tp.support_width_mm);
     try {
       validate(tp, "three_point_bending");  // the preset's own checks, once
     } catch (const InputError& e) {

@@ -60,18 +60,25 @@ struct RegionSpec {
 /// The 3-point bending set-up of the thermal-comfort paper's structural test, on the voxel solid.
 /// The limb axis is the principal axis of largest variance of the voxel centres; s = position along
 /// it. Two supports on the side opposite the load, centred at support_fraction x length from each end;
-/// the load at mid-length on `side`, pushing towards -side. Each patch is patch_width_mm wide along the
+/// the load at mid-length on `side`, pushing towards -side. The load patch is patch_width_mm wide along the
 /// axis and spans the part across: it is the outermost exposed face of every voxel column along the
 /// side axis, seen from that side (what a straight rig nose pressed onto the part touches), whose
-/// centre lies within patch_width / 2 of the patch's s. The support at the lower-s end is pinned
-/// (holds x, y and z), the other is a roller holding only the side axis: the statically determinate
-/// simply supported beam (two rollers alone would leave the part free to slide along and across the
-/// axis and to turn about the load direction).
+/// centre lies within patch_width / 2 of the patch's s; the supports are chosen the same way over
+/// support_width_mm (one voxel row by default: a line). Both supports are rollers holding only the
+/// side axis (the component normal to the rig); the rigid modes they leave free (translation across
+/// the side axis, rotation about it) are removed by the fewest extra constraints, at one node each:
+/// the two other components at the node nearest support_1's centre, and one component at the node
+/// nearest support_2's centre. Those carry no force (statically determinate), so the part is the
+/// simply supported beam of the rig, not a clamped one.
 struct ThreePointBending {
   double load_n = 200;      ///< total load, N, > 0
   std::string side = "+y";  ///< "+x", "-x", "+y", "-y", "+z" or "-z": the loaded side; the load pushes towards -side
   double support_fraction = 0.15;  ///< support centres from each end, fraction of the length, in (0, 0.5)
-  double patch_width_mm = 10;      ///< width of each contact patch along the axis, mm, > 0
+  double patch_width_mm = 10;      ///< width of the load's contact patch along the axis, mm, > 0
+  /// Width of each support's contact along the axis, mm, >= 0; 0 (default): one voxel row, the line
+  /// contact of a roller. Wider supports restrain the part's turning: at 10 mm a 30 mm rod deflects
+  /// half of a simply supported beam.
+  double support_width_mm = 0;
   /// The limb axis' direction (mesh::limbAxis of the cast region, which the design passes); none: the
   /// principal axis of the voxel centres (castforge fea on a solid alone).
   std::optional<Eigen::Vector3d> limb_direction;
@@ -99,7 +106,7 @@ std::pair<int, int> parseSide(const std::string& side, const std::string& field)
 /// What buildLoadCase applied, region by region (the preset's regions are "support_1", "support_2", "load").
 struct RegionReport {
   std::string label;
-  std::string kind;       ///< "fixed", "roller x|y|z", "pinned", "held xz", ... or "load"
+  std::string kind;       ///< "fixed", "roller x|y|z", "held xz", ... or "load"
   std::size_t faces = 0;  ///< exposed voxel faces in the patch
   std::size_t nodes = 0;  ///< distinct nodes of those faces
   double area_mm2 = 0;    ///< patch area
@@ -110,7 +117,11 @@ struct ThreePointReport {
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();        ///< unit limb axis (largest component positive)
   Eigen::Vector3d centroid_mm = Eigen::Vector3d::Zero();  ///< of the voxel centres; s = 0 there
   double s_min_mm = 0, s_max_mm = 0;                      ///< extent of the exposed faces' centres along the axis
-  double support_s_mm[2] = {0, 0};                        ///< centres of support_1 (pinned) and support_2 (roller)
+  double support_s_mm[2] = {0, 0};                        ///< centres of support_1 and support_2 (rollers)
+  /// The single nodes that remove the rollers' free rigid modes, and the components held there
+  /// ("xz" at support_1 and "x" at support_2 for side y and axis z).
+  Eigen::Vector3d pin_node_mm[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  std::string pin_held[2];
   double load_s_mm = 0;
   int side_axis = 1, side_sign = 1;  ///< the loaded side: +y = (1, +1)
   double length() const { return s_max_mm - s_min_mm; }

@@ -15,3 +15,9 @@ find_path(LIB3MF_INCLUDE_DIR Model/COM/NMR_DLLInterfaces.h PATH_SUFFIXES lib3mf 
 find_library(LIB3MF_LIBRARY NAMES 3MF REQUIRED)
 target_include_directories(castforge_mesh SYSTEM PRIVATE ${LIB3MF_INCLUDE_DIR})
 target_link_libraries(castforge_mesh PRIVATE ${LIB3MF_LIBRARY})
+# Hole fairing (scan_preparation.cpp, through cgal_bridge.cpp) solves a sparse system with Eigen,
+# which CGAL enables where its Eigen3 support target is linked.
+include(CGAL_Eigen3_support)
+if(TARGET CGAL::Eigen3_support)
+  target_link_libraries(castforge_mesh PRIVATE CGAL::Eigen3_support)
+endif()

@@ -5,10 +5,24 @@
 #include <CGAL/IO/OBJ.h>
 #include <CGAL/IO/OFF.h>
 #include <CGAL/IO/STL.h>
+#include <CGAL/Polygon_mesh_processing/border.h>
 #include <CGAL/Polygon_mesh_processing/orient_polygon_soup.h>
+#include <CGAL/Polygon_mesh_processing/remesh.h>
+#include <CGAL/Polygon_mesh_processing/triangulate_hole.h>
+#include <CGAL/Orthogonal_k_neighbor_search.h>
+#include <CGAL/Search_traits_3.h>
+#include <CGAL/Search_traits_adapter.h>
+#include <CGAL/Surface_mesh.h>
+#include <CGAL/boost/iterator/counting_iterator.hpp>
+#include <CGAL/property_map.h>
+#include <boost/iterator/function_output_iterator.hpp>
+#include <stdexcept>
+#include <tuple>
+#include <unordered_map>
 #include <CGAL/box_intersection_d.h>
 #include <CGAL/intersections.h>
 #include <tbb/concurrent_vector.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <exception>
@@ -157,6 +171,113 @@ std::vector<std::array<uint32_t, 2>> cgalSelfIntersections(const std::vector<Eig
   std::vector<std::array<uint32_t, 2>> pairs(found.begin(), found.end());
   std::sort(pairs.begin(), pairs.end());
   return pairs;
+}
+
+namespace {
+
+using Kernel = CGAL::Exact_predicates_inexact_constructions_kernel;
+using SurfaceMesh = CGAL::Surface_mesh<Kernel::Point_3>;
+
+/// The mesh as a Surface_mesh whose vertex and face indices are castforge's (vertex i is index i).
+SurfaceMesh toSurfaceMesh(const std::vector<Eigen::Vector3d>& positions, const std::vector<std::array<uint32_t, 3>>& triangles) {
+  SurfaceMesh sm;
+  sm.reserve(positions.size(), 3 * triangles.size() / 2 + positions.size(), triangles.size());
+  for (const auto& p : positions) sm.add_vertex(Kernel::Point_3(p.x(), p.y(), p.z()));
+  for (std::size_t f = 0; f < triangles.size(); ++f) {
+    const auto& t = triangles[f];
+    const auto face = sm.add_face(SurfaceMesh::Vertex_index(t[0]), SurfaceMesh::Vertex_index(t[1]),
+                                  SurfaceMesh::Vertex_index(t[2]));
+    if (face == SurfaceMesh::null_face())
+      throw std::runtime_error("face " + std::to_string(f) + " makes the mesh non-manifold (repair it first)");
+  }
+  return sm;
+}
+
+/// Back to arrays, compacting away removed elements (vertex order kept).
+void fromSurfaceMesh(SurfaceMesh& sm, std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles) {
+  if (sm.has_garbage()) sm.collect_garbage();
+  positions.clear();
+  triangles.clear();
+  positions.reserve(sm.number_of_vertices());
+  for (auto v : sm.vertices()) {
+    const auto& p = sm.point(v);
+    positions.emplace_back(p.x(), p.y(), p.z());
+  }
+  triangles.reserve(sm.number_of_faces());
+  for (auto f : sm.faces()) {
+    std::array<uint32_t, 3> t{};
+    int k = 0;
+    for (auto v : CGAL::vertices_around_face(sm.halfedge(f), sm)) t[std::size_t(k++)] = uint32_t(v.idx());
+    triangles.push_back(t);
+  }
+}
+
+}  // namespace
+
+std::vector<bool> cgalFillHoles(std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles,
+                                const std::vector<std::vector<uint32_t>>& holes) {
+  namespace PMP = CGAL::Polygon_mesh_processing;
+  SurfaceMesh sm = toSurfaceMesh(positions, triangles);
+  std::vector<bool> faired;
+  for (const auto& loop : holes) {
+    if (loop.size() < 3) throw std::runtime_error("a hole loop needs at least 3 vertices");
+    // The border halfedge leaving loop[0] (its face is null: it runs along the hole).
+    SurfaceMesh::Halfedge_index border;
+    for (auto h : CGAL::halfedges_around_source(SurfaceMesh::Vertex_index(loop[0]), sm))
+      if (sm.is_border(h)) border = h;
+    if (border == SurfaceMesh::null_halfedge()) throw std::runtime_error("a hole loop's vertex is not on the boundary");
+    std::vector<SurfaceMesh::Face_index> new_faces;
+    std::vector<SurfaceMesh::Vertex_index> new_vertices;
+    const bool ok = std::get<0>(PMP::triangulate_refine_and_fair_hole(sm, border, std::back_inserter(new_faces),
+                                                                      std::back_inserter(new_vertices)));
+    faired.push_back(ok);
+  }
+  // Adding faces and vertices leaves no garbage: existing indices stay, new ones follow.
+  fromSurfaceMesh(sm, positions, triangles);
+  return faired;
+}
+
+void cgalIsotropicRemesh(std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles,
+                         double target_edge_mm, int iterations) {
+  namespace PMP = CGAL::Polygon_mesh_processing;
+  SurfaceMesh sm = toSurfaceMesh(positions, triangles);
+  std::vector<SurfaceMesh::Edge_index> border;
+  PMP::border_halfedges(faces(sm), sm, boost::make_function_output_iterator([&](SurfaceMesh::Halfedge_index h) {
+                          border.push_back(sm.edge(h));
+                        }));
+  PMP::split_long_edges(border, target_edge_mm, sm);
+  auto constrained = sm.add_property_map<SurfaceMesh::Edge_index, bool>("e:castforge_constrained", false).first;
+  for (auto e : sm.edges())
+    if (sm.is_border(e)) constrained[e] = true;
+  PMP::isotropic_remeshing(faces(sm), target_edge_mm, sm,
+                           CGAL::parameters::number_of_iterations(iterations)
+                               .edge_is_constrained_map(constrained)
+                               .protect_constraints(true)
+                               .relax_constraints(false));
+  sm.remove_property_map(constrained);
+  fromSurfaceMesh(sm, positions, triangles);
+}
+
+std::vector<uint32_t> cgalNearestPoints(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& queries) {
+  if (points.empty()) throw std::runtime_error("nearest points: no points to search");
+  std::vector<Kernel::Point_3> cgal_points;
+  cgal_points.reserve(points.size());
+  for (const auto& p : points) cgal_points.emplace_back(p.x(), p.y(), p.z());
+  using PointMap = CGAL::Pointer_property_map<Kernel::Point_3>::type;
+  using Traits = CGAL::Search_traits_adapter<std::size_t, PointMap, CGAL::Search_traits_3<Kernel>>;
+  using Search = CGAL::Orthogonal_k_neighbor_search<Traits>;
+  using Tree = Search::Tree;
+  PointMap point_map = CGAL::make_property_map(cgal_points);
+  Tree tree(boost::counting_iterator<std::size_t>(0), boost::counting_iterator<std::size_t>(points.size()),
+            Tree::Splitter(), Traits(point_map));
+  tree.build();
+  std::vector<uint32_t> nearest(queries.size());
+  tbb::parallel_for(std::size_t(0), queries.size(), [&](std::size_t q) {
+    const Kernel::Point_3 query(queries[q].x(), queries[q].y(), queries[q].z());
+    Search search(tree, query, 1, 0, true, Search::Distance(point_map));
+    nearest[q] = uint32_t(search.begin()->first);
+  });
+  return nearest;
 }
 
 }  // namespace castforge::mesh::detail

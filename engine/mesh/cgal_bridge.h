@@ -42,4 +42,25 @@ std::vector<std::array<uint32_t, 2>> cgalSelfIntersections(const std::vector<Eig
                                                            const std::vector<std::array<uint32_t, 3>>& triangles,
                                                            const std::vector<char>& skip);
 
+/// Fills the holes whose boundary loops are listed in `holes` (each a closed vertex loop of boundary
+/// edges, as mesh::inspectMesh traces them) by CGAL::Polygon_mesh_processing::
+/// triangulate_refine_and_fair_hole: a minimal-area triangulation of the loop, refined to the density
+/// of the surrounding mesh and faired (its new vertices placed to minimise curvature variation against
+/// the boundary). The mesh must be manifold and consistently oriented. Existing vertices and faces
+/// keep their indices; new vertices and faces are appended. Returns, per hole, whether fairing
+/// succeeded (a hole that CGAL cannot fair keeps its refined, unfaired patch).
+std::vector<bool> cgalFillHoles(std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles,
+                                const std::vector<std::vector<uint32_t>>& holes);
+
+/// CGAL::Polygon_mesh_processing::isotropic_remeshing of a manifold, oriented mesh to edges of about
+/// `target_edge_mm`, `iterations` rounds. The boundary keeps its shape exactly: its long edges are
+/// split first (split_long_edges), then its edges are protected (never flipped, collapsed or moved
+/// off the boundary), so open ends and openings stay where the scan had them. Replaces the mesh.
+void cgalIsotropicRemesh(std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles,
+                         double target_edge_mm, int iterations);
+
+/// For each query, the index of the nearest of `points` (CGAL's kd-tree, built once; the same inputs give the
+/// same answers).
+std::vector<uint32_t> cgalNearestPoints(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& queries);
+
 }  // namespace castforge::mesh::detail

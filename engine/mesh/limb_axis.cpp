@@ -5,11 +5,13 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "core/checks.h"
 #include "core/error.h"
 #include "core/text.h"
 #include "mesh/detail/disjoint_sets.h"
+#include "mesh/mesh_io.h"
 #include "mesh/mesh_topology.h"
 
 namespace castforge::mesh {
@@ -169,6 +171,71 @@ void checkLimbExtent(const TriangleMesh& mesh, const std::string& source) {
                      " x " + formatNumber(size.y()) + " x " + formatNumber(size.z()) + " mm); a limb is " +
                      formatNumber(check::kMinLimbMm) + " to " + formatNumber(check::kMaxLimbMm) +
                      " mm long: is it in metres or inches? (castforge reads millimetres)");
+}
+
+namespace {
+double largestExtent(const TriangleMesh& mesh) {
+  Eigen::Vector3d lo = mesh.positions[0], hi = mesh.positions[0];
+  for (const auto& p : mesh.positions) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+  return (hi - lo).maxCoeff();
+}
+}  // namespace
+
+LimbUnits resolveLimbUnits(const TriangleMesh& mesh, const std::string& units, const std::string& source,
+                           const std::string& field) {
+  if (units != "auto") {
+    LimbUnits u;
+    u.unit = units;
+    u.scale_to_mm = unitScaleToMm(units, field);
+    return u;
+  }
+  if (mesh.positions.empty()) throw InputError(source + ": the mesh has no vertices");
+  const double extent = largestExtent(mesh);
+  const auto fits = [](double mm) { return mm >= check::kMinLimbMm && mm <= check::kMaxLimbMm; };
+  if (fits(extent)) return LimbUnits{};
+  std::vector<LimbUnits> candidates;
+  for (const char* unit : {"cm", "m", "in"}) {
+    const double scale = unitScaleToMm(unit, field);
+    if (fits(extent * scale)) candidates.push_back(LimbUnits{unit, scale, true, {}});
+  }
+  const std::string span = "its largest extent is " + formatNumber(extent) + " in the file's units";
+  if (candidates.empty())
+    throw InputError(source + ": " + field + " = auto: " + span + ", which is no limb in mm, cm, m or in (a limb is " +
+                     formatNumber(check::kMinLimbMm) + " to " + formatNumber(check::kMaxLimbMm) + " mm long)");
+  if (candidates.size() > 1) {
+    std::string list;
+    for (const auto& c : candidates)
+      list += (list.empty() ? "" : " or ") + c.unit + " (" + formatNumber(std::round(extent * c.scale_to_mm)) + " mm)";
+    throw InputError(source + ": " + field + " = auto: " + span + ", a limb in " + list + "; say which with " + field);
+  }
+  LimbUnits u = candidates.front();
+  u.warning = source + ": read as " + u.unit + " (" + field + " = auto): the scan spans " + formatNumber(extent) + " " + u.unit +
+              " = " + formatNumber(std::round(extent * u.scale_to_mm)) + " mm; give " + field + " if that is wrong";
+  return u;
+}
+
+void scaleToMm(TriangleMesh& mesh, const LimbUnits& units) {
+  if (units.scale_to_mm == 1) return;
+  for (auto& p : mesh.positions) p *= units.scale_to_mm;
+}
+
+TriangleMesh readLimbMesh(const std::filesystem::path& path, const std::string& units, const std::string& field,
+                          LimbUnits* used) {
+  const std::string name = path.string();
+  ReadOptions read;
+  if (units == "auto") read.refuse_tiny = false;  // decided below; a wrong unit is refused by checkLimbExtent
+  else read.scale = unitScaleToMm(units, field);  // a misspelt unit is refused before the file is read
+  TriangleMesh mesh = readMesh(path, read);
+  if (units != "auto") {
+    checkLimbExtent(mesh, name);
+    if (used) *used = LimbUnits{units, read.scale, false, {}};
+    return mesh;
+  }
+  const LimbUnits u = resolveLimbUnits(mesh, units, name, field);
+  scaleToMm(mesh, u);
+  checkLimbExtent(mesh, name);  // a unit mistake is refused here, not minutes into the work
+  if (used) *used = u;
+  return mesh;
 }
 
 }  // namespace castforge::mesh

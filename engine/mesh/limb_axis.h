@@ -13,6 +13,7 @@
 // axis of its surface (exact area-weighted second moment).
 
 #include <Eigen/Core>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,31 @@ LimbAxis limbAxis(const TriangleMesh& mesh);
 /// Refuses a mesh whose largest bounding-box extent is outside [check::kMinLimbMm, kMaxLimbMm] (50 to
 /// 1500 mm): a scan in metres, inches or micrometres, before any work. InputError names `source`.
 void checkLimbExtent(const TriangleMesh& mesh, const std::string& source);
+
+/// The unit of a limb scan's coordinates, as decided by resolveLimbUnits.
+struct LimbUnits {
+  std::string unit = "mm";   ///< mm, cm, m or in
+  double scale_to_mm = 1;    ///< 1, 10, 1000 or 25.4
+  bool guessed = false;      ///< chosen by "auto" as another unit than mm
+  std::string warning;       ///< set when guessed: names the unit and the size it gives
+};
+
+/// The unit of `mesh_in_file_units` (coordinates as read, unscaled) for `units` = mm, cm, m, in or
+/// auto. auto: mm when the scan's largest extent is a limb's in millimetres (50 to 1500 mm, the
+/// convention of STL and of every scanner we know), else the one of cm, m and in that makes it so, with
+/// a warning naming it; InputError naming `field` and the extent when none does, or when several do
+/// (say the unit then). An explicit unit is returned as is (checkLimbExtent refuses a wrong one).
+LimbUnits resolveLimbUnits(const TriangleMesh& mesh_in_file_units, const std::string& units, const std::string& source,
+                           const std::string& field);
+
+/// `mesh` scaled in place by `units.scale_to_mm` (positions only).
+void scaleToMm(TriangleMesh& mesh, const LimbUnits& units);
+
+/// The one way a command reads a limb mesh: readMesh, the unit resolved (`units`: auto, mm, cm, m or
+/// in; `field` names the option in messages), scaled to mm, and checkLimbExtent. `used` (optional)
+/// receives the unit, with its warning when auto chose cm, m or in.
+TriangleMesh readLimbMesh(const std::filesystem::path& path, const std::string& units, const std::string& field,
+                          LimbUnits* used = nullptr);
 
 /// The principal axis of the surface (the eigenvector of the largest eigenvalue of its exact,
 /// area-weighted second moment), whatever its boundary. Same sign rule and errors as limbAxis.

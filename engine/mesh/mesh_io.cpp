@@ -466,7 +466,7 @@ TriangleMesh toTriangles(RawMesh&& raw, const std::string& name, const ReadOptio
   }
 
   const double diagonal = boundingBox(mesh).diagonal();
-  if (diagonal < kMinMeshDiagonalMm) {
+  if (options.refuse_tiny && diagonal < kMinMeshDiagonalMm) {
     std::ostringstream s;
     s << name << ": the mesh is only " << diagonal << " mm across (bounding-box diagonal";
     if (options.scale != 1.0) s << " after scaling by " << options.scale;

@@ -39,6 +39,9 @@ struct ReadOptions {
   /// Split polygons with more than three vertices (OBJ, OFF, PLY) as fans around their first vertex,
   /// copying face properties to every piece; false makes such a polygon an InputError.
   bool triangulate_polygons = true;
+  /// Refuse a mesh under 5 mm across (after scaling): a file in metres read as mm. false for a reader
+  /// that decides the unit itself afterwards (mesh::readLimbMesh with units = auto).
+  bool refuse_tiny = true;
 };
 
 /// What readMesh read.

@@ -2,6 +2,9 @@
 // file's refusals (each before any work, naming the field).
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
+
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -35,10 +38,11 @@ TEST(CliDesign, forearm_sample_gives_two_closed_halves_a_3mf_and_better_than_bot
   const fs::path dir = scratchDir("cli_design_forearm");
   const fs::path out = dir / "out";
   // A coarser sample and pattern than the demo (same physical size), 2 mm FEA voxels, and a stress
-  // criterion the 4 mm cast exceeds (peak 6.84 MPa outside the contact zones), so that the thickness
-  // loop has to work. Peaks at 2 mm voxels are single voxels: well below the 4 mm peak, thickening
-  // can also create a new one (at 6.0 MPa the loop ran into t_max on one voxel at 6.28).
-  const auto r = runCommand(exe() + " design --sample forearm --triangles 24000 --cells 200 --fea-voxel 2 --sigma-bar 6.5 -o " +
+  // criterion the 4 mm cast exceeds (peak 8.30 MPa outside the contact zones on the roller preset), so
+  // that the thickness loop has to work (2 runs: 7.82 MPa at t up to 4.5 mm). Peaks at 2 mm voxels are
+  // single voxels: well below the 4 mm peak, thickening can also create a new one (at 6.5 MPa the loop
+  // ran into t_max on one voxel at 7.25).
+  const auto r = runCommand(exe() + " design --sample forearm --triangles 24000 --cells 200 --fea-voxel 2 --sigma-bar 8 -o " +
                             out.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("optimized"), std::string::npos) << r.output;
@@ -60,7 +64,7 @@ TEST(CliDesign, forearm_sample_gives_two_closed_halves_a_3mf_and_better_than_bot
   // cast has the higher peak stress.
   EXPECT_GE(m["structural"]["iterations"].get<int>(), 2);
   EXPECT_TRUE(m["structural"]["risky_set_empty"].get<bool>()) << m["structural"]["stop_reason"];
-  EXPECT_LE(m["optimized"]["peak_von_mises_mpa"].get<double>(), 6.5);
+  EXPECT_LE(m["optimized"]["peak_von_mises_mpa"].get<double>(), 8.0);
   EXPECT_NEAR(m["uniform_thickness"]["weight_g"].get<double>(), m["optimized"]["weight_g"].get<double>(),
               0.005 * m["optimized"]["weight_g"].get<double>());
   EXPECT_LT(m["optimized"]["peak_von_mises_mpa"].get<double>(), m["uniform_thickness"]["peak_von_mises_mpa"].get<double>());
@@ -161,25 +165,93 @@ TEST(CliDesign, the_neck_sample_gives_two_closed_halves_with_pins_and_slots_on_e
   expectClosedManifold(mesh::readMesh(out / "half_b.stl"), "neck half_b.stl");
 }
 
-TEST(CliDesign, a_scan_in_metres_is_read_with_units_m) {
+TEST(CliDesign, a_scan_in_metres_is_read_in_metres_by_units_auto_and_an_ambiguous_one_is_refused) {
   const fs::path dir = scratchDir("cli_design_units");
   auto r = runCommand(exe() + " sample forearm --triangles 6000 -o " + (dir / "arm.obj").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  // the same forearm in metres
+  // the same forearm in metres, and in a unit that could be cm (250 mm) or inches (635 mm)
   castforge::test::writeScaledObj(dir / "arm.obj", dir / "arm_m.obj", 1.0 / 1000);
+  castforge::test::writeScaledObj(dir / "arm.obj", dir / "arm_x.obj", 1.0 / 10);
 
   const std::string scan = " design --mesh " + (dir / "arm_m.obj").string() + " --body-part forearm --thermal synthetic";
-  r = runCommand(exe() + scan + " -o " + (dir / "o1").string() + " 2>&1");
+  // --units auto (the default) reads it as the forearm it is: the region is cut, and a cell count too
+  // large for it is then refused (before any thermal or pattern work), naming the region's triangles.
+  for (const char* units : {"", " --units auto", " --units m"}) {
+    r = runCommand(exe() + scan + units + " --cells 100000 -o " + (dir / "o2").string() + " 2>&1");
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+    EXPECT_NE(r.output.find("pattern.cells = 100000 must be at most"), std::string::npos) << units << ": " << r.output;
+  }
+  // Read as millimetres it is no limb, and the advice names a flag design has.
+  r = runCommand(exe() + scan + " --units mm -o " + (dir / "o1").string() + " 2>&1");
   EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("--units m"), std::string::npos) << r.output;  // the advice names a flag design has
-  // With --units m the scan reads as the forearm it is: the region is cut, and a cell count too large
-  // for it is then refused (before any thermal or pattern work), naming the region's own triangle count.
-  r = runCommand(exe() + scan + " --units m --cells 100000 -o " + (dir / "o2").string() + " 2>&1");
+  EXPECT_NE(r.output.find("--units m"), std::string::npos) << r.output;
+  r = runCommand(exe() + " design --mesh " + (dir / "arm_x.obj").string() + " --body-part forearm --thermal synthetic -o " +
+                 (dir / "o4").string() + " 2>&1");
   EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("pattern.cells = 100000 must be at most"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("a limb in cm (250 mm) or in (635 mm); say which with input.units"), std::string::npos) << r.output;
   r = runCommand(exe() + " design --sample forearm --units m -o " + (dir / "o3").string() + " 2>&1");
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("are for --mesh"), std::string::npos) << r.output;
+}
+
+// What a scanner leaves, repaired and designed: a loose part beside the limb, a 3-triangle hole and a
+// stray triangle hanging on one vertex (mesh::prepareScan, docs/scan-preparation.md).
+TEST(CliDesign, a_scan_with_a_loose_part_a_hole_and_a_non_manifold_vertex_is_repaired_and_designed) {
+  const fs::path dir = scratchDir("cli_design_damaged");
+  auto r = runCommand(exe() + " sample forearm --triangles 40000 -o " + (dir / "arm.obj").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  mesh::TriangleMesh scan = mesh::readMesh(dir / "arm.obj");
+  const mesh::MeshReport intact = mesh::inspectMesh(scan, {.self_intersections = false});
+  // The hole: three faces around the face nearest the middle of the arm.
+  Eigen::Vector3d middle = 0.5 * (intact.bbox_min + intact.bbox_max);
+  middle.x() = intact.bbox_max.x();
+  std::size_t nearest = 0;
+  double best = 1e300;
+  for (std::size_t f = 0; f < scan.faceCount(); ++f) {
+    const double d = (scan.positions[scan.triangles[f][0]] - middle).squaredNorm();
+    if (d < best) best = d, nearest = f;
+  }
+  // That face and its neighbours across its edges (v0, v1) and (v1, v2): a fan of three around v1.
+  const auto& t = scan.triangles[nearest];
+  std::vector<char> keep(scan.faceCount(), 1);
+  keep[nearest] = 0;
+  const auto shares = [&](std::size_t f, uint32_t a, uint32_t b) {
+    const auto& g = scan.triangles[f];
+    const auto has = [&](uint32_t v) { return g[0] == v || g[1] == v || g[2] == v; };
+    return has(a) && has(b);
+  };
+  for (std::size_t f = 0; f < scan.faceCount(); ++f)
+    if (f != nearest && (shares(f, t[0], t[1]) || shares(f, t[1], t[2]))) keep[f] = 0;
+  ASSERT_EQ(std::count(keep.begin(), keep.end(), 0), 3);
+  mesh::keepFaces(scan, keep);
+  // A loose 20 mm block beside the arm, and a stray triangle on one vertex of the arm.
+  const uint32_t base = uint32_t(scan.positions.size());
+  const Eigen::Vector3d b = intact.bbox_max + Eigen::Vector3d(30, 0, -100);
+  for (int c = 0; c < 8; ++c) scan.positions.push_back(b + 20 * Eigen::Vector3d(c & 1, (c >> 1) & 1, (c >> 2) & 1));
+  const int box[12][3] = {{0, 2, 3}, {0, 3, 1}, {4, 5, 7}, {4, 7, 6}, {0, 1, 5}, {0, 5, 4},
+                          {2, 6, 7}, {2, 7, 3}, {0, 4, 6}, {0, 6, 2}, {1, 3, 7}, {1, 7, 5}};
+  for (const auto& t : box) scan.triangles.push_back({base + t[0], base + t[1], base + t[2]});
+  const uint32_t shared = scan.triangles[scan.faceCount() / 3][0];
+  const uint32_t s0 = uint32_t(scan.positions.size());
+  scan.positions.push_back(scan.positions[shared] + Eigen::Vector3d(8, 0, 4));
+  scan.positions.push_back(scan.positions[shared] + Eigen::Vector3d(8, 0, -4));
+  scan.triangles.push_back({shared, s0, s0 + 1});
+  mesh::writeMesh(dir / "damaged.obj", scan);
+  const mesh::MeshReport damaged = mesh::inspectMesh(scan, {.self_intersections = false});
+  ASSERT_FALSE(damaged.manifold);
+  ASSERT_EQ(damaged.boundary_loops.size(), intact.boundary_loops.size() + 2);  // the hole and the stray triangle
+
+  const fs::path out = dir / "out";
+  r = runCommand(exe() + " design --mesh " + (dir / "damaged.obj").string() +
+                 " --body-part forearm --thermal synthetic --cells 120 --fea-voxel 2 --sigma-bar 40 -o " + out.string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("scan: kept the skin, the largest part"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("scan: filled 1 hole of the scan"), std::string::npos) << r.output;
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  EXPECT_EQ(m["input"]["units"], "mm");
+  EXPECT_GE(m["input"]["scan_preparation"].size(), 2u) << m["input"].dump();
+  expectClosedManifold(mesh::readMesh(out / "half_a.stl"), "half_a of the repaired scan");
+  expectClosedManifold(mesh::readMesh(out / "half_b.stl"), "half_b of the repaired scan");
 }
 
 TEST(CliDesign, the_openlimb_skin_gets_a_uniform_baseline_of_the_same_covered_area) {

@@ -56,6 +56,57 @@ fs::path cantileverJson(const fs::path& dir) {
   ]})";
   return path;
 }
+
+/// A closed straight tube along z (outer radius r_out, inner r_in; r_in = 0: a solid rod), `length`
+/// long from z = 0, with `segments` facets around: an OBJ, outward oriented.
+fs::path tubeObj(const fs::path& dir, const std::string& name, double r_out, double r_in, double length,
+                 int segments = 96) {
+  const fs::path path = dir / name;
+  std::ofstream os(path);
+  os.precision(12);
+  const double pi = std::acos(-1.0);
+  const bool hollow = r_in > 0;
+  // Vertices: outer ring at z = 0 and z = length, then inner rings (hollow) or the two cap centres.
+  for (double r : {r_out, r_in}) {
+    if (r <= 0) break;
+    for (double z : {0.0, length})
+      for (int i = 0; i < segments; ++i)
+        os << "v " << r * std::cos(2 * pi * i / segments) << " " << r * std::sin(2 * pi * i / segments) << " " << z << "\n";
+  }
+  const int n = segments;
+  auto outer = [&](int end, int i) { return 1 + end * n + (i % n); };
+  auto inner = [&](int end, int i) { return 1 + 2 * n + end * n + (i % n); };
+  if (!hollow) os << "v 0 0 0\nv 0 0 " << length << "\n";
+  for (int i = 0; i < n; ++i) {
+    // Outer wall, counter-clockwise seen from outside.
+    os << "f " << outer(0, i) << " " << outer(0, i + 1) << " " << outer(1, i + 1) << "\n";
+    os << "f " << outer(0, i) << " " << outer(1, i + 1) << " " << outer(1, i) << "\n";
+    if (hollow) {
+      os << "f " << inner(0, i) << " " << inner(1, i + 1) << " " << inner(0, i + 1) << "\n";
+      os << "f " << inner(0, i) << " " << inner(1, i) << " " << inner(1, i + 1) << "\n";
+      // End rings: z = 0 faces -z, z = length faces +z.
+      os << "f " << outer(0, i) << " " << inner(0, i + 1) << " " << outer(0, i + 1) << "\n";
+      os << "f " << outer(0, i) << " " << inner(0, i) << " " << inner(0, i + 1) << "\n";
+      os << "f " << outer(1, i) << " " << outer(1, i + 1) << " " << inner(1, i + 1) << "\n";
+      os << "f " << outer(1, i) << " " << inner(1, i + 1) << " " << inner(1, i) << "\n";
+    } else {
+      os << "f " << 2 * n + 1 << " " << outer(0, i + 1) << " " << outer(0, i) << "\n";
+      os << "f " << 2 * n + 2 << " " << outer(1, i) << " " << outer(1, i + 1) << "\n";
+    }
+  }
+  return path;
+}
+
+/// Deflection under the load of a simply supported beam of span L with a central load F, bending
+/// plus shear (Timoshenko): F L^3 / (48 E I) + F L / (4 kappa G A), for a circular tube (r_in = 0:
+/// a rod), kappa after Cowper (1966).
+double simplySupportedDeflection(double F, double L, double r_out, double r_in, double E, double nu) {
+  const double pi = std::acos(-1.0), m = r_in / r_out, m2 = m * m;
+  const double I = pi * (std::pow(r_out, 4) - std::pow(r_in, 4)) / 4, A = pi * (r_out * r_out - r_in * r_in);
+  const double G = E / (2 * (1 + nu));
+  const double kappa = 6 * (1 + nu) * (1 + m2) * (1 + m2) / ((7 + 6 * nu) * (1 + m2) * (1 + m2) + (20 + 12 * nu) * m2);
+  return F * L * L * L / (48 * E * I) + F * L / (4 * kappa * G * A);
+}
 }  // namespace
 
 TEST(CliFea, three_point_bending_of_the_forearm_shell_writes_vdb_ply_and_metrics) {
@@ -107,6 +158,40 @@ TEST(CliFea, three_point_bending_of_the_forearm_shell_writes_vdb_ply_and_metrics
   EXPECT_GT(fs::file_size(out / "stress.vdb"), 1000u);
   EXPECT_EQ(castforge::test::readFile(out / "stress.vdb").substr(0, 4),
             std::string("\x20\x42\x44\x56", 4));  // VDB magic
+}
+
+// The preset itself, as a user runs it: the deflection under the load (compliance / F: the mean of
+// the displacement over the uniformly loaded patch) against a simply supported beam over the
+// preset's own span. Rollers, not a clamp: the old pinned patch deflected the rod less than half.
+void expectPresetMatchesBeamTheory(const std::string& name, double r_out, double r_in) {
+  const auto dir = scratchDir("cli_fea_preset_" + name + "_" + std::to_string(::getpid()));
+  const auto mesh = tubeObj(dir, name + ".obj", r_out, r_in, 250);
+  const auto r = runCommand(quiet(exe() + " fea " + mesh.string() + " --three-point --voxel 1 --tolerance 1e-8 --json -o " +
+                                  (dir / "out").string()));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto m = nlohmann::json::parse(r.output);
+  const auto& tp = m["load_case"]["three_point_bending"];
+  const double F = tp["load_n"].get<double>(), L = tp["span_mm"].get<double>();
+  EXPECT_NEAR(L, 0.7 * 250, 1.5);  // 15 % of the length from each end
+  const double E = m["material"]["youngs_modulus_mpa"].get<double>(), nu = m["material"]["poisson_ratio"].get<double>();
+  const double theory = simplySupportedDeflection(F, L, r_out, r_in, E, nu);
+  const double fe = m["results"]["compliance_nmm"].get<double>() / F;
+  std::printf("%s r = %g/%g mm, span %.1f mm, %g N: beam theory %.5f mm, FE %.5f mm (%+.2f %%)\n", name.c_str(), r_out,
+              r_in, L, F, theory, fe, 100 * (fe / theory - 1));
+  EXPECT_NEAR(fe / theory, 1.0, 0.05);
+  // The extra constraints are single nodes on the supports' lowest line, holding what rollers leave free.
+  EXPECT_EQ(tp["pins"][0]["held"], "xz");
+  EXPECT_EQ(tp["pins"][1]["held"], "x");
+  EXPECT_EQ(m["load_case"]["regions"][0]["kind"], "roller y");
+  EXPECT_EQ(m["load_case"]["regions"][1]["kind"], "roller y");
+}
+
+TEST(CliFea, three_point_preset_on_a_solid_rod_deflects_as_a_simply_supported_beam) {
+  expectPresetMatchesBeamTheory("rod", 15, 0);
+}
+
+TEST(CliFea, three_point_preset_on_a_thick_tube_deflects_as_a_simply_supported_beam) {
+  expectPresetMatchesBeamTheory("tube", 20, 13);
 }
 
 TEST(CliFea, json_cantilever_deflects_as_a_timoshenko_beam) {

@@ -92,7 +92,7 @@ TEST(DesignJob, the_job_file_maps_onto_the_stage_options) {
                                        "job.json");
   const auto& scan = std::get<ScanInput>(job.input);
   EXPECT_EQ(scan.mesh, "scan.stl");
-  EXPECT_DOUBLE_EQ(scan.scale_to_mm, 10);
+  EXPECT_EQ(scan.units, "cm");
   EXPECT_EQ(scan.part, BodyPart::LowerLeg);
   ASSERT_TRUE(scan.capture);
   EXPECT_EQ(*scan.capture, "c/capture.json");

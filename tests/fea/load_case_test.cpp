@@ -74,7 +74,8 @@ TEST(LoadCaseJson, parses_every_region_kind_and_the_preset) {
       {"shape": "vertices", "vertices": [3, 1, 4], "load_n": [0, -50, 0]},
       {"shape": "vertices", "vertex_property": "press", "load_n": [1, 2, 3]}
     ],
-    "three_point_bending": {"load_n": 150, "side": "-x", "support_fraction": 0.2, "patch_width_mm": 8}
+    "three_point_bending": {"load_n": 150, "side": "-x", "support_fraction": 0.2, "patch_width_mm": 8,
+                           "support_width_mm": 4}
   })",
                                           "case.json");
   ASSERT_EQ(spec.regions.size(), 4u);
@@ -95,12 +96,14 @@ TEST(LoadCaseJson, parses_every_region_kind_and_the_preset) {
   EXPECT_EQ(spec.three_point->side, "-x");
   EXPECT_DOUBLE_EQ(spec.three_point->support_fraction, 0.2);
   EXPECT_DOUBLE_EQ(spec.three_point->patch_width_mm, 8);
+  EXPECT_DOUBLE_EQ(spec.three_point->support_width_mm, 4);
   // An empty preset object takes every documented default.
   const LoadCaseSpec defaults = parseLoadCase(R"({"three_point_bending": {}})", "d.json");
   EXPECT_DOUBLE_EQ(defaults.three_point->load_n, 200);
   EXPECT_EQ(defaults.three_point->side, "+y");
   EXPECT_DOUBLE_EQ(defaults.three_point->support_fraction, 0.15);
   EXPECT_DOUBLE_EQ(defaults.three_point->patch_width_mm, 10);
+  EXPECT_DOUBLE_EQ(defaults.three_point->support_width_mm, 0);
 }
 
 TEST(LoadCaseJson, errors_name_the_file_the_field_and_the_value) {
@@ -307,11 +310,19 @@ TEST(ThreePointBending, supports_and_load_sit_where_documented) {
   EXPECT_NEAR(t.load_s_mm, 0, 1e-9);                       // z = 60
   ASSERT_EQ(report.regions.size(), 3u);
   EXPECT_EQ(report.regions[0].label, "support_1");
-  EXPECT_EQ(report.regions[0].kind, "pinned");
+  EXPECT_EQ(report.regions[0].kind, "roller y");
   EXPECT_EQ(report.regions[1].kind, "roller y");
+  // The rollers' free rigid modes go at one node each, the nodes nearest the patch centres.
+  EXPECT_EQ(t.pin_held[0], "xz");
+  EXPECT_EQ(t.pin_held[1], "x");
+  EXPECT_NEAR((t.pin_node_mm[0] - Vec3(10, 0, 18)).norm(), 0, 1e-9);
+  EXPECT_NEAR((t.pin_node_mm[1] - Vec3(10, 0, 102)).norm(), 0, 1e-9);
   EXPECT_EQ(report.regions[2].kind, "load");
-  // Each patch: 10 mm along the axis (10 voxel layers) across the 20 mm width.
-  for (const auto& r : report.regions) EXPECT_EQ(r.faces, 10u * 20u) << r.label;
+  // The load patch: 10 mm along the axis (10 voxel layers) across the 20 mm width. The supports are
+  // lines: the face rows within half a voxel of z = 18 and 102 (17.5 and 18.5, 101.5 and 102.5).
+  EXPECT_EQ(report.regions[2].faces, 10u * 20u);
+  EXPECT_EQ(report.regions[0].faces, 2u * 20u);
+  EXPECT_EQ(report.regions[1].faces, 2u * 20u);
   EXPECT_NEAR((report.regions[0].centroid_mm - Vec3(10, 0, 18)).norm(), 0, 1e-9);
   EXPECT_NEAR((report.regions[1].centroid_mm - Vec3(10, 0, 102)).norm(), 0, 1e-9);
   EXPECT_NEAR((report.regions[2].centroid_mm - Vec3(10, 10, 60)).norm(), 0, 1e-9);
@@ -319,11 +330,12 @@ TEST(ThreePointBending, supports_and_load_sit_where_documented) {
   for (std::size_t n = 0; n < level.nodeCount(); ++n) {
     const Vec3 p = test::nodePosition(level, n);
     if (load.fixed_mask[n] == kHoldAll) {
-      EXPECT_EQ(p.y(), 0);
-      EXPECT_TRUE(p.z() >= 13 && p.z() <= 23) << p.transpose();
+      EXPECT_EQ(p, Vec3(10, 0, 18));
+    } else if (load.fixed_mask[n] == (kHoldX | kHoldY)) {
+      EXPECT_EQ(p, Vec3(10, 0, 102));
     } else if (load.fixed_mask[n] == kHoldY) {
       EXPECT_EQ(p.y(), 0);
-      EXPECT_TRUE(p.z() >= 97 && p.z() <= 107) << p.transpose();
+      EXPECT_TRUE((p.z() >= 17 && p.z() <= 19) || (p.z() >= 101 && p.z() <= 103)) << p.transpose();
     } else {
       EXPECT_EQ(load.fixed_mask[n], 0);
     }
