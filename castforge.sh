@@ -13,7 +13,7 @@ PACKAGES=(
   libvulkan-dev mesa-vulkan-drivers vulkan-tools glslang-tools
   libeigen3-dev libcgal-dev libopenvdb-dev libboost-iostreams-dev libtbb-dev libopencv-dev
   libglfw3-dev libimgui-dev libgtest-dev libgmock-dev libbenchmark-dev
-  nlohmann-json3-dev libcli11-dev lib3mf-dev xvfb xauth
+  nlohmann-json3-dev libcli11-dev lib3mf-dev xvfb xauth python3
 )
 BUILD_DIR=${CASTFORGE_BUILD_DIR:-build}
 

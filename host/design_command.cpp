@@ -17,6 +17,7 @@
 #include "design/design.h"
 #include "design/design_folder.h"
 #include "design/design_job.h"
+#include "fea/load_case.h"
 #include "fea/material.h"
 #include "mesh/mesh_io.h"
 #include "sample/body_part.h"
@@ -100,7 +101,7 @@ std::string summary(const design::DesignResult& r, const fs::path& out) {
 /// The command line's flags; each one given overrides the job file's field.
 struct Flags {
   std::string job_file;
-  std::optional<std::string> sample, mesh, units, body_part, capture, thermal, region, output, material, side;
+  std::optional<std::string> sample, mesh, units, body_part, capture, thermal, region, output, material, side, load_case;
   std::optional<std::size_t> cells, triangles;
   std::optional<double> r, lambda, t_min, t_max, delta_t, sigma_bar, safety_factor, load_n, split_angle, solid_voxel, fea_voxel;
   std::optional<uint64_t> seed;
@@ -167,6 +168,10 @@ design::DesignJob jobFrom(const Flags& f) {
   set(s.analysis.voxel_size_mm, f.fea_voxel);
   set(s.analysis.three_point.load_n, f.load_n);
   set(s.analysis.three_point.side, f.side);
+  if (f.load_case) {
+    if (f.load_n || f.side) throw InputError("--load-n and --side set the 3-point preset, which --load-case replaces");
+    s.analysis.load_case = fea::readLoadCase(*f.load_case);
+  }
   set(job.split.angle_deg, f.split_angle);
   return job;
 }
@@ -211,6 +216,9 @@ void addDesignCommand(CLI::App& app) {
   cmd->add_option("--fea-voxel", f->fea_voxel, "fea.voxel_size_mm (default 1)");
   cmd->add_option("--load-n", f->load_n, "fea.load_n: 3-point bending load, N (default 200)");
   cmd->add_option("--side", f->side, "fea.side: loaded side, +x -x +y -y +z -z (default +y)");
+  cmd->add_option("--load-case", f->load_case,
+                  "fea.load_case: supports and loads (castforge fea's load-case JSON, docs/fea.md; boxes and spheres in the "
+                  "scan's coordinates, mm) analysed instead of the 3-point preset");
   cmd->add_option("--split-angle", f->split_angle, "split.angle_deg: cutting plane about the limb axis (default 0)");
   cmd->callback([f] {
     const design::DesignJob job = jobFrom(*f);

@@ -66,7 +66,7 @@ void addFeaCommand(CLI::App& app) {
     std::string mesh, output, load_case, side = "+y", material = "pla", backend = "auto", units = "auto";
     double voxel_mm = 1.0, load_n = 200, tolerance = 1e-6;
     std::optional<double> shell_mm;
-    int max_iterations = 200, max_dimension = 256;
+    int max_iterations = 200, max_dimension = 0;
     bool three_point = false, drop_unsupported = false, json = false;
   };
   auto args = std::make_shared<Args>();
@@ -100,7 +100,8 @@ void addFeaCommand(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--max-iterations", args->max_iterations, "Cap on conjugate-gradient iterations")
       ->capture_default_str();
-  cmd->add_option("--max-dimension", args->max_dimension, "Most voxels along an axis")->capture_default_str();
+  cmd->add_option("--max-dimension", args->max_dimension,
+                  "Most voxels along an axis, 0: no limit (the solve's memory is checked before it starts)")->capture_default_str();
   cmd->add_option("--backend", args->backend,
                   "Where the solver iterates: auto (Vulkan on a real GPU, native C++ when the only Vulkan device is a "
                   "CPU driver such as lavapipe; CASTFORGE_BACKEND decides first), gpu (Vulkan) or cpu (native)")
@@ -122,8 +123,8 @@ void addFeaCommand(CLI::App& app) {
       throw InputError("--tolerance " + formatNumber(args->tolerance) + ": must be in (0, 1)");
     if (args->max_iterations < 1)
       throw InputError("--max-iterations " + std::to_string(args->max_iterations) + ": must be at least 1");
-    if (args->max_dimension < 2)
-      throw InputError("--max-dimension " + std::to_string(args->max_dimension) + ": must be at least 2");
+    if (args->max_dimension < 0)
+      throw InputError("--max-dimension " + std::to_string(args->max_dimension) + ": must be 0 (no limit) or more");
     const fea::Material material = fea::materialPreset(fea::parseMaterialPreset(args->material, "--material"));
     const gpu::Backend backend = gpu::parseBackend(args->backend, "--backend");
     fea::LoadCaseSpec spec;
@@ -160,6 +161,7 @@ void addFeaCommand(CLI::App& app) {
       throw InputError(args->mesh + ": " + e.what() + hint);
     }
     const double voxelize_ms = t.milliseconds();
+    fea::checkSolveMemory(grid.voxels.size(), args->voxel_mm, args->mesh);  // before the hierarchy and the solve
 
     // Load case and support check on the grid's numbering (the solver numbers it the same way).
     t = Timer();

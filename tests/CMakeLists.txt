@@ -64,3 +64,15 @@ if(CASTFORGE_BUILD_VIEWER)
     DISCOVERY_TIMEOUT 120
     PROPERTIES ENVIRONMENT "XDG_RUNTIME_DIR=${PROJECT_BINARY_DIR}/xdg" FIXTURES_REQUIRED viewer_design)
 endif()
+
+# Issue 16's robustness matrix at reduced size (about 20k triangles, 200 cells, 2 mm FEA voxels):
+# castforge design on the three samples at seeds 0, 1 and 2, the real scans in ../shared/data (skipped
+# with a message when absent) and a scan in metres; fails unless every cast closes (both halves closed
+# and manifold in one piece, at least 2 pins per seam, a strap slot at each end of each seam on each
+# half). The full-size table is docs/robustness.md (the same script without --reduced).
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+add_test(NAME RobustnessMatrix.every_input_gives_a_cast_that_closes
+         COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/robustness/matrix.py --exe $<TARGET_FILE:castforge>
+                 --reduced --check --out ${PROJECT_BINARY_DIR}/test-scratch/robustness)
+set_tests_properties(RobustnessMatrix.every_input_gives_a_cast_that_closes PROPERTIES
+                     TIMEOUT 1500 ENVIRONMENT "XDG_RUNTIME_DIR=${PROJECT_BINARY_DIR}/xdg")

@@ -9,9 +9,11 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "core/machine.h"
 #include "core/text.h"
 #include "core/timer.h"
 #include "design/folder_format.h"
+#include "fea/elasticity_solver.h"
 #include "fea/fea_output.h"
 #include "mesh/limb_axis.h"
 #include "mesh/limb_region.h"
@@ -82,22 +84,18 @@ mesh::TriangleMesh castRegion(const DesignJob& job, DesignResult& result, const 
 ResourceEstimate estimateResources(const DesignJob& job, double area_mm2) {
   // Measured (docs/reliability.md): castforge design --sample forearm --triangles 24000, region
   // 52,600 mm^2, t_max 4 mm: peak RSS 0.78 GB at h = 0.5 mm, 1.80 GB at h = 0.3 mm, 14.8 s / 30.7 s.
-  constexpr double kBaseBytes = 0.4e9, kBytesPerSolidVoxel = 122, kBytesPerFeaElement = 1024;
+  constexpr double kBaseBytes = 0.4e9, kBytesPerSolidVoxel = 122;
   constexpr double kSecondsPerSolidVoxel = 1.9e-6;
   const double h = job.structural.solid.voxel_size_mm, t = job.structural.t_max_mm;
   const double h_fea = job.structural.analysis.voxel_size_mm;
   ResourceEstimate e;
   e.solid_voxels = area_mm2 * (t + 6 * h) / (h * h * h);
   e.fea_elements = area_mm2 * t / (h_fea * h_fea * h_fea);
-  e.peak_memory_bytes = kBaseBytes + std::max(kBytesPerSolidVoxel * e.solid_voxels, kBytesPerFeaElement * e.fea_elements);
+  e.peak_memory_bytes = kBaseBytes + std::max(kBytesPerSolidVoxel * e.solid_voxels, fea::solveMemoryBytes(e.fea_elements));
   e.solid_seconds = kSecondsPerSolidVoxel * e.solid_voxels;
   return e;
 }
 
-double physicalMemoryBytes() {
-  const long pages = ::sysconf(_SC_PHYS_PAGES), page = ::sysconf(_SC_PAGE_SIZE);
-  return pages > 0 && page > 0 ? double(pages) * double(page) : 0.0;
-}
 
 void checkResources(const DesignJob& job, double area_mm2, double available_bytes) {
   if (available_bytes <= 0) available_bytes = 0.9 * physicalMemoryBytes();
@@ -195,7 +193,12 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   r.fixing_sites = solid::fixingSites(r.region, limb, job.split);
   std::vector<pattern::SolidDisc> fixings;
   for (const auto& site : r.fixing_sites) fixings.push_back({site.centre, site.radius_mm, site.direction, site.half_length_mm});
-  r.band = pattern::makeCellBand(solver, r.region, r.optimized.tessellation, po.band_width_mm, fixings);
+  // And a continuous rim along each seam, so the split cuts no piece of the web loose.
+  std::vector<pattern::SolidStrip> rims;
+  if (job.split.seam_rim_mm > 0)
+    for (auto& line : solid::seamLines(r.region, limb, job.split))
+      if (line.size() >= 2) rims.push_back({std::move(line), job.split.seam_rim_mm / 2});
+  r.band = pattern::makeCellBand(solver, r.region, r.optimized.tessellation, po.band_width_mm, fixings, rims);
   r.timings.pattern_s = lap.lap();
 
   reportProgress(progress, "uniform pattern", 0);
@@ -213,8 +216,13 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   // 3. Structural enhancement (Eq. 8) and the uniform-thickness cast of the same weight; 4. the halves.
   solid::StructuralOptions so = structuralOptions(job, progress);
   so.analysis.three_point.limb_direction = limb.direction;
+  // Where a pin crosses a tilted wall, the wall is thickened into a boss that holds it straight.
+  r.fixing_thickness_mm = solid::fixingThickness(r.band.surface, r.fixing_sites, so.t_min_mm);
+  so.fixing_thickness_mm = r.fixing_thickness_mm;
+  double thickest = so.t_max_mm;
+  for (const double t : so.fixing_thickness_mm) thickest = std::max(thickest, t);
   // One builder for both: the rim walls of P, about half of every solid build, are computed once.
-  solid::CastSolidBuilder builder(r.band.surface, so.t_max_mm);
+  solid::CastSolidBuilder builder(r.band.surface, thickest);
   r.structural = solid::enhanceStructure(builder, so);
   if (!r.structural.risky_set_empty) r.warnings.push_back("structural enhancement: " + r.structural.stop_reason);
   r.timings.structural_s = lap.lap();
@@ -249,7 +257,7 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   tbb::parallel_invoke(
       [&] {
         if (r.baseline)
-          r.uniform_band = pattern::makeCellBand(solver, r.region, r.baseline->pattern.tessellation, r.baseline->band_width_mm, fixings);
+          r.uniform_band = pattern::makeCellBand(solver, r.region, r.baseline->pattern.tessellation, r.baseline->band_width_mm, fixings, rims);
         r.surface = tessellatedSurface(r.region, r.band, r.optimized.tessellation, r.uniform_band ? &*r.uniform_band : nullptr,
                                        r.baseline ? &r.baseline->pattern.tessellation : nullptr);
       },

@@ -19,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "core/machine.h"
 #include "core/progress.h"
 #include "design/design_job.h"
 #include "mesh/triangle_mesh.h"
@@ -66,6 +67,8 @@ struct DesignResult {
   pattern::PatternResult optimized;
   /// Where the split's pins and strap slots go (solid::fixingSites on the region): P is solid there.
   std::vector<solid::FixingSite> fixing_sites;
+  /// Per band vertex, the bosses' thickness at tilted pin sites (solid::fixingThickness), 0 elsewhere.
+  std::vector<double> fixing_thickness_mm;
   pattern::CellBand band;                     ///< P of the optimized pattern
   std::optional<pattern::UniformBaselineResult> baseline;  ///< none when no cell count could match A(P)
   std::optional<pattern::CellBand> uniform_band;
@@ -95,8 +98,7 @@ struct ResourceEstimate {
   double solid_seconds = 0;  ///< the level-set work of one solid build, on this project's 2-core machine
 };
 ResourceEstimate estimateResources(const DesignJob& job, double region_area_mm2);
-/// This machine's physical memory, bytes.
-double physicalMemoryBytes();
+using castforge::physicalMemoryBytes;  // core/machine.h
 /// Refuses (InputError naming the fields and both figures) a job whose estimated peak exceeds
 /// `available_bytes` (default: 90 % of this machine's physical memory). runDesign calls it once the
 /// region is known, before the thermal, pattern and solid work.

@@ -226,11 +226,21 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
     f->number("patch_width_mm", s.analysis.three_point.patch_width_mm);
     f->number("support_width_mm", s.analysis.three_point.support_width_mm);
     f->number("contact_zone_mm", s.analysis.contact_zone_mm);
+    std::string load_case;
+    f->nonEmptyString("load_case", load_case);
+    if (!load_case.empty()) {
+      // Read now: a bad file is refused before any work, naming its own field and value.
+      s.analysis.load_case = fea::readLoadCase(load_case);
+      for (const char* preset : {"load_n", "side", "support_fraction", "patch_width_mm", "support_width_mm"})
+        if (const json* v = f->value(preset))
+          f->fail(f->name(preset), *v, "sets the 3-point preset, which fea.load_case replaces (give its three_point_bending there)");
+    }
     f->finish();
   }
   if (auto sp = top.object("split")) {
     sp->number("angle_deg", job.split.angle_deg);
     sp->number("voxel_size_mm", job.split.voxel_size_mm);
+    sp->number("seam_rim_mm", job.split.seam_rim_mm);
     sp->finish();
   }
   std::string output;

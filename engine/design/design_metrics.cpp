@@ -81,7 +81,9 @@ json patternMetrics(const pattern::PatternResult& r, const pattern::CellBand& ba
             {"fraction", e.total_area > 0 ? band.area_mm2 / e.total_area : 0.0},
             {"vertices", band.surface.vertexCount()},
             {"triangles", band.surface.faceCount()},
-            {"boundary_loops", band.boundary_loops}}},
+            {"boundary_loops", band.boundary_loops},
+            {"islands_dropped", band.islands_dropped},
+            {"islands_area_mm2", band.islands_area_mm2}}},
           {"backend", r.backend},
           {"time_ms",
            {{"membership", r.membership_ms},
@@ -122,7 +124,8 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
                         {"risk_radius_mm", so.risk_radius_mm}, {"material", lowerCase(job.material.name)},
                         {"solid_voxel_mm", so.solid.voxel_size_mm}, {"fea_voxel_mm", so.analysis.voxel_size_mm},
                         {"load_n", so.analysis.three_point.load_n}, {"side", so.analysis.three_point.side},
-                        {"split_angle_deg", job.split.angle_deg}};
+                        {"load_case", so.analysis.load_case ? json(so.analysis.load_case->source) : json(nullptr)},
+                        {"split_angle_deg", job.split.angle_deg}, {"seam_rim_mm", job.split.seam_rim_mm}};
   metrics["material"] = {{"name", job.material.name}, {"youngs_modulus_mpa", job.material.youngs_modulus_mpa},
                          {"poisson_ratio", job.material.poisson_ratio}, {"density_g_per_cm3", job.material.density_g_per_cm3},
                          {"yield_stress_mpa", job.material.yield_stress_mpa}};
@@ -166,11 +169,21 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
   metrics["pattern"] = patternMetrics(r.optimized, r.band, job.pattern.lambda);
   const auto& halves = r.halves;
   int slots_a = 0, slots_b = 0;
-  for (const auto& slot : halves.strap_slots) (slot.half == 'A' ? slots_a : slots_b) += 1;
+  json slot_places = json::array();
+  for (const auto& slot : halves.strap_slots) {
+    (slot.half == 'A' ? slots_a : slots_b) += 1;
+    slot_places.push_back({{"half", std::string(1, slot.half)}, {"seam", slot.seam}, {"end", slot.end}});
+  }
+  double boss_max = 0;
+  std::size_t boss_vertices = 0;
+  for (const double t : r.fixing_thickness_mm)
+    if (t > 0) boss_max = std::max(boss_max, t), ++boss_vertices;
   metrics["halves"] = {{"pins", halves.pins}, {"pins_per_seam", {halves.pins_per_seam[0], halves.pins_per_seam[1]}},
                        {"slots", halves.slots}, {"slots_a", slots_a}, {"slots_b", slots_b}, {"fixing_sites", r.fixing_sites.size()}, {"volume_a_mm3", halves.volume_a}, {"volume_b_mm3", halves.volume_b},
                        {"triangles_a", halves.half_a.faceCount()}, {"triangles_b", halves.half_b.faceCount()},
-                       {"plane_normal", vec(halves.plane_normal)}};
+                       {"plane_normal", vec(halves.plane_normal)}, {"strap_slots", slot_places},
+                       {"components_a", halves.components_a}, {"components_b", halves.components_b},
+                       {"pin_bosses", {{"band_vertices", boss_vertices}, {"max_thickness_mm", boss_max}}}};
   metrics["backend"] = r.optimized.backend;
   metrics["device"] = r.thermal.device;
   json outputs = json::array();

@@ -10,6 +10,7 @@
 #include <optional>
 #include <string>
 
+#include "core/machine.h"
 #include "core/timer.h"
 #include "core/text.h"
 #include "fea/device_multigrid.h"
@@ -455,6 +456,24 @@ ElasticityResult solveElasticity(const VoxelGrid& grid, const Material& material
                                  const ElasticitySolverOptions& options) {
   ElasticitySolver solver(grid, material, options);
   return solver.solve(load);
+}
+
+double solveMemoryBytes(double elements) {
+  // Measured (docs/fea-solver.md, "Memory"): peak RSS of castforge fea minus its 0.2 GB start, per
+  // active voxel, on solid rods and cast shells.
+  constexpr double kBytesPerElement = 1024, kBaseBytes = 0.2e9;
+  return kBaseBytes + kBytesPerElement * elements;
+}
+
+void checkSolveMemory(std::size_t elements, double voxel_size_mm, const std::string& what, double available_bytes) {
+  if (available_bytes <= 0) available_bytes = 0.9 * physicalMemoryBytes();
+  if (available_bytes <= 0) return;  // unknown: nothing to compare with
+  const double need = solveMemoryBytes(double(elements));
+  if (need <= available_bytes) return;
+  const auto gb = [](double bytes) { return formatNumber(std::round(bytes / 1e8) / 10) + " GB"; };
+  throw InputError(what + ": the FEA of " + std::to_string(elements) + " voxels at " + formatNumber(voxel_size_mm) +
+                   " mm needs about " + gb(need) + ", over the " + gb(available_bytes) +
+                   " this machine can give it: use coarser FEA voxels (the count falls with their cube)");
 }
 
 }  // namespace castforge::fea

@@ -140,4 +140,12 @@ ElasticityResult solveElasticity(const VoxelGrid& grid, const Material& material
 void computeStress(const HexLevel& level, const Material& material, const std::vector<Eigen::Vector3d>& force,
                    ElasticityResult& result);
 
+/// The memory a solve of `elements` active voxels needs, bytes: the hierarchy (levels, Galerkin
+/// blocks), the PCG vectors and the stress, about 1 KB per element (measured, docs/fea-solver.md).
+double solveMemoryBytes(double elements);
+/// Refuses (InputError: "<what>: the FEA of N voxels at h mm needs about X GB, over the Y GB ...")
+/// a solve whose estimate exceeds `available_bytes` (default: 90 % of physical memory) before any
+/// of its work: the limit of the FEA's size, where a fixed number of voxels per axis was before.
+void checkSolveMemory(std::size_t elements, double voxel_size_mm, const std::string& what, double available_bytes = 0);
+
 }  // namespace castforge::fea

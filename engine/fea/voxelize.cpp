@@ -32,7 +32,8 @@ void requirePositive(double value, const char* what) {
 
 /// Throws unless `counts` (voxels along x, y, z spanning a box of `size` mm) fit max_dimension.
 void requireCounts(const Vec3& counts, const Vec3& size, double h, int max_dimension, const char* what) {
-  if (max_dimension < 1) throw InputError("max_dimension = " + std::to_string(max_dimension) + ": must be at least 1");
+  if (max_dimension < 0) throw InputError("max_dimension = " + std::to_string(max_dimension) + ": must be 0 (no limit) or more");
+  if (max_dimension == 0) return;
   static const char* axis[] = {"x", "y", "z"};
   for (int a = 0; a < 3; ++a)
     if (counts[a] > max_dimension) {

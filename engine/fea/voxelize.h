@@ -25,10 +25,12 @@ namespace castforge::fea {
 
 /// The voxels whose centres lie inside the closed surface `closed_mesh` (mm). Orientation does not
 /// matter (inside is decided by OpenVDB's flood fill from outside), self-intersections are tolerated.
-/// Throws InputError naming the value for a non-positive or non-finite voxel size, max_dimension < 1,
+/// Throws InputError naming the value for a non-positive or non-finite voxel size, max_dimension < 0,
 /// an invalid mesh, a mesh with boundary edges (not closed), a bounding box needing more than
 /// max_dimension voxels along an axis, and when no voxel centre lies inside (solid thinner than a voxel).
-VoxelGrid voxelizeSolid(const mesh::TriangleMesh& closed_mesh, double voxel_size_mm, int max_dimension = 256);
+/// max_dimension 0 (default): no limit per axis (the grid is sparse; fea::checkSolveMemory is the
+/// limit that matters).
+VoxelGrid voxelizeSolid(const mesh::TriangleMesh& closed_mesh, double voxel_size_mm, int max_dimension = 0);
 
 /// The shell between `open_surface` and its offset by `thickness_mm` along its outward normals (the
 /// side its triangles' right-hand-rule normals point to: counter-clockwise seen from outside; a
@@ -39,7 +41,7 @@ VoxelGrid voxelizeSolid(const mesh::TriangleMesh& closed_mesh, double voxel_size
 /// wrapping round it. Closed surfaces are accepted too (a hollow shell outside them). Throws
 /// InputError as voxelizeSolid for sizes, dimension and empty result (never for openness).
 VoxelGrid voxelizeShell(const mesh::TriangleMesh& open_surface, double thickness_mm, double voxel_size_mm,
-                        int max_dimension = 256);
+                        int max_dimension = 0);
 
 /// The grid of voxels whose centres are voxel_size_mm * `centres` (world lattice, as the voxelizers
 /// use): duplicates removed, sorted by (k, j, i), shifted so the lowest voxel on each axis is 0, origin

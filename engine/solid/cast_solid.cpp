@@ -445,7 +445,7 @@ void validate(const CastSolidOptions& o, std::string_view path) {
   check::nonNegative(o.rim_radius_mm, path, "rim_radius_mm");
   check::positive(o.density_g_per_cm3, path, "density_g_per_cm3");
   if (o.analysis_voxel_size_mm != 0) check::voxelSize(o.analysis_voxel_size_mm, path, "analysis_voxel_size_mm");  // 0: auto
-  check::atLeast(o.analysis_max_dimension, 2, path, "analysis_max_dimension");
+  check::atLeast(o.analysis_max_dimension, 0, path, "analysis_max_dimension");
 }
 
 std::string CastSolidResult::summary() const {

@@ -51,7 +51,7 @@ struct CastSolidOptions {
   /// lattice voxel size x integers, as fea::voxelizeSolid) have the level set below zero, sampled
   /// trilinearly from the field itself instead of voxelizing the polygonized mesh again.
   double analysis_voxel_size_mm = 0;
-  int analysis_max_dimension = 1024;  ///< most FEA voxels along an axis (CastAnalysisOptions::max_dimension)
+  int analysis_max_dimension = 0;  ///< most FEA voxels along an axis, 0: none (CastAnalysisOptions::max_dimension)
   /// Keep the level set in the result (CastSolidResult::level_set) so splitCast can cut the halves
   /// from it instead of computing Q's distance field again from the mesh.
   bool keep_level_set = false;

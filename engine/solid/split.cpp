@@ -41,6 +41,7 @@ void validate(const SplitOptions& o, std::string_view path) {
   check::positive(o.pin_length_mm, path, "pin_length_mm");
   check::nonNegative(o.fit_clearance_mm, path, "fit_clearance_mm");
   check::nonNegative(o.pin_wall_margin_mm, path, "pin_wall_margin_mm");
+  check::nonNegative(o.seam_rim_mm, path, "seam_rim_mm");
   check::positive(o.pin_spacing_mm, path, "pin_spacing_mm");
   check::positive(o.slot_width_mm, path, "slot_width_mm");
   check::positive(o.slot_height_mm, path, "slot_height_mm");
@@ -354,6 +355,17 @@ SplitFrame splitFrame(const LimbAxis& axis, double angle_deg) {
   return frame;
 }
 
+/// The extent of a surface's vertices along the axis through o with unit direction d (mm from o).
+static std::pair<double, double> axialRange(const mesh::TriangleMesh& surface, const Vec3& o, const Vec3& d) {
+  double t_min = std::numeric_limits<double>::infinity(), t_max = -t_min;
+  for (const Vec3& p : surface.positions) {
+    const double t = (p - o).dot(d);
+    t_min = std::min(t_min, t);
+    t_max = std::max(t_max, t);
+  }
+  return {t_min, t_max};
+}
+
 FixingPlan fixingPlan(double t_min, double t_max, const SplitOptions& options) {
   FixingPlan plan;
   plan.slot_t = {t_min + options.slot_end_margin_mm, t_max - options.slot_end_margin_mm};
@@ -372,25 +384,44 @@ std::vector<FixingSite> fixingSites(const mesh::TriangleMesh& surface, const Lim
   if (surface.positions.empty()) return {};
   const Vec3 d = axis.direction.normalized(), o = axis.point;
   const SplitFrame frame = splitFrame(axis, options.angle_deg);
-  double t_min = std::numeric_limits<double>::infinity(), t_max = -t_min;
-  for (const Vec3& p : surface.positions) {
-    const double t = (p - o).dot(d);
-    t_min = std::min(t_min, t);
-    t_max = std::max(t_max, t);
-  }
+  const auto [t_min, t_max] = axialRange(surface, o, d);
   const FixingPlan plan = fixingPlan(t_min, t_max, options);
-  // The surface vertex nearest to a ray from inside the limb outwards: where the ray meets the wall.
-  auto wallVertex = [&](const Vec3& origin, const Vec3& direction) -> std::optional<Vec3> {
+  // Where a ray from inside the limb outwards meets the wall: the nearest crossing of a triangle
+  // (Moller-Trumbore), exact on any mesh (the nearest vertex was up to half an edge off on a coarse
+  // region, enough to leave a slot's rim outside its disc), with that triangle's unit normal.
+  struct WallPoint {
+    Vec3 point, normal;
+  };
+  auto wallPoint = [&](const Vec3& origin, const Vec3& direction) -> std::optional<WallPoint> {
     double best = std::numeric_limits<double>::infinity();
-    std::optional<Vec3> found;
-    for (const Vec3& p : surface.positions) {
-      const Vec3 w = p - origin;
-      const double along = w.dot(direction);
-      if (along <= 0) continue;
-      const double off = (w - along * direction).squaredNorm();
-      if (off < best) best = off, found = p;
+    std::optional<WallPoint> found;
+    for (const auto& tri : surface.triangles) {
+      const Vec3 &p0 = surface.positions[tri[0]], &p1 = surface.positions[tri[1]], &p2 = surface.positions[tri[2]];
+      const Vec3 e1 = p1 - p0, e2 = p2 - p0, q = direction.cross(e2);
+      const double det = e1.dot(q);
+      if (std::abs(det) < 1e-12) continue;
+      const Vec3 s0 = origin - p0;
+      const double u = s0.dot(q) / det;
+      if (u < 0 || u > 1) continue;
+      const Vec3 r0 = s0.cross(e1);
+      const double v = direction.dot(r0) / det;
+      if (v < 0 || u + v > 1) continue;
+      const double along = e2.dot(r0) / det;
+      if (along > 0 && along < best) {
+        const Vec3 n = e1.cross(e2);
+        best = along;
+        found = WallPoint{origin + along * direction, n.norm() > 0 ? Vec3(n.normalized()) : Vec3::Zero()};
+      }
     }
     return found;
+  };
+  // What splitCast's pin test asks of the wall (see FixingSite::min_thickness_mm): the same depth,
+  // length and overlap as there.
+  const double pin_depth = options.pin_diameter_mm / 2 + options.fit_clearance_mm + options.pin_wall_margin_mm;
+  const double pin_span = options.pin_length_mm + options.fit_clearance_mm + 2 * options.voxel_size_mm;
+  auto pinThickness = [&](const Vec3& wall_normal) {
+    const double sin_tilt = std::abs(wall_normal.dot(frame.normal));
+    return 2 * pin_depth + pin_span * sin_tilt + options.voxel_size_mm;
   };
   std::vector<FixingSite> sites;
   // The discs hold what splitCast tests: a socket reaches pin_length + clearance across the seam and
@@ -407,13 +438,61 @@ std::vector<FixingSite> fixingSites(const mesh::TriangleMesh& surface, const Lim
   for (int seam = 0; seam < 2; ++seam) {
     const Vec3 e = seam == 0 ? frame.seam_direction : Vec3(-frame.seam_direction);
     for (const double t : plan.pin_t)
-      if (auto p = wallVertex(o + t * d, e)) sites.push_back({*p, pin_radius, frame.normal, pin_half_length, FixingSite::Kind::Pin});
+      if (auto w = wallPoint(o + t * d, e))
+        sites.push_back({w->point, pin_radius, frame.normal, pin_half_length, FixingSite::Kind::Pin, pinThickness(w->normal)});
     for (const double t : plan.slot_t)
       for (const double side : {1.0, -1.0})
-        if (auto p = wallVertex(o + t * d + side * options.slot_seam_distance_mm * frame.normal, e))
-          sites.push_back({*p, slot_radius, frame.normal, 0.0, FixingSite::Kind::Slot});
+        if (auto w = wallPoint(o + t * d + side * options.slot_seam_distance_mm * frame.normal, e))
+          sites.push_back({w->point, slot_radius, frame.normal, 0.0, FixingSite::Kind::Slot, 0.0});
   }
   return sites;
+}
+
+std::array<std::vector<Vec3>, 2> seamLines(const mesh::TriangleMesh& surface, const LimbAxis& axis, const SplitOptions& options,
+                                           double step_mm) {
+  validate(options, "SplitOptions");
+  std::array<std::vector<Vec3>, 2> lines;
+  if (surface.positions.empty() || !(step_mm > 0)) return lines;
+  const Vec3 d = axis.direction.normalized(), o = axis.point;
+  const SplitFrame frame = splitFrame(axis, options.angle_deg);
+  const auto [t_min, t_max] = axialRange(surface, o, d);
+  // Per seam, per axial slab of step_mm: the vertex on the seam's side of the plane nearest to it
+  // (the wall where the plane cuts it), ordered along the axis.
+  const int slabs = std::max(1, int(std::ceil((t_max - t_min) / step_mm)));
+  for (int seam = 0; seam < 2; ++seam) {
+    const Vec3 e = seam == 0 ? frame.seam_direction : Vec3(-frame.seam_direction);
+    std::vector<double> best(std::size_t(slabs), std::numeric_limits<double>::infinity());
+    std::vector<int> found(std::size_t(slabs), -1);
+    for (std::size_t v = 0; v < surface.vertexCount(); ++v) {
+      const Vec3 w = surface.positions[v] - o;
+      const double t = w.dot(d);
+      if (w.dot(e) <= 0) continue;  // the other seam's side
+      const int slab = std::clamp(int((t - t_min) / step_mm), 0, slabs - 1);
+      const double off = std::abs(w.dot(frame.normal));
+      if (off < best[std::size_t(slab)]) best[std::size_t(slab)] = off, found[std::size_t(slab)] = int(v);
+    }
+    for (int slab = 0; slab < slabs; ++slab)
+      if (found[std::size_t(slab)] >= 0) lines[std::size_t(seam)].push_back(surface.positions[std::size_t(found[std::size_t(slab)])]);
+  }
+  return lines;
+}
+
+std::vector<double> fixingThickness(const mesh::TriangleMesh& band, const std::vector<FixingSite>& sites, double base_mm,
+                                    double falloff_mm) {
+  std::vector<double> out(band.vertexCount(), 0.0);
+  for (const FixingSite& site : sites) {
+    if (!(site.min_thickness_mm > base_mm)) continue;
+    const Vec3 a = site.centre - site.half_length_mm * site.direction, b = site.centre + site.half_length_mm * site.direction;
+    for (std::size_t v = 0; v < band.vertexCount(); ++v) {
+      const Vec3& p = band.positions[v];
+      const double s = std::clamp((p - a).dot(b - a) / std::max((b - a).squaredNorm(), 1e-300), 0.0, 1.0);
+      const double beyond = (p - (a + s * (b - a))).norm() - site.radius_mm;
+      if (beyond >= falloff_mm) continue;
+      const double w = beyond <= 0 ? 1.0 : 1.0 - beyond / falloff_mm;
+      out[v] = std::max(out[v], base_mm + w * (site.min_thickness_mm - base_mm));
+    }
+  }
+  return out;
 }
 
 namespace {
@@ -607,18 +686,28 @@ SplitResult splitImpl(const mesh::TriangleMesh& solid, const SolidLevelSet* leve
           const Vec3 through = radial.normalized();
           const Vec3 around = through.cross(d).normalized();
           const double hw = options.slot_width_mm / 2, hh = options.slot_height_mm / 2;
+          // Solid wall under the slot's rim: at each of the 3 x 3 rim points, somewhere through the wall.
+          // The wall need not be parallel to the axis and to `around` (a tapering leg, a section off
+          // the axis): each point looks for the wall along `through`, and the box reaches as far.
           bool solid_rim = true;
+          double drift = 0;
           for (int a = -1; a <= 1 && solid_rim; ++a)
             for (int b = -1; b <= 1 && solid_rim; ++b) {
               const Vec3 p = hit->point + a * (hw + options.slot_rim_mm) * d + b * (hh + options.slot_rim_mm) * around;
-              if (phi(p) > -h) solid_rim = false;
+              double deepest = std::numeric_limits<double>::infinity(), at = 0;
+              for (double s = -hit->thickness; s <= hit->thickness + 1e-9; s += h / 2) {
+                const double value = phi(p + s * through);
+                if (value < deepest || (value == deepest && std::abs(s) < std::abs(at))) deepest = value, at = s;
+              }
+              if (deepest > -h) solid_rim = false;
+              drift = std::max(drift, std::abs(at));
             }
           if (!solid_rim) continue;
           Eigen::Matrix3d axes;
           axes.col(0) = d;
           axes.col(1) = around;
           axes.col(2) = through;
-          slots.emplace_back(hit->point, axes, Vec3(hw, hh, hit->thickness / 2 + 1.0 + 2 * h));
+          slots.emplace_back(hit->point, axes, Vec3(hw, hh, hit->thickness / 2 + drift + 1.0 + 2 * h));
           result.strap_slots.push_back({hit->point, through, half_names[half], seam, end});
           placed = true;
         }
@@ -656,7 +745,10 @@ SplitResult splitImpl(const mesh::TriangleMesh& solid, const SolidLevelSet* leve
           const Vec3 deepest = hit->point - n.dot(hit->point - o) * n;
           Vec3 centre = deepest;
           double best_excess = std::numeric_limits<double>::infinity();
-          for (double offset = -1.0; offset <= 1.0 + 1e-9; offset += h / 4) {
+          // Across the whole wall (at least 1 mm each way): a thickened wall at a tilted seam (a boss,
+          // FixingSite::min_thickness_mm) holds the pin off its middle.
+          const double reach = std::max(1.0, 0.5 * hit->thickness);
+          for (double offset = -reach; offset <= reach + 1e-9; offset += h / 4) {
             const Vec3 candidate = deepest + offset * seamDir(seam);
             double excess = -std::numeric_limits<double>::infinity();  // > 0: too shallow somewhere
             for (double along = -(L + c); along <= overlap + 1e-9; along += step)

@@ -64,6 +64,11 @@ struct SplitOptions {
   double slot_search_mm = 15;        ///< see slot_end_margin_mm, mm; >= 0
   /// A slot needs solid wall (signed distance <= -voxel size) this far around its rim, mm; >= 0.
   double slot_rim_mm = 1;
+  /// Width of the continuous solid rim along each seam (both halves together), mm; 0: none. The
+  /// design keeps it solid in the pattern's band (seamLines), so each half has an unbroken edge along
+  /// the cut: no piece of the web is cut loose by the split, and pins and slots find wall anywhere
+  /// along it. The paper splits first and treats the seam as a boundary; this is that rim.
+  double seam_rim_mm = 8;
   /// Called as stage "split" with the completed fraction; returning false throws castforge::Cancelled.
   Progress progress = nullptr;
 };
@@ -101,7 +106,7 @@ struct FixingPlan {
 FixingPlan fixingPlan(double t_min, double t_max, const SplitOptions& options);
 
 /// A place on the skin where the cast must stay solid for a fixing: a disc of `radius_mm` around
-/// `centre` (a vertex of the surface).
+/// `centre` (where the fixing's ray from the axis meets the surface).
 struct FixingSite {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   double radius_mm = 0;
@@ -111,6 +116,13 @@ struct FixingSite {
   double half_length_mm = 0;
   enum class Kind { Pin, Slot };
   Kind kind = Kind::Pin;
+  /// Pins: the wall thickness a straight pin along the plane normal needs here, mm. The pin and its
+  /// socket must stay pin radius + clearance + wall margin inside the wall over their whole length,
+  /// but where the wall crosses the plane at an angle theta to the normal (a real leg's section is
+  /// not centred on the axis through its end loops) the pin's axis drifts across the wall by
+  /// length x sin(theta): 2 (r + c + margin) + (length + clearance + 2 voxels) sin(theta) + one voxel.
+  /// 4.0 mm on a wall parallel to the normal with the defaults; 0 for slots.
+  double min_thickness_mm = 0;
 };
 /// The nominal places of splitCast's pins and slots on a surface around `axis` (the cast region,
 /// before the pattern is cut): each pin's seam point with a capsule across the seam that holds its
@@ -120,8 +132,21 @@ struct FixingSite {
 /// and rim (half the rim's diagonal + 1.5 mm: 5.53 mm). The 1.5 mm cover the rounded rims and the
 /// voxel of depth splitCast's tests ask for. The design keeps these discs solid
 /// in the pattern's band, so that a web-like pattern does not leave the seams without interlocks
-/// (the neck sample's cells are smaller than a pin's socket). Throws InputError for invalid options.
+/// (the neck sample's cells are smaller than a pin's socket), and at least min_thickness_mm thick
+/// (fixingThickness). Throws InputError for invalid options.
 std::vector<FixingSite> fixingSites(const mesh::TriangleMesh& surface, const LimbAxis& axis, const SplitOptions& options);
+
+/// The two seams on a surface around `axis` (the cast region): for seam 0 and 1, the points where the
+/// wall meets the plane (the surface vertex nearest the seam ray at every step_mm along the axis),
+/// from one end to the other. What the design's seam rims follow.
+std::array<std::vector<Eigen::Vector3d>, 2> seamLines(const mesh::TriangleMesh& surface, const LimbAxis& axis,
+                                                      const SplitOptions& options, double step_mm = 2.0);
+
+/// Per vertex of `band` (mm): the least thickness the fixing sites need, min_thickness_mm on each pin
+/// site's capsule falling linearly to 0 over falloff_mm beyond it (a boss, not a step the FEA would
+/// see as a stress raiser); 0 away from the sites and where no site needs more than `base_mm`.
+std::vector<double> fixingThickness(const mesh::TriangleMesh& band, const std::vector<FixingSite>& sites, double base_mm,
+                                    double falloff_mm = 4.0);
 
 struct SplitResult {
   mesh::TriangleMesh half_a;  ///< closed, manifold, outward; positive side of the plane plus pins

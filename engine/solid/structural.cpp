@@ -80,8 +80,14 @@ Eigen::Vector3d voxelCentre(const fea::HexLevel& level, std::size_t e) {
 void validate(const CastAnalysisOptions& o, std::string_view path) {
   fea::validate(o.material, check::fieldPath(path, "material"));
   fea::validate(o.three_point, path);
+  if (o.load_case)
+    for (const auto& region : o.load_case->regions)
+      if (region.shape == fea::RegionShape::kVertices)
+        throw InputError(o.load_case->source + ": " + region.label +
+                         ": vertex regions need the surface the file numbers; a cast's load case takes boxes and spheres "
+                         "in the scan's coordinates (mm)");
   check::voxelSize(o.voxel_size_mm, path, "voxel_size_mm");
-  check::atLeast(o.max_dimension, 2, path, "max_dimension");
+  check::atLeast(o.max_dimension, 0, path, "max_dimension");
   check::nonNegative(o.contact_zone_mm, path, "contact_zone_mm");
 }
 
@@ -109,12 +115,19 @@ CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOpti
 }
 
 CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options) {
+  fea::checkSolveMemory(grid.voxels.size(), grid.voxel_size_mm, "cast solid");  // before the hierarchy is built
   CastAnalysis a;
   Timer t;
   a.level = fea::buildHexLevel(grid);
   fea::LoadCaseSpec spec;
-  spec.source = "3-point bending preset";
-  spec.three_point = options.three_point;
+  if (options.load_case) {
+    spec = *options.load_case;
+    if (spec.three_point && !spec.three_point->limb_direction) spec.three_point->limb_direction = options.three_point.limb_direction;
+  } else {
+    spec.source = "3-point bending preset";
+    spec.three_point = options.three_point;
+  }
+  const std::string loaded_by = options.load_case ? spec.source : "3-point bending";
   fea::LoadCase load = fea::buildLoadCase(a.level, spec);
   fea::SupportCheck check = fea::findUnsupportedComponents(a.level, load);
   if (!check.ok()) {
@@ -122,13 +135,13 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
     // loaded or partly held piece is a real problem of the design.
     for (const auto& c : check.unsupported)
       if (c.force_n.squaredNorm() > 0 || c.held_dofs > 0 || check.unsupported.size() >= check.components)
-        throw InputError("cast solid under 3-point bending: " + check.message());
+        throw InputError("cast solid under " + loaded_by + ": " + check.message());
     for (const auto& c : check.unsupported) a.dropped_voxels += c.elements.size();
     grid = fea::withoutUnsupported(grid, check);
     a.level = fea::buildHexLevel(grid);
     load = fea::buildLoadCase(a.level, spec);
     check = fea::findUnsupportedComponents(a.level, load);
-    if (!check.ok()) throw InputError("cast solid under 3-point bending: " + check.message());
+    if (!check.ok()) throw InputError("cast solid under " + loaded_by + ": " + check.message());
   }
   a.voxels = grid.voxels.size();
   a.voxelize_ms = t.milliseconds();
@@ -142,7 +155,11 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
   a.final_residual = r.final_residual;
   a.backend = r.backend;
   a.peak_displacement_mm = r.peak_displacement_mm;
-  a.stiffness_n_per_mm = r.peak_displacement_mm > 0 ? options.three_point.load_n / r.peak_displacement_mm : 0.0;
+  // Stiffness: the total applied force over the peak displacement (the preset: load_n / peak).
+  Eigen::Vector3d total_force = Eigen::Vector3d::Zero();
+  for (const auto& f : load.nodal_force_n) total_force += f;
+  const double force_n = options.load_case ? total_force.norm() : options.three_point.load_n;
+  a.stiffness_n_per_mm = r.peak_displacement_mm > 0 ? force_n / r.peak_displacement_mm : 0.0;
   a.compliance_nmm = r.compliance_nmm;
   a.von_mises_mpa = r.von_mises_mpa;
   a.displacement_mm = r.displacement_mm;
@@ -274,7 +291,15 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
   result.sigma_bar_mpa = options.sigmaBar();
   const double eps = 1e-9 * options.t_max_mm;
   const std::vector<uint8_t> ends = castEndVertices(band);
-  std::vector<double> t(V, options.t_min_mm);
+  if (!options.fixing_thickness_mm.empty() && options.fixing_thickness_mm.size() != V)
+    throw InputError("structural enhancement: fixing_thickness_mm has " + std::to_string(options.fixing_thickness_mm.size()) +
+                     " values for " + std::to_string(V) + " band vertices");
+  // The fixings' bosses are a floor under every thickness field the loop makes.
+  const auto withFixings = [&](std::vector<double> t) {
+    for (std::size_t v = 0; v < options.fixing_thickness_mm.size(); ++v) t[v] = std::max(t[v], options.fixing_thickness_mm[v]);
+    return t;
+  };
+  std::vector<double> t = withFixings(std::vector<double>(V, options.t_min_mm));
   // R accumulates: a vertex once risky keeps its raised thickness as a constraint (Eq. 8 with R the
   // union of the risky sets so far). With only the current R constrained, a region thickened in one
   // iteration would relax back towards t_min in the next, become risky again and oscillate.
@@ -388,7 +413,7 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
         values[v] = options.t_min_mm;
       }
     }
-    t = harmonicThickness(band, values, constrained, options.t_min_mm, options.t_max_mm);
+    t = withFixings(harmonicThickness(band, values, constrained, options.t_min_mm, options.t_max_mm));
     h.harmonic_ms = clock.milliseconds();
     result.history.push_back(h);
   }

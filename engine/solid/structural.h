@@ -34,10 +34,15 @@ namespace castforge::solid {
 struct CastAnalysisOptions {
   fea::Material material;                  ///< PLA (E 3500 MPa, nu 0.36) by default
   fea::ThreePointBending three_point;      ///< 200 N at mid-length on +y, supports at 15 % from the ends
+  /// A load case of regions in the solid's coordinates (castforge fea's JSON, docs/fea.md: boxes and
+  /// spheres; the design's are the scan's coordinates), analysed instead of the preset; none: the
+  /// preset. Its three_point_bending, when it has one, is the preset with its own parameters.
+  std::optional<fea::LoadCaseSpec> load_case;
   double voxel_size_mm = 1.0;              ///< FEA voxels (the paper: 1 mm in a 256^3 grid)
-  /// Most voxels along an axis: a guard against a unit mistake, not a size limit (the grid is sparse,
-  /// memory follows the shell's active voxels). 256 refused a 258 mm forearm at 1 mm voxels.
-  int max_dimension = 1024;
+  /// Most voxels along an axis; 0 (default): none. The grid is sparse (memory follows the shell's
+  /// active voxels), units are checked on the scan (mesh::checkLimbExtent), and the limit that
+  /// matters is the solve's memory (fea::checkSolveMemory, before the solve).
+  int max_dimension = 0;
   /// Voxels within this distance of a support or load patch are left out of the peak stress and of R:
   /// the contact stress there grows without bound as the voxels get finer (docs/fea.md).
   double contact_zone_mm = 5.0;
@@ -93,6 +98,10 @@ struct StructuralOptions {
   /// solid.check_self_intersections); false leaves that to the caller (castforge design runs it
   /// beside the uniform-thickness comparison). The solids in between are never inspected.
   bool verify_final_solid = true;
+  /// Per band vertex, the least thickness the cast's fixings need (solid::fixingThickness: bosses
+  /// where a pin crosses a tilted wall), mm, 0 where none; empty: none. The loop's t is never below
+  /// it, and may exceed t_max there (the builder must reach it).
+  std::vector<double> fixing_thickness_mm;
   CastSolidOptions solid;       ///< level-set resolution 0.5 mm, clearance, density, ...
   CastAnalysisOptions analysis;
   Progress progress;            ///< stage "structural enhancement", fraction = iteration / max_iterations

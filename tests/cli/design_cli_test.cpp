@@ -272,3 +272,45 @@ TEST(CliDesign, the_openlimb_skin_gets_a_uniform_baseline_of_the_same_covered_ar
   // The paper's claim on a real scan: less covered sensitivity than the uniform pattern of equal area.
   EXPECT_LT(m["optimized"]["E_T"].get<double>(), m["uniform_pattern"]["E_T"].get<double>());
 }
+
+// design --load-case: castforge fea's load-case JSON in the scan's coordinates, analysed instead of
+// the preset (a cantilever here: the elbow end held, the wrist end pushed down).
+TEST(CliDesign, a_load_case_file_replaces_the_preset_in_the_thickness_loop) {
+  const fs::path dir = scratchDir("cli_design_load_case");
+  auto r = runCommand(exe() + " sample forearm --triangles 12000 -o " + (dir / "arm.obj").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const mesh::MeshReport arm = mesh::inspectMesh(mesh::readMesh(dir / "arm.obj"), {.self_intersections = false});
+  const Eigen::Vector3d lo = arm.bbox_min - Eigen::Vector3d::Constant(10), hi = arm.bbox_max + Eigen::Vector3d::Constant(10);
+  const double z0 = arm.bbox_min.z(), z1 = arm.bbox_max.z();
+  nlohmann::json load_case = {
+      {"regions",
+       {{{"name", "elbow"}, {"shape", "box"}, {"min_mm", {lo.x(), lo.y(), lo.z()}}, {"max_mm", {hi.x(), hi.y(), z0 + 15}},
+         {"support", "fixed"}},
+        {{"name", "wrist"}, {"shape", "box"}, {"min_mm", {lo.x(), lo.y(), z1 - 15}}, {"max_mm", {hi.x(), hi.y(), hi.z()}},
+         {"load_n", {0, -60, 0}}}}}};
+  std::ofstream(dir / "cantilever.json") << load_case.dump(2);
+  const std::string design = exe() + " design --mesh " + (dir / "arm.obj").string() +
+                             " --region none --body-part forearm --thermal synthetic --cells 120 --fea-voxel 2 --sigma-bar 40";
+  const fs::path out = dir / "out";
+  r = runCommand(design + " --load-case " + (dir / "cantilever.json").string() + " -o " + out.string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  EXPECT_EQ(m["options"]["load_case"], (dir / "cantilever.json").string());
+  const double peak = m["optimized"]["peak_von_mises_mpa"].get<double>(), stiffness = m["optimized"]["stiffness_n_per_mm"].get<double>();
+  EXPECT_GT(peak, 0);
+  // A cantilever of the whole arm is far softer than the same arm on two supports 70 % of its length apart.
+  r = runCommand(design + " -o " + (dir / "preset").string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json p = nlohmann::json::parse(readFile(dir / "preset" / "metrics.json"));
+  EXPECT_LT(stiffness, 0.5 * p["optimized"]["stiffness_n_per_mm"].get<double>());
+  // Refusals, before any work: a vertex region, and preset flags beside the file.
+  std::ofstream(dir / "vertices.json") << R"({"regions": [{"shape": "vertices", "vertices": [1, 2], "support": "fixed"}]})";
+  r = runCommand(design + " --load-case " + (dir / "vertices.json").string() + " -o " + (dir / "v").string() + " 2>&1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("vertex regions need the surface the file numbers"), std::string::npos) << r.output;
+  r = runCommand(design + " --load-case " + (dir / "cantilever.json").string() + " --load-n 300 -o " + (dir / "w").string() +
+                 " 2>&1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("--load-n and --side set the 3-point preset, which --load-case replaces"), std::string::npos)
+      << r.output;
+}

@@ -131,10 +131,11 @@ TEST(VoxelizeSolid, bad_input_errors_name_the_value) {
             std::string::npos);
   EXPECT_NE(messageOf([&] { fea::voxelizeSolid(b, -1); }).find("voxel size = -1"), std::string::npos);
   EXPECT_NE(messageOf([&] { fea::voxelizeSolid(b, std::nan("")); }).find("voxel size = nan"), std::string::npos);
-  const std::string big = messageOf([&] { fea::voxelizeSolid(b, 1.0); });
+  const std::string big = messageOf([&] { fea::voxelizeSolid(b, 1.0, 256); });
   EXPECT_NE(big.find("voxel size = 1 mm"), std::string::npos) << big;
   EXPECT_NE(big.find("301 voxels along x, more than the limit of 256"), std::string::npos) << big;
   EXPECT_NO_THROW(fea::voxelizeSolid(b, 1.0, 320));
+  EXPECT_NO_THROW(fea::voxelizeSolid(b, 1.0));  // no limit by default: the grid is sparse
   const std::string open = messageOf([&] { fea::voxelizeSolid(mesh::testing::tube(10, 0, 30, 32, 8), 1.0); });
   EXPECT_NE(open.find("not closed"), std::string::npos) << open;
   const std::string thin = messageOf([&] { fea::voxelizeSolid(box({0.1, 0.1, 0.1}, {20.1, 20.1, 0.4}), 1.0); });
@@ -180,7 +181,7 @@ TEST(VoxelizeShell, bad_input_errors_name_the_value) {
   const mesh::TriangleMesh tube = mesh::testing::tube(20, 0, 60, 64, 8);
   EXPECT_NE(messageOf([&] { fea::voxelizeShell(tube, 0, 1); }).find("shell thickness = 0 mm"), std::string::npos);
   EXPECT_NE(messageOf([&] { fea::voxelizeShell(tube, 3, -0.5); }).find("voxel size = -0.5 mm"), std::string::npos);
-  const std::string big = messageOf([&] { fea::voxelizeShell(tube, 3, 0.1); });
+  const std::string big = messageOf([&] { fea::voxelizeShell(tube, 3, 0.1, 256); });
   EXPECT_NE(big.find("more than the limit of 256"), std::string::npos) << big;
   // A square at z = 0.5 with a 0.01 mm shell: no lattice plane z = 2 k lies in [0.5, 0.51].
   mesh::TriangleMesh square;

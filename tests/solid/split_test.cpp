@@ -391,3 +391,69 @@ TEST(FixingSites, lie_where_the_split_looks_first_on_each_seam_and_half) {
   EXPECT_EQ(slots, 8);
 }
 }  // namespace castforge::solid
+
+namespace castforge::solid {
+// Fixing sites are the rays' exact crossings of the wall, and a pin site asks for the thickness a
+// straight pin along the plane normal needs where the wall crosses the plane at an angle.
+TEST(FixingSites, are_exact_crossings_and_a_tilted_wall_asks_for_a_boss) {
+  const SplitOptions o;
+  const double depth = o.pin_diameter_mm / 2 + o.fit_clearance_mm + o.pin_wall_margin_mm;
+  const double span = o.pin_length_mm + o.fit_clearance_mm + 2 * o.voxel_size_mm;
+  // A coarse tube (24 facets) centred on the axis: the seam rays (+-x) hit facet middles, walls
+  // parallel to the normal (y): 4.0 mm, no boss.
+  mesh::TriangleMesh centred = mesh::testing::tube(40, 0, 200, 24, 6);
+  const Eigen::Matrix3d half_facet = Eigen::AngleAxisd(std::numbers::pi / 24, Vec3::UnitZ()).toRotationMatrix();
+  for (Vec3& p : centred.positions) p = half_facet * p;  // vertices at +-7.5 degrees from the rays
+  int pins = 0;
+  for (const auto& s : fixingSites(centred, {Vec3(0, 0, 100), Vec3::UnitZ()}, o)) {
+    if (s.kind != FixingSite::Kind::Pin) continue;
+    ++pins;
+    EXPECT_NEAR(s.centre.y(), 0, 1e-9);  // on the ray itself, not at a vertex 5 mm away
+    EXPECT_NEAR(s.min_thickness_mm, 2 * depth + o.voxel_size_mm, 0.05);
+  }
+  // The same tube with the axis 12 mm off its centre along y: the rays meet the wall where its normal
+  // leans towards y by asin(12 / 40) (within a facet's 7.5 degrees).
+  mesh::TriangleMesh fine = mesh::testing::tube(40, 0, 200, 192, 20);
+  EXPECT_EQ(pins, 6);
+  pins = 0;
+  for (const auto& s : fixingSites(fine, {Vec3(0, 12, 100), Vec3::UnitZ()}, o)) {
+    if (s.kind != FixingSite::Kind::Pin) continue;
+    ++pins;
+    EXPECT_NEAR(s.centre.y(), 12, 1e-9);
+    EXPECT_NEAR(s.min_thickness_mm, 2 * depth + span * 12.0 / 40 + o.voxel_size_mm, 0.1);  // 5.56 mm
+  }
+  EXPECT_EQ(pins, 6);
+}
+
+TEST(FixingThickness, is_the_sites_thickness_on_the_capsule_falling_to_t_min_over_the_falloff) {
+  mesh::TriangleMesh band;
+  for (int i = 0; i <= 40; ++i) band.positions.emplace_back(0.5 * i, 0, 0);  // points 0..20 mm along x
+  FixingSite site;
+  site.centre = Vec3::Zero();
+  site.radius_mm = 3;
+  site.direction = Vec3::UnitY();
+  site.half_length_mm = 0;
+  site.min_thickness_mm = 6;
+  const std::vector<double> t = fixingThickness(band, {site}, 4.0, 4.0);
+  EXPECT_DOUBLE_EQ(t[0], 6);       // on the capsule
+  EXPECT_DOUBLE_EQ(t[6], 6);       // 3 mm: its rim
+  EXPECT_DOUBLE_EQ(t[10], 5);      // 5 mm: halfway down the 4 mm falloff
+  EXPECT_DOUBLE_EQ(t[14], 0);      // 7 mm: beyond it
+  site.min_thickness_mm = 3.9;     // a site that asks for less than t_min makes no boss
+  for (const double x : fixingThickness(band, {site}, 4.0)) EXPECT_EQ(x, 0);
+}
+
+TEST(SeamLines, follow_the_wall_where_the_plane_cuts_it_from_end_to_end) {
+  const mesh::TriangleMesh tube = mesh::testing::tube(40, 0, 200, 192, 101);
+  const auto lines = seamLines(tube, {Vec3(0, 0, 100), Vec3::UnitZ()}, SplitOptions{}, 2.0);
+  for (int seam = 0; seam < 2; ++seam) {
+    ASSERT_GE(lines[std::size_t(seam)].size(), 90u);
+    for (const Vec3& p : lines[std::size_t(seam)]) {
+      EXPECT_NEAR(std::abs(p.y()), 0, 1e-9);                    // a vertex on the plane (the tube has one at angle 0)
+      EXPECT_NEAR(p.x(), seam == 0 ? -40 : 40, 1e-9) << seam;  // seam 0 along axis x normal = z x y = -x
+    }
+    EXPECT_LT(lines[std::size_t(seam)].front().z(), 3);
+    EXPECT_GT(lines[std::size_t(seam)].back().z(), 197);
+  }
+}
+}  // namespace castforge::solid
