@@ -91,7 +91,7 @@ ResourceEstimate estimateResources(const DesignJob& job, double area_mm2) {
   ResourceEstimate e;
   e.solid_voxels = area_mm2 * (t + 6 * h) / (h * h * h);
   e.fea_elements = area_mm2 * t / (h_fea * h_fea * h_fea);
-  e.peak_memory_bytes = kBaseBytes + std::max(kBytesPerSolidVoxel * e.solid_voxels, fea::solveMemoryBytes(e.fea_elements));
+  e.peak_memory_bytes = kBaseBytes + std::max(kBytesPerSolidVoxel * e.solid_voxels, fea::kSolveBytesPerElement * e.fea_elements);
   e.solid_seconds = kSecondsPerSolidVoxel * e.solid_voxels;
   return e;
 }

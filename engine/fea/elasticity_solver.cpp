@@ -459,10 +459,8 @@ ElasticityResult solveElasticity(const VoxelGrid& grid, const Material& material
 }
 
 double solveMemoryBytes(double elements) {
-  // Measured (docs/fea-solver.md, "Memory"): peak RSS of castforge fea minus its 0.2 GB start, per
-  // active voxel, on solid rods and cast shells.
-  constexpr double kBytesPerElement = 1024, kBaseBytes = 0.2e9;
-  return kBaseBytes + kBytesPerElement * elements;
+  constexpr double kBaseBytes = 0.2e9;  // the process and its Vulkan / TBB set-up (see kSolveBytesPerElement)
+  return kBaseBytes + kSolveBytesPerElement * elements;
 }
 
 void checkSolveMemory(std::size_t elements, double voxel_size_mm, const std::string& what, double available_bytes) {

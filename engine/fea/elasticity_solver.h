@@ -140,8 +140,12 @@ ElasticityResult solveElasticity(const VoxelGrid& grid, const Material& material
 void computeStress(const HexLevel& level, const Material& material, const std::vector<Eigen::Vector3d>& force,
                    ElasticityResult& result);
 
-/// The memory a solve of `elements` active voxels needs, bytes: the hierarchy (levels, Galerkin
-/// blocks), the PCG vectors and the stress, about 1 KB per element (measured, docs/fea-solver.md).
+/// Memory per active voxel of a solve (the hierarchy's levels and Galerkin blocks, the PCG vectors,
+/// the stress): peak RSS of castforge fea --three-point on 2 cores, 2026-12-23, grew by 1.24 KB per
+/// voxel on a solid rod (178k -> 811k voxels: 0.39 -> 1.18 GB) and 1.50 KB on the 3 mm forearm
+/// shell (164k -> 763k: 0.46 -> 1.35 GB), from about 0.2 GB. The larger figure is used.
+inline constexpr double kSolveBytesPerElement = 1536;
+/// The memory a solve of `elements` active voxels needs, bytes: 0.2 GB + kSolveBytesPerElement each.
 double solveMemoryBytes(double elements);
 /// Refuses (InputError: "<what>: the FEA of N voxels at h mm needs about X GB, over the Y GB ...")
 /// a solve whose estimate exceeds `available_bytes` (default: 90 % of physical memory) before any

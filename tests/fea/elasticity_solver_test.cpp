@@ -315,13 +315,13 @@ TEST(ElasticitySolver, progress_callback_reports_stages_and_can_cancel) {
 
 // The FEA's size limit is the memory its solve needs, checked before any of its work.
 TEST(SolveMemory, a_solve_larger_than_the_memory_given_is_refused_naming_both_figures) {
-  EXPECT_NEAR(castforge::fea::solveMemoryBytes(1e6), 0.2e9 + 1.024e9, 1.0);
+  EXPECT_NEAR(castforge::fea::solveMemoryBytes(1e6), 0.2e9 + 1.536e9, 1.0);
   EXPECT_NO_THROW(castforge::fea::checkSolveMemory(100000, 1.0, "leg.stl", 1e9));
   try {
     castforge::fea::checkSolveMemory(2000000, 0.5, "leg.stl", 1e9);
     FAIL() << "no refusal";
   } catch (const castforge::InputError& e) {
-    EXPECT_NE(std::string(e.what()).find("leg.stl: the FEA of 2000000 voxels at 0.5 mm needs about 2.2 GB, over the 1 GB"),
+    EXPECT_NE(std::string(e.what()).find("leg.stl: the FEA of 2000000 voxels at 0.5 mm needs about 3.3 GB, over the 1 GB"),
               std::string::npos)
         << e.what();
   }
