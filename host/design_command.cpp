@@ -75,7 +75,8 @@ std::string summary(const design::DesignResult& r, const fs::path& out) {
   for (std::size_t i = 0; i < files.size(); ++i) s << (i ? ", " : "") << files[i];
   s << "\n";
   char line[512];
-  s << "                      coverage      E_T   weight g  peak MPa  stiffness N/mm\n";
+  s << "                      coverage      E_T   weight g  peak MPa  stiffness N/mm"
+    << (r.structural.analysis.assembly ? "   (FEA: the two halves joined at the pins)" : "   (FEA: one piece)") << "\n";
   std::snprintf(line, sizeof line, "  optimized           %8.3f %8.0f %10.1f %9.2f %15.0f\n", r.optimized.energies.coveredFraction(),
                 r.optimized.energies.E_T, r.structural.solid.weight_g, r.structural.analysis.peak_von_mises_mpa,
                 r.structural.analysis.stiffness_n_per_mm);
@@ -88,6 +89,11 @@ std::string summary(const design::DesignResult& r, const fs::path& out) {
   std::snprintf(line, sizeof line, "  uniform thickness   %8s %8s %10.1f %9.2f %15.0f   (t = %.2f mm)\n", "", "", r.uniform.solid.weight_g,
                 r.uniform.analysis.peak_von_mises_mpa, r.uniform.analysis.stiffness_n_per_mm, r.uniform.thickness_mm);
   s << line;
+  if (const auto& one = r.structural.one_piece) {
+    std::snprintf(line, sizeof line, "  optimized, 1 piece  %8s %8s %10s %9.2f %15.0f   (the halves as one body, for comparison)\n", "", "", "",
+                  one->peak_von_mises_mpa, one->stiffness_n_per_mm);
+    s << line;
+  }
   if (const auto* scan = std::get_if<design::ScanInput>(&r.job.input); scan && scan->synthetic_thermal)
     s << "  temperatures        synthetic (--thermal synthetic): not measured on this patient\n";
   const auto& t = r.structural.thickness_mm;
@@ -101,7 +107,7 @@ std::string summary(const design::DesignResult& r, const fs::path& out) {
 /// The command line's flags; each one given overrides the job file's field.
 struct Flags {
   std::string job_file;
-  std::optional<std::string> sample, mesh, units, body_part, capture, thermal, region, output, material, side, load_case;
+  std::optional<std::string> sample, mesh, units, body_part, capture, thermal, region, output, material, side, load_case, fea_model;
   std::optional<std::size_t> cells, triangles;
   std::optional<double> r, lambda, t_min, t_max, delta_t, sigma_bar, safety_factor, load_n, split_angle, solid_voxel, fea_voxel;
   std::optional<uint64_t> seed;
@@ -173,6 +179,7 @@ design::DesignJob jobFrom(const Flags& f) {
     s.analysis.load_case = fea::readLoadCase(*f.load_case);
   }
   set(job.split.angle_deg, f.split_angle);
+  if (f.fea_model) job.analyse_assembly = design::parseAnalysisModel(*f.fea_model, "--fea-model");
   return job;
 }
 
@@ -219,6 +226,8 @@ void addDesignCommand(CLI::App& app) {
   cmd->add_option("--load-case", f->load_case,
                   "fea.load_case: supports and loads (castforge fea's load-case JSON, docs/fea.md; boxes and spheres in the "
                   "scan's coordinates, mm) analysed instead of the 3-point preset");
+  cmd->add_option("--fea-model", f->fea_model,
+                  "fea.model: assembly (default: the two halves joined only at the pins, as printed) or one-piece");
   cmd->add_option("--split-angle", f->split_angle, "split.angle_deg: cutting plane about the limb axis (default 0)");
   cmd->callback([f] {
     const design::DesignJob job = jobFrom(*f);

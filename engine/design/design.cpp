@@ -216,6 +216,9 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   // 3. Structural enhancement (Eq. 8) and the uniform-thickness cast of the same weight; 4. the halves.
   solid::StructuralOptions so = structuralOptions(job, progress);
   so.analysis.three_point.limb_direction = limb.direction;
+  // The printed cast is two halves joined at the pins: the loop and the reports analyse that
+  // (solid/assembly.h), the one-piece solid only for comparison (StructuralResult::one_piece).
+  if (job.analyse_assembly) so.analysis.assembly = solid::assemblySeam(limb, job.split, r.fixing_sites);
   // Where a pin crosses a tilted wall, the wall is thickened into a boss that holds it straight.
   r.fixing_thickness_mm = solid::fixingThickness(r.band.surface, r.fixing_sites, so.t_min_mm);
   so.fixing_thickness_mm = r.fixing_thickness_mm;

@@ -21,6 +21,12 @@ DesignJob::DesignJob() {
   split.voxel_size_mm = 0.5;
 }
 
+bool parseAnalysisModel(const std::string& model, const std::string& field) {
+  if (model == "assembly") return true;
+  if (model == "one-piece") return false;
+  throw InputError(field + " = \"" + model + "\" must be \"assembly\" (the two halves joined at the pins) or \"one-piece\"");
+}
+
 BodyPart bodyPart(const DesignJob& job) {
   return std::visit([](const auto& in) { return in.part; }, job.input);
 }
@@ -226,6 +232,9 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
     f->number("patch_width_mm", s.analysis.three_point.patch_width_mm);
     f->number("support_width_mm", s.analysis.three_point.support_width_mm);
     f->number("contact_zone_mm", s.analysis.contact_zone_mm);
+    std::string model;
+    f->nonEmptyString("model", model);
+    if (!model.empty()) job.analyse_assembly = parseAnalysisModel(model, source + ": " + f->name("model"));
     std::string load_case;
     f->nonEmptyString("load_case", load_case);
     if (!load_case.empty()) {

@@ -95,10 +95,18 @@ struct DesignJob {
   /// are taken from `material` by runDesign.
   solid::StructuralOptions structural;
   solid::SplitOptions split;            ///< angle_deg 0; voxel_size_mm 0.5 for the design
+  /// fea.model: "assembly" (default, true): the FEA of the thickness loop and of the reports is the
+  /// two halves joined only at the pins (solid/assembly.h), the one-piece solid is analysed once more
+  /// for comparison; "one-piece" (false): the solid Q as one body, as the paper does.
+  bool analyse_assembly = true;
   std::filesystem::path output;         ///< the design folder (created if missing)
 
   DesignJob();
 };
+
+/// fea.model / --fea-model: "assembly" -> true, "one-piece" -> false; anything else throws
+/// InputError naming `field` and the value.
+bool parseAnalysisModel(const std::string& model, const std::string& field);
 
 /// The body part of either input.
 BodyPart bodyPart(const DesignJob& job);

@@ -32,7 +32,11 @@ json castFigures(std::optional<double> coverage, std::optional<double> E_T, cons
   j["stiffness_n_per_mm"] = a.stiffness_n_per_mm;
   j["fea"] = {{"voxels", a.voxels}, {"dropped_voxels", a.dropped_voxels}, {"dofs", a.dofs},
               {"iterations", a.fea_iterations}, {"final_relative_residual", a.final_residual},
-              {"backend", a.backend}, {"voxelize_s", a.voxelize_ms / 1000}, {"solve_s", a.solve_ms / 1000}};
+              {"backend", a.backend}, {"voxelize_s", a.voxelize_ms / 1000}, {"solve_s", a.solve_ms / 1000},
+              {"model", a.assembly ? "assembly" : "one-piece"}};
+  if (a.assembly)
+    j["fea"]["assembly"] = {{"pins_joined", a.pins_joined}, {"pins_missed", a.pins_missed}, {"gap_voxels", a.gap_voxels},
+                            {"joint_voxels", a.joint_voxels}, {"joint_peak_von_mises_mpa", a.joint_peak_von_mises_mpa}};
   return j;
 }
 
@@ -131,6 +135,12 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
                          {"yield_stress_mpa", job.material.yield_stress_mpa}};
   metrics["optimized"] = castFigures(r.optimized.energies.coveredFraction(), r.optimized.energies.E_T, structural.solid, structural.analysis);
   metrics["optimized"]["cells"] = r.optimized.cells_end;
+  if (structural.one_piece)  // the same Q as one body: what the paper's analysis reports
+    metrics["optimized"]["one_piece"] = {{"peak_von_mises_mpa", structural.one_piece->peak_von_mises_mpa},
+                                         {"stiffness_n_per_mm", structural.one_piece->stiffness_n_per_mm},
+                                         {"peak_displacement_mm", structural.one_piece->peak_displacement_mm},
+                                         {"iterations", structural.one_piece->fea_iterations},
+                                         {"solve_s", structural.one_piece->solve_ms / 1000}};
   metrics["optimized"]["solid"] = {{"closed", structural.solid.closed}, {"manifold", structural.solid.manifold},
                                    {"self_intersections_checked", structural.solid.self_intersections_checked},
                                    {"self_intersecting", structural.solid.self_intersecting},

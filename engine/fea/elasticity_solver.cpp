@@ -3,6 +3,9 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+
 #include <bit>
 #include <chrono>
 #include <cmath>
@@ -27,6 +30,159 @@ struct ElasticitySolver::Device {
   std::optional<FeaVectorOps> ops;
   std::optional<DeviceNodalVector> r, z, p, q;
   std::vector<float> host;                         // 3 #N floats for uploads and downloads
+};
+
+/// The coarse space of ElasticitySolverOptions::element_body: each body cut into slabs across the
+/// model's longest extent, and the affine motions u = t + G (x - centre) / scale of each slab of each
+/// body (12: the rigid motions and the uniform strains), zero on fixed DOFs; a node on two bodies (a
+/// joint) is in both. The multigrid's coarse levels glue the bodies; these fields jump between them,
+/// so the correction Z E^+ Z^T r (E = Z^T A Z) adds what the cycle cannot represent: the bodies
+/// moving, turning and bending against each other at the scale of a slab. Z is never stored:
+/// Z^T v and v += Z c run over each slab's nodes.
+class ElasticitySolver::BodyModes {
+ public:
+  static constexpr double kSlabMm = 20;
+  static constexpr int kModes = 12;
+
+  BodyModes(const HexLevel& hex, const std::vector<uint32_t>& element_body, const ElasticityOperator& A)
+      : hex_(hex), mask_(A.fixedMask()) {
+    const std::size_t M = hex.elementCount(), N = hex.nodeCount();
+    uint32_t bodies = 0;
+    for (const uint32_t b : element_body) bodies = std::max(bodies, b + 1);
+    std::vector<std::vector<char>> member(bodies, std::vector<char>(N, 0));
+    for (std::size_t e = 0; e < M; ++e)
+      for (int c = 0; c < 8; ++c) member[element_body[e]][hex.element_nodes[8 * e + std::size_t(c)]] = 1;
+    Eigen::Vector3d lo = position(0), hi = lo;
+    for (std::size_t n = 0; n < N; ++n) lo = lo.cwiseMin(position(uint32_t(n))), hi = hi.cwiseMax(position(uint32_t(n)));
+    Eigen::Index axis = 0;
+    const double extent = std::max((hi - lo).maxCoeff(&axis), hex.element_size_mm);
+    const int slabs = std::max(1, int(std::round(extent / kSlabMm)));
+    for (uint32_t b = 0; b < bodies; ++b) {
+      std::vector<std::vector<uint32_t>> slab_nodes(static_cast<std::size_t>(slabs));
+      for (std::size_t n = 0; n < N; ++n)
+        if (member[b][n]) {
+          const int k = std::min(slabs - 1, int((position(uint32_t(n))[axis] - lo[axis]) / extent * slabs));
+          slab_nodes[std::size_t(k)].push_back(uint32_t(n));
+        }
+      for (int k = 0; k < slabs; ++k) {
+        if (slab_nodes[std::size_t(k)].empty()) continue;
+        Slab slab;
+        slab.nodes = std::move(slab_nodes[std::size_t(k)]);
+        slab.body = b;
+        slab.index = k;
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        for (const uint32_t n : slab.nodes) sum += position(n);
+        slab.centre = sum / double(slab.nodes.size());
+        double r2 = 0;
+        for (const uint32_t n : slab.nodes) r2 += (position(n) - slab.centre).squaredNorm();
+        slab.scale = std::max(std::sqrt(r2 / double(slab.nodes.size())), hex.element_size_mm);
+        slabs_.push_back(std::move(slab));
+      }
+    }
+    // E = Z^T A Z by probing: A couples a slab only with the slabs next to it (of any body, through
+    // the joints), so one product with the same mode on every third slab of one body gives the
+    // columns of all those slabs: 3 x 12 products per body instead of 12 per slab. Then E^+ (a slab
+    // held by the supports has columns that are zero or nearly so).
+    const std::size_t k = size(), n = 3 * N;
+    CASTFORGE_ASSERT(kSlabMm > 2 * hex.element_size_mm, "slabs wider than the operator's reach");
+    std::vector<double> z(n), w(n);
+    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(Eigen::Index(k), Eigen::Index(k));
+    for (uint32_t b = 0; b < bodies; ++b)
+      for (int colour = 0; colour < 3; ++colour)
+        for (int mode = 0; mode < kModes; ++mode) {
+          Eigen::VectorXd probe = Eigen::VectorXd::Zero(Eigen::Index(k));
+          for (std::size_t j = 0; j < slabs_.size(); ++j)
+            if (slabs_[j].body == b && slabs_[j].index % 3 == colour) probe[Eigen::Index(kModes * j + std::size_t(mode))] = 1;
+          if (probe.sum() == 0) continue;
+          std::fill(z.begin(), z.end(), 0.0);
+          add(probe, z.data());
+          A.apply(z.data(), w.data());
+          const Eigen::VectorXd column = project(w.data());
+          for (std::size_t j = 0; j < slabs_.size(); ++j) {
+            if (slabs_[j].body != b || slabs_[j].index % 3 != colour) continue;
+            for (std::size_t i = 0; i < slabs_.size(); ++i)
+              if (std::abs(slabs_[i].index - slabs_[j].index) <= 1)
+                E.block<kModes, 1>(Eigen::Index(kModes * i), Eigen::Index(kModes * j + std::size_t(mode))) =
+                    column.segment<kModes>(Eigen::Index(kModes * i));
+          }
+        }
+    E = 0.5 * (E + E.transpose()).eval();
+    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(E);
+    const Eigen::VectorXd& lambda = eig.eigenvalues();
+    const double cut = 1e-10 * std::max(lambda.cwiseAbs().maxCoeff(), 1e-300);
+    Eigen::VectorXd inv(lambda.size());
+    for (Eigen::Index i = 0; i < lambda.size(); ++i) inv[i] = lambda[i] > cut ? 1.0 / lambda[i] : 0.0;
+    pseudo_inverse_ = eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+  }
+
+  std::size_t size() const { return kModes * slabs_.size(); }
+  const std::vector<uint8_t>& mask() const { return mask_; }
+  /// c = E^+ s.
+  Eigen::VectorXd solve(const Eigen::VectorXd& s) const { return pseudo_inverse_ * s; }
+
+  /// Z^T v (v: 3 #N), deterministic.
+  Eigen::VectorXd project(const double* v) const {
+    Eigen::VectorXd out = Eigen::VectorXd::Zero(Eigen::Index(size()));
+    using VecK = Eigen::Matrix<double, kModes, 1>;
+    for (std::size_t s = 0; s < slabs_.size(); ++s) {
+      const Slab& slab = slabs_[s];
+      const VecK sum = tbb::parallel_deterministic_reduce(
+          tbb::blocked_range<std::size_t>(0, slab.nodes.size(), 4096), VecK(VecK::Zero()),
+          [&](const tbb::blocked_range<std::size_t>& r, VecK acc) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i) {
+              const uint32_t n = slab.nodes[i];
+              const Eigen::Vector3d f = free(n, Eigen::Vector3d(v[3 * n], v[3 * n + 1], v[3 * n + 2]));
+              const Eigen::Vector3d d = (position(n) - slab.centre) / slab.scale;
+              acc.head<3>() += f;
+              for (int a = 0; a < 3; ++a) acc.segment<3>(3 + 3 * a) += f[a] * d;  // mode u_a = d_j
+            }
+            return acc;
+          },
+          [](const VecK& a, const VecK& c) -> VecK { return a + c; });
+      out.segment<kModes>(Eigen::Index(kModes * s)) = sum;
+    }
+    return out;
+  }
+
+  /// v += Z c.
+  void add(const Eigen::VectorXd& c, double* v) const {
+    for (std::size_t s = 0; s < slabs_.size(); ++s) {
+      const Slab& slab = slabs_[s];
+      const Eigen::Vector3d t = c.segment<3>(Eigen::Index(kModes * s));
+      Eigen::Matrix3d G;  // row a: the gradient of u_a
+      for (int a = 0; a < 3; ++a) G.row(a) = c.segment<3>(Eigen::Index(kModes * s + 3 + 3 * std::size_t(a))).transpose();
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, slab.nodes.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) {
+          const uint32_t n = slab.nodes[i];
+          const Eigen::Vector3d d = free(n, t + G * ((position(n) - slab.centre) / slab.scale));
+          for (int a = 0; a < 3; ++a) v[3 * n + std::size_t(a)] += d[a];
+        }
+      });
+    }
+  }
+
+ private:
+  struct Slab {  // one slab of one body
+    std::vector<uint32_t> nodes;
+    uint32_t body = 0;
+    int index = 0;
+    Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+    double scale = 1;
+  };
+  Eigen::Vector3d position(uint32_t n) const {
+    const auto& c = hex_.node_coords[n];
+    return hex_.element_size_mm * Eigen::Vector3d(c[0], c[1], c[2]);  // relative to the origin: Z only needs differences
+  }
+  Eigen::Vector3d free(uint32_t n, Eigen::Vector3d x) const {
+    const uint8_t m = mask_.empty() ? 0 : mask_[n];
+    for (int a = 0; a < 3; ++a)
+      if (m >> a & 1) x[a] = 0;
+    return x;
+  }
+  const HexLevel& hex_;
+  std::vector<uint8_t> mask_;
+  std::vector<Slab> slabs_;
+  Eigen::MatrixXd pseudo_inverse_;
 };
 
 namespace {
@@ -90,6 +246,8 @@ class NativePcgVectors {
  public:
   /// The recursion is in double: the true residual is needed only to confirm convergence.
   static constexpr double kReliableDrop = 0;
+  /// direction() updates the host's p in place (p = z + beta p).
+  static constexpr bool kDirectionOnHost = true;
 
   NativePcgVectors(PcgProblem& pb, Multigrid& mg, std::vector<float>& rf, std::vector<float>& zf, PcgCounters& counters)
       : pb_(pb), mg_(mg), rf_(rf), zf_(zf), counters_(counters) {}
@@ -151,6 +309,8 @@ class VulkanPcgVectors {
   /// last true residual, the host recomputes r = b - A u in double and uploads it (the float
   /// recursion drifts by rounding).
   static constexpr double kReliableDrop = 0.1;
+  /// direction() updates the device's p and overwrites the host's p with it.
+  static constexpr bool kDirectionOnHost = false;
 
   /// The device vectors r, z, p, q (#N each) and a 3 #N host staging array.
   struct DeviceVectors {
@@ -239,15 +399,34 @@ class VulkanPcgVectors {
 /// a reliable update, and the iteration restarts from the true residual when the recursion claimed
 /// convergence that the true residual does not confirm. Returns whether it converged; `rel` is the
 /// last (true, where the loop stopped early) relative residual.
+///
+/// With `modes` (ElasticitySolverOptions::element_body), the preconditioner is z = cycle(r) + Z c
+/// with c = E^+ Z^T r. The backends never see Z c: s = Z^T r is kept on the host by the same
+/// recursion as r (s -= alpha Z^T q, reset from the true residual), r . z and q . z get s . c and
+/// (Z^T q) . c, and the host's p gets Z c (native: p is the host's, and p = z + beta p already holds
+/// the earlier corrections) or Z gamma with gamma = c + beta gamma (Vulkan: the device's p, which
+/// lacks them, is downloaded into the host's every iteration).
 template <class Vectors, class Fail>
 bool flexibleConjugateGradients(Vectors& v, PcgProblem& pb, const ElasticitySolverOptions& options,
-                                ElasticityResult& result, double& rel, const Fail& fail) {
+                                ElasticityResult& result, double& rel, const Fail& fail,
+                                const ElasticitySolver::BodyModes* modes = nullptr) {
   const std::size_t n = pb.size();
   v.start();
   bool restart = true, converged = false;
   double rz = 0, alpha = 0, rel_updated = 1;
+  Eigen::VectorXd s, zq, c, gamma;
+  if (modes) {
+    s = modes->project(pb.b.data());
+    zq = Eigen::VectorXd::Zero(Eigen::Index(modes->size()));
+    gamma = zq;
+  }
   while (result.iterations < options.max_iterations) {
-    const auto [rz_new, qz] = v.precondition(!restart);
+    auto [rz_new, qz] = v.precondition(!restart);
+    if (modes) {
+      c = modes->solve(s);
+      rz_new += s.dot(c);
+      qz += zq.dot(c);
+    }
     std::optional<double> beta;
     if (!restart) beta = -alpha * qz / rz;
     rz = rz_new;
@@ -257,6 +436,14 @@ bool flexibleConjugateGradients(Vectors& v, PcgProblem& pb, const ElasticitySolv
       fail("the multigrid preconditioner is not positive definite (r.z = " + formatNumber(rz) + ")");
     }
     v.direction(beta);
+    if (modes) {
+      if constexpr (Vectors::kDirectionOnHost) {
+        modes->add(c, pb.p.data());
+      } else {
+        gamma = beta ? Eigen::VectorXd(c + *beta * gamma) : c;
+        modes->add(gamma, pb.p.data());
+      }
+    }
     pb.A.apply(pb.p.data(), pb.q.data());
     const double pq = sumOf(n, [&](std::size_t i) { return pb.p[i] * pb.q[i]; });
     if (!(pq > 0) || !std::isfinite(pq)) {
@@ -265,6 +452,10 @@ bool flexibleConjugateGradients(Vectors& v, PcgProblem& pb, const ElasticitySolv
     }
     alpha = rz / pq;
     rel = v.step(alpha);
+    if (modes) {
+      zq = modes->project(pb.q.data());
+      s -= alpha * zq;
+    }
     ++result.iterations;
     result.residual_history.push_back(rel);
     if (!std::isfinite(rel) || rel > 1e6) {
@@ -275,6 +466,7 @@ bool flexibleConjugateGradients(Vectors& v, PcgProblem& pb, const ElasticitySolv
     if (rel <= options.tolerance || rel <= Vectors::kReliableDrop * rel_updated) {
       const bool claimed = rel <= options.tolerance;
       rel = rel_updated = v.trueResidual();
+      if (modes) s = modes->project(pb.r.data());
       result.residual_history.back() = rel;
       if (rel <= options.tolerance) {
         converged = true;
@@ -299,6 +491,9 @@ ElasticitySolver::ElasticitySolver(const VoxelGrid& grid, const Material& materi
   if (options.max_iterations < 1)
     throw InputError("elasticity solver options: max_iterations = " + std::to_string(options.max_iterations) +
                      " is below 1");
+  if (!options.element_body.empty() && options.element_body.size() != grid.voxels.size())
+    throw InputError("elasticity solver options: element_body has " + std::to_string(options.element_body.size()) +
+                     " entries for " + std::to_string(grid.voxels.size()) + " voxels");
   std::shared_ptr<gpu::Context> context;
   if (options.backend != gpu::Backend::Cpu) context = gpu::sharedContext();
   backend_ = gpu::resolveBackend(options.backend, context ? &context->device() : nullptr);
@@ -369,6 +564,8 @@ ElasticityResult ElasticitySolver::solve(const LoadCase& load) {
       device_->p.emplace(ctx, N, "fea_solve/p"), device_->q.emplace(ctx, N, "fea_solve/q");
     }
   }
+  if (b_norm > 0 && !options_.element_body.empty() && (!body_modes_ || body_modes_->mask() != load.fixed_mask))
+    body_modes_ = std::make_unique<BodyModes>(hex, options_.element_body, *multigrid_->level(0).op);
   result.timings.setup_ms = t_setup.milliseconds() + (first_solve_ ? hierarchy_ms_ : 0.0);
   first_solve_ = false;
 
@@ -397,12 +594,12 @@ ElasticityResult ElasticitySolver::solve(const LoadCase& load) {
     const std::size_t submits0 = dmg.submits();
     Device& dev = *device_;
     VulkanPcgVectors vectors(problem, dmg, *dev.ops, {*dev.r, *dev.z, *dev.p, *dev.q, dev.host}, counters);
-    converged = flexibleConjugateGradients(vectors, problem, options_, result, rel, fail);
+    converged = flexibleConjugateGradients(vectors, problem, options_, result, rel, fail, body_modes_.get());
     result.timings.gpu_ms = dmg.gpuMilliseconds() - gpu_ms0;
     result.timings.gpu_submits = dmg.submits() - submits0;
   } else if (!converged) {
     NativePcgVectors vectors(problem, *multigrid_, rf, zf, counters);
-    converged = flexibleConjugateGradients(vectors, problem, options_, result, rel, fail);
+    converged = flexibleConjugateGradients(vectors, problem, options_, result, rel, fail, body_modes_.get());
   }
   const double vcycle_ms = counters.vcycle_ms;
   const int vcycles = counters.vcycles;

@@ -52,6 +52,15 @@ struct ElasticitySolverOptions {
   /// device in fp32; q = A p, u and the true residual in double on the host (docs/fea-solver.md,
   /// "Vulkan backend"); the constructor throws Error when there is no Vulkan device. Cpu: native (TBB).
   gpu::Backend backend = gpu::Backend::Auto;
+  /// Per voxel of the grid (its order), the body it belongs to (0, 1, ...); empty: one body. For a
+  /// model of bodies joined only at small patches (the two halves of a cast joined at pins,
+  /// solid/assembly.h): the geometric multigrid's coarse cells span the gap between the bodies and
+  /// glue them, so its cycle cannot represent their motions against each other, and the iterations
+  /// stall (a 250 mm tube split in two and joined at 6 pins: 200 iterations to 2e-5). The
+  /// preconditioner then adds the coarse correction Z E^+ Z^T r (additive two-level: Z = the six
+  /// rigid-body motions of each body, zero on fixed DOFs, E = Z^T A Z), on both backends
+  /// (docs/fea-solver.md "Bodies").
+  std::vector<uint32_t> element_body;
   Progress progress;            ///< stages "fea multigrid hierarchy", "fea multigrid operators", "fea solve"
 };
 
@@ -116,6 +125,8 @@ class ElasticitySolver {
   /// NonConvergence when the iterations do not reach the tolerance (unless throw_if_not_converged is false).
   ElasticityResult solve(const LoadCase& load);
 
+  class BodyModes;  ///< the bodies' rigid motions of options.element_body (elasticity_solver.cpp)
+
  private:
   Material material_;
   ElasticitySolverOptions options_;
@@ -129,6 +140,7 @@ class ElasticitySolver {
   gpu::Backend backend_ = gpu::Backend::Cpu;
   struct Device;                    ///< Vulkan backend: the device multigrid and vectors (elasticity_solver.cpp)
   std::unique_ptr<Device> device_;
+  std::unique_ptr<BodyModes> body_modes_;  ///< options.element_body: built for the last solve's constraints
 };
 
 /// One-call form: builds a solver for `grid` and solves `load`.

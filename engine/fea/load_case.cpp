@@ -745,15 +745,23 @@ SupportCheck findUnsupportedComponents(const HexLevel& level, const LoadCase& lo
 }
 
 std::vector<char> patchNeighbourhood(const HexLevel& level, const LoadCase& load_case, double distance_mm) {
-  const std::size_t M = level.elementCount(), N = level.nodeCount();
+  const std::size_t N = level.nodeCount();
   CASTFORGE_ASSERT(load_case.fixed_mask.size() == N && load_case.nodal_force_n.size() == N,
                    "load case sized for the level");
+  std::vector<char> seeds(N, 0);
+  for (std::size_t n = 0; n < N; ++n) seeds[n] = load_case.fixed_mask[n] || load_case.nodal_force_n[n].squaredNorm() > 0;
+  return nodeNeighbourhood(level, seeds, distance_mm);
+}
+
+std::vector<char> nodeNeighbourhood(const HexLevel& level, const std::vector<char>& seed_nodes, double distance_mm) {
+  const std::size_t M = level.elementCount(), N = level.nodeCount();
+  CASTFORGE_ASSERT(seed_nodes.size() == N, "seed nodes sized for the level");
   const int steps = int(std::floor(distance_mm / level.element_size_mm + 1e-9));
-  // Breadth-first from the held and loaded nodes, `steps` steps through shared elements.
+  // Breadth-first from the seeds, `steps` steps through shared elements.
   std::vector<int> depth(N, -1);
   std::vector<uint32_t> frontier;
   for (std::size_t n = 0; n < N; ++n)
-    if (load_case.fixed_mask[n] || load_case.nodal_force_n[n].squaredNorm() > 0) {
+    if (seed_nodes[n]) {
       depth[n] = 0;
       frontier.push_back(uint32_t(n));
     }

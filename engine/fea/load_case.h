@@ -181,5 +181,8 @@ VoxelGrid withoutUnsupported(const VoxelGrid& grid, const SupportCheck& check);
 /// each voxel size more adds a layer. The stress there is the contact's (docs/fea.md, "Peak stress and
 /// the patches").
 std::vector<char> patchNeighbourhood(const HexLevel& level, const LoadCase& load_case, double distance_mm);
+/// The same from any seed nodes (#N, non-zero = seed): the elements with a node at most
+/// floor(distance_mm / voxel size) such steps from a seed.
+std::vector<char> nodeNeighbourhood(const HexLevel& level, const std::vector<char>& seed_nodes, double distance_mm);
 
 }  // namespace castforge::fea

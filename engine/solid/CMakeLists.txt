@@ -7,7 +7,8 @@ add_library(castforge_solid STATIC
   cast_solid.cpp
   solid_level_set.cpp
   structural.cpp
-  split.cpp)
+  split.cpp
+  assembly.cpp)
 target_link_libraries(castforge_solid
   PUBLIC castforge_core castforge_mesh castforge_fea Eigen3::Eigen TBB::tbb
   PRIVATE OpenVDB::openvdb)

@@ -89,6 +89,7 @@ void validate(const CastAnalysisOptions& o, std::string_view path) {
   check::voxelSize(o.voxel_size_mm, path, "voxel_size_mm");
   check::atLeast(o.max_dimension, 0, path, "max_dimension");
   check::nonNegative(o.contact_zone_mm, path, "contact_zone_mm");
+  check::inRange(o.assembly_tolerance, 0, 1, path, "assembly_tolerance", true);
 }
 
 void validate(const StructuralOptions& o, std::string_view path) {
@@ -115,9 +116,22 @@ CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOpti
 }
 
 CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options) {
+  constexpr int kAssemblyMaxIterations = 800;
   fea::checkSolveMemory(grid.voxels.size(), grid.voxel_size_mm, "cast solid");  // before the hierarchy is built
   CastAnalysis a;
   Timer t;
+  if (options.assembly) {
+    SeparatedHalves halves = separateHalves(grid, *options.assembly);
+    grid = std::move(halves.grid);
+    a.assembly = true;
+    a.gap_voxels = halves.gap_voxels;
+    a.joint_voxels = halves.joint_voxels;
+    a.pins_joined = halves.pins_joined;
+    a.pins_missed = halves.pins_missed;
+    if (halves.voxels_a == 0 || halves.voxels_b == 0)
+      throw InputError("cast solid as two halves: half " + std::string(halves.voxels_a == 0 ? "A" : "B") +
+                       " has no voxels (the cutting plane misses the solid)");
+  }
   a.level = fea::buildHexLevel(grid);
   fea::LoadCaseSpec spec;
   if (options.load_case) {
@@ -127,7 +141,8 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
     spec.source = "3-point bending preset";
     spec.three_point = options.three_point;
   }
-  const std::string loaded_by = options.load_case ? spec.source : "3-point bending";
+  const std::string loaded_by = (options.load_case ? spec.source : std::string("3-point bending")) +
+                                (a.assembly ? " (two halves joined at " + std::to_string(a.pins_joined) + " pins)" : "");
   fea::LoadCase load = fea::buildLoadCase(a.level, spec);
   fea::SupportCheck check = fea::findUnsupportedComponents(a.level, load);
   if (!check.ok()) {
@@ -147,7 +162,16 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
   a.voxelize_ms = t.milliseconds();
 
   t = Timer();
-  fea::ElasticitySolver solver(grid, options.material, options.solver);
+  fea::ElasticitySolverOptions solver_options = options.solver;
+  if (a.assembly) {
+    // The halves' own motions for the preconditioner, and room for the slower convergence of a model
+    // whose multigrid glues its bodies (docs/fea-solver.md "Bodies": 105-190 iterations on tubes
+    // that take 11-15 in one piece).
+    solver_options.element_body = halfOfEachVoxel(grid, *options.assembly);
+    solver_options.max_iterations = std::max(solver_options.max_iterations, kAssemblyMaxIterations);
+    solver_options.tolerance = std::max(solver_options.tolerance, options.assembly_tolerance);
+  }
+  fea::ElasticitySolver solver(grid, options.material, solver_options);
   const fea::ElasticityResult r = solver.solve(load);
   a.solve_ms = t.milliseconds();
   a.dofs = r.dofs;
@@ -164,6 +188,19 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
   a.von_mises_mpa = r.von_mises_mpa;
   a.displacement_mm = r.displacement_mm;
   a.contact_zone = fea::patchNeighbourhood(a.level, load, options.contact_zone_mm);
+  if (a.assembly) {
+    const std::vector<char> joint = jointElements(a.level, *options.assembly);
+    std::vector<char> seeds(a.level.nodeCount(), 0);
+    for (std::size_t e = 0; e < joint.size(); ++e)
+      if (joint[e])
+        for (int c = 0; c < 8; ++c) seeds[a.level.element_nodes[8 * e + std::size_t(c)]] = 1;
+    const std::vector<char> near_joint = fea::nodeNeighbourhood(a.level, seeds, options.contact_zone_mm);
+    for (std::size_t e = 0; e < near_joint.size(); ++e)
+      if (near_joint[e]) {
+        a.contact_zone[e] = 1;
+        a.joint_peak_von_mises_mpa = std::max(a.joint_peak_von_mises_mpa, a.von_mises_mpa[e]);
+      }
+  }
   std::vector<double> away;
   for (std::size_t e = 0; e < a.von_mises_mpa.size(); ++e) {
     a.peak_von_mises_all_mpa = std::max(a.peak_von_mises_all_mpa, a.von_mises_mpa[e]);
@@ -313,6 +350,7 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
   solid_options.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
   solid_options.analysis_max_dimension = options.analysis.max_dimension;
   const int rings = int(std::ceil((options.t_max_mm + options.solid.clearance_mm + 2 * options.analysis.voxel_size_mm) / 2.0)) + 1;
+  fea::VoxelGrid one_piece_grid;
 
   for (int it = 1; it <= options.max_iterations; ++it) {
     reportProgress(options.progress, "structural enhancement", double(it - 1) / double(options.max_iterations));
@@ -327,6 +365,7 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
     h.weight_g = q.weight_g;
     h.volume_mm3 = q.volume_mm3;
     clock = Timer();
+    if (options.analysis.assembly) one_piece_grid = q.analysis_grid;  // kept for the one-piece comparison
     CastAnalysis a = analyzeCast(std::move(q.analysis_grid), options.analysis);
     a.voxelize_ms += q.sampling_ms;
     h.fea_ms = clock.milliseconds();
@@ -416,6 +455,11 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
     t = withFixings(harmonicThickness(band, values, constrained, options.t_min_mm, options.t_max_mm));
     h.harmonic_ms = clock.milliseconds();
     result.history.push_back(h);
+  }
+  if (options.analysis.assembly) {
+    CastAnalysisOptions one_piece = options.analysis;
+    one_piece.assembly.reset();
+    result.one_piece = analyzeCast(std::move(one_piece_grid), one_piece);
   }
   if (options.verify_final_solid) verifyCastSolid(result.solid, options.solid.check_self_intersections);
   reportProgress(options.progress, "structural enhancement", 1.0);

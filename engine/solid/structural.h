@@ -26,6 +26,7 @@
 #include "fea/load_case.h"
 #include "fea/voxel_grid.h"
 #include "mesh/triangle_mesh.h"
+#include "solid/assembly.h"
 #include "solid/cast_solid.h"
 
 namespace castforge::solid {
@@ -46,6 +47,16 @@ struct CastAnalysisOptions {
   /// Voxels within this distance of a support or load patch are left out of the peak stress and of R:
   /// the contact stress there grows without bound as the voxels get finer (docs/fea.md).
   double contact_zone_mm = 5.0;
+  /// The printed cast: the two halves of the split as separate bodies joined only at the pins
+  /// (separateHalves, solid/assembly.h); the zone of contact_zone_mm around each pin's bonded patch
+  /// is left out of the peak and of R like the rig's patches. None: the one-piece solid.
+  std::optional<AssemblySeam> assembly;
+  /// The relative residual the assembly's solves stop at. Its multigrid converges slowly (its coarse
+  /// levels glue the halves; docs/fea-solver.md "Bodies") and the last decades change nothing that
+  /// is reported: on a split thick tube and a split 4 mm shell (tests/solid/assembly_test.cpp,
+  /// 2026-12-23) stiffness, peak and 99.9th percentile stress at 1e-4 agree with 1e-6 to 5 digits,
+  /// in 68 / 121 iterations instead of 105 / 188.
+  double assembly_tolerance = 1e-4;
   fea::ElasticitySolverOptions solver;     ///< tolerance 1e-6, backend auto, ...
 };
 
@@ -68,7 +79,12 @@ struct CastAnalysis {
   fea::HexLevel level;                  ///< the voxels' numbering
   std::vector<double> von_mises_mpa;    ///< #M
   std::vector<Eigen::Vector3d> displacement_mm;  ///< #N
-  std::vector<char> contact_zone;       ///< #M: within contact_zone_mm of a patch
+  std::vector<char> contact_zone;       ///< #M: within contact_zone_mm of a patch (or of a pin's joint)
+  /// With options.assembly: what separateHalves did, and the largest stress near the pins' bonded
+  /// patches (left out of peak_von_mises_mpa: like a contact patch's, it grows as the voxels shrink).
+  bool assembly = false;
+  std::size_t gap_voxels = 0, joint_voxels = 0, pins_joined = 0, pins_missed = 0;
+  double joint_peak_von_mises_mpa = 0;
   std::string backend;                  ///< of the solve: "native" or "vulkan"
   double voxelize_ms = 0, solve_ms = 0;
 };
@@ -130,7 +146,9 @@ struct StructuralIteration {
 struct StructuralResult {
   std::vector<double> thickness_mm;  ///< #V of the band: the thickness of the returned solid
   CastSolidResult solid;             ///< Q of the last iteration
-  CastAnalysis analysis;             ///< its FEA
+  CastAnalysis analysis;             ///< its FEA (the assembly when analysis.assembly is set)
+  /// With analysis.assembly: the last Q analysed as one piece, for comparison (one more solve).
+  std::optional<CastAnalysis> one_piece;
   std::vector<double> surface_von_mises_mpa;  ///< #V of the band: max von Mises of the voxels whose closest band vertex it is (0 where none)
   std::vector<StructuralIteration> history;
   double sigma_bar_mpa = 0;

@@ -341,3 +341,30 @@ TEST(DeviceMultigrid, vulkan_solver_follows_changed_supports_and_auto_resolves_a
   EXPECT_EQ(automatic.backend(), gpu::resolveBackend(gpu::Backend::Auto, &ctx->device()));
   EXPECT_EQ(automatic.solve(both).backend, automatic.backend() == gpu::Backend::Gpu ? "vulkan" : "native");
 }
+
+TEST(DeviceMultigrid, vulkan_solve_of_bodies_joined_at_patches_matches_native) {
+  // The bodies' coarse correction (ElasticitySolverOptions::element_body) rides on the CG loop that
+  // both backends share; the Vulkan backend keeps it on the host around its device vectors.
+  CASTFORGE_REQUIRE_VULKAN(ctx);
+  std::vector<uint32_t> body;
+  const VoxelGrid grid = ft::jointedPlates(body);
+  ElasticityResult results[2];
+  for (int k = 0; k < 2; ++k) {
+    ElasticitySolverOptions options;
+    options.max_iterations = 2000;
+    options.element_body = body;
+    options.backend = k == 0 ? gpu::Backend::Cpu : gpu::Backend::Gpu;
+    ElasticitySolver solver(grid, Material{}, options);
+    results[k] = solver.solve(ft::jointedPlatesLoad(solver.level()));
+  }
+  const ElasticityResult &native = results[0], &vulkan = results[1];
+  EXPECT_EQ(vulkan.backend, "vulkan");
+  ASSERT_TRUE(native.converged && vulkan.converged);
+  double d = 0, s = 0;
+  for (std::size_t n = 0; n < native.displacement_mm.size(); ++n)
+    d += (vulkan.displacement_mm[n] - native.displacement_mm[n]).squaredNorm(), s += native.displacement_mm[n].squaredNorm();
+  std::printf("jointed plates: native %d iterations, Vulkan %d; displacement difference %.2e\n", native.iterations, vulkan.iterations,
+              std::sqrt(d / s));
+  EXPECT_LE(std::sqrt(d / s), 1e-5);
+  EXPECT_LE(std::abs(vulkan.iterations - native.iterations), 3);
+}

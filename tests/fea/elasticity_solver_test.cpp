@@ -326,3 +326,26 @@ TEST(SolveMemory, a_solve_larger_than_the_memory_given_is_refused_naming_both_fi
         << e.what();
   }
 }
+
+TEST(ElasticitySolver, bodies_joined_at_patches_converge_faster_with_their_own_motions_to_the_same_answer) {
+  // Two plates joined by two small columns (test::jointedPlates and its load).
+  std::vector<uint32_t> body;
+  const VoxelGrid grid = test::jointedPlates(body);
+  ElasticityResult results[2];
+  for (int k = 0; k < 2; ++k) {
+    ElasticitySolverOptions options;
+    options.max_iterations = 2000;
+    options.backend = gpu::Backend::Cpu;
+    if (k == 1) options.element_body = body;
+    ElasticitySolver solver(grid, Material{}, options);
+    results[k] = solver.solve(test::jointedPlatesLoad(solver.level()));
+  }
+  std::printf("jointed plates: %d iterations with the model's multigrid, %d with the bodies' motions\n", results[0].iterations,
+              results[1].iterations);
+  ASSERT_TRUE(results[0].converged && results[1].converged);
+  EXPECT_LT(results[1].iterations, results[0].iterations);
+  double d = 0, s = 0;
+  for (std::size_t n = 0; n < results[0].displacement_mm.size(); ++n)
+    d += (results[1].displacement_mm[n] - results[0].displacement_mm[n]).squaredNorm(), s += results[0].displacement_mm[n].squaredNorm();
+  EXPECT_LT(std::sqrt(d / s), 1e-5);
+}

@@ -84,6 +84,24 @@ inline VoxelGrid forearmShell(double a0, double a1, double wall, double length, 
 }
 
 /// Position (mm) of node n.
+/// Two plates 48 x 8 x 4 voxels (h = 1) stacked in z with a one-voxel gap, joined only by two 2 x 2
+/// columns of voxels across the gap (at x = 8 and x = 38): the lower plate (body 0, z < 4) and the
+/// upper plate with the columns (body 1). `body` gets each voxel's body.
+inline VoxelGrid jointedPlates(std::vector<uint32_t>& body) {
+  VoxelGrid g;
+  g.voxel_size_mm = 1;
+  body.clear();
+  for (int k = 0; k < 9; ++k)
+    for (int j = 0; j < 8; ++j)
+      for (int i = 0; i < 48; ++i) {
+        const bool joint = k == 4 && j >= 3 && j < 5 && ((i >= 8 && i < 10) || (i >= 38 && i < 40));
+        if (k == 4 && !joint) continue;
+        g.voxels.push_back({i, j, k});
+        body.push_back(k < 4 ? 0 : 1);
+      }
+  return g;
+}
+
 inline Eigen::Vector3d nodePosition(const HexLevel& level, std::size_t n) {
   const IntCoord& c = level.node_coords[n];
   return level.origin_mm + level.element_size_mm * Eigen::Vector3d(c[0], c[1], c[2]);
@@ -108,6 +126,16 @@ inline LoadCase emptyLoad(const HexLevel& level) {
 /// Adds the consistent nodal forces of a uniform traction t (N/mm^2) on the boundary faces of the
 /// voxels that face `axis` in direction `side` (+1 / -1) and whose face centre satisfies pred: each
 /// face of area h^2 gives h^2 / 4 * t to each of its 4 nodes. Returns the loaded area (mm^2).
+/// The load of jointedPlates: the upper plate clamped at x = 0, the lower one pulled sideways and
+/// down at its far end (x = 48), so everything it carries goes through the columns.
+inline LoadCase jointedPlatesLoad(const HexLevel& level) {
+  LoadCase load = emptyLoad(level);
+  for (const uint32_t n : nodesWhere(level, [](const Eigen::Vector3d& p) { return p.x() < 1e-9 && p.z() > 4.5; })) load.fixed_mask[n] = 7;
+  for (const uint32_t n : nodesWhere(level, [](const Eigen::Vector3d& p) { return p.x() > 48 - 1e-9 && p.z() < 4.5; }))
+    load.nodal_force_n[n] = Eigen::Vector3d(0, 0.05, -0.1);
+  return load;
+}
+
 inline double addFaceTraction(const HexLevel& level, int axis, int side, const Eigen::Vector3d& t,
                               const std::function<bool(const Eigen::Vector3d&)>& pred, LoadCase& load) {
   const double h = level.element_size_mm;

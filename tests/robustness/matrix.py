@@ -10,13 +10,15 @@ the folder is absent) and the forearm sample written in metres (read by --units 
 one `castforge design` run with a synthetic capture; the table (markdown, printed) gives the exit
 code, whether both halves are closed and manifold (castforge info), the pins on each seam, the strap
 slots on each half and whether every (half, seam, end) has one, the uniform baseline's coverage
-difference, E_T optimized vs uniform, the peak stress against sigma_bar and the stiffness (of the
-one-piece solid: the assembly of the two halves is not analysed yet), and the time.
+difference, E_T optimized vs uniform, the peak stress of the assembly (the two halves joined at the
+pins, docs/structural.md "The assembly") against sigma_bar, the stiffness of the assembly against
+that of the same solid in one piece, and the time.
 
 --reduced: about 20k triangles and 200 cells, 2 mm FEA voxels (the CI test; the lower leg at seed 0
 keeps 1 mm: the 330 mm leg at 1 mm is an ordinary case). --check: exit 1 unless
 every row closes: exit 0, both halves closed and manifold, at least 2 pins per seam, a strap slot at
-each end of each seam on each half.
+each end of each seam on each half; and that the FEA analysed the assembly with every pin joined and
+found it less stiff than the one-piece solid.
 """
 import argparse, json, os, subprocess, sys, tempfile, time
 
@@ -98,6 +100,8 @@ def run_row(exe, label, kind, what, seed, size, scratch, reduced):
         "E_T": [opt.get("E_T"), None if not uni else uni.get("E_T")],
         "peak": opt["peak_von_mises_mpa"], "sigma_bar": m["structural"]["sigma_bar_mpa"],
         "stiffness": opt["stiffness_n_per_mm"], "fea_runs": m["structural"]["iterations"],
+        "model": opt["fea"].get("model"), "pins_missed": opt["fea"].get("assembly", {}).get("pins_missed"),
+        "one_piece_stiffness": opt.get("one_piece", {}).get("stiffness_n_per_mm"),
         "bosses": halves.get("pin_bosses", {}).get("max_thickness_mm", 0),
         "total_s": m["timings_s"]["total"],
     })
@@ -108,9 +112,15 @@ def closes(row):
     return (row["exit"] == 0 and row["closed"] and min(row["pins"]) >= 2 and row["every_slot_place"])
 
 
+def assembly_analysed(row):
+    return (row["exit"] == 0 and row["model"] == "assembly" and row["pins_missed"] == 0 and
+            row["one_piece_stiffness"] is not None and row["stiffness"] < row["one_piece_stiffness"])
+
+
 def table(results):
     lines = ["| input | exit | halves closed, manifold | pins per seam | strap slots A / B (every end of every seam) | "
-             "baseline coverage diff | E_T optimized / uniform | peak / sigma_bar, MPa (one piece) | stiffness N/mm (one piece) | "
+             "baseline coverage diff | E_T optimized / uniform | peak / sigma_bar, MPa (assembly) | "
+             "stiffness N/mm, assembly / one piece | "
              "FEA runs | pin bosses, mm | time, s | closes |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in results:
@@ -123,7 +133,8 @@ def table(results):
         lines.append(
             f"| {row['label']} | 0 | {'yes' if row['closed'] else 'NO'} | {row['pins'][0]}, {row['pins'][1]} | "
             f"{row['slots'][0]} / {row['slots'][1]} ({'yes' if row['every_slot_place'] else 'no'}) | {cov} | {e_t} | "
-            f"{row['peak']:.2f} / {row['sigma_bar']:.2f} | {row['stiffness']:.0f} | {row['fea_runs']} | "
+            f"{row['peak']:.2f} / {row['sigma_bar']:.2f} | {row['stiffness']:.0f} / {row['one_piece_stiffness'] or 0:.0f} | "
+            f"{row['fea_runs']} | "
             f"{row['bosses']:.2f} | {row['total_s']:.1f} | {'yes' if closes(row) else 'NO'} |")
     return "\n".join(lines)
 
@@ -150,6 +161,11 @@ def main():
         bad = [r["label"] for r in results if not closes(r)]
         if bad:
             print("these casts do not close: " + ", ".join(bad), file=sys.stderr)
+            return 1
+        bad = [r["label"] for r in results if not assembly_analysed(r)]
+        if bad:
+            print("the assembly of these casts was not analysed with every pin, or not found less stiff than one piece: " +
+                  ", ".join(bad), file=sys.stderr)
             return 1
     return 0
 

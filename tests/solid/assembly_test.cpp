@@ -1,0 +1,160 @@
+#include "solid/assembly.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "core/error.h"
+#include "solid/structural.h"
+
+using namespace castforge;
+using namespace castforge::solid;
+
+namespace {
+
+/// The voxels of a tube along +z: inner radius r_in, wall `wall`, length L, voxels of edge h, centred
+/// on the z axis.
+fea::VoxelGrid tubeVoxels(double r_in, double wall, double L, double h) {
+  fea::VoxelGrid g;
+  g.voxel_size_mm = h;
+  const int n_xy = int(std::ceil((r_in + wall) / h)) + 1, n_z = int(std::round(L / h));
+  g.origin_mm = Eigen::Vector3d(-n_xy * h, -n_xy * h, 0);
+  for (int k = 0; k < n_z; ++k)
+    for (int j = 0; j < 2 * n_xy; ++j)
+      for (int i = 0; i < 2 * n_xy; ++i) {
+        const double x = g.origin_mm.x() + (i + 0.5) * h, y = g.origin_mm.y() + (j + 0.5) * h;
+        const double r = std::hypot(x, y);
+        if (r >= r_in && r < r_in + wall) g.voxels.push_back({i, j, k});
+      }
+  return g;
+}
+
+/// The split of the tube at angle 0: plane y = 0 through the z axis, pins on both seams (x = +-r_in)
+/// at the given heights.
+AssemblySeam tubeSeam(double r_in, const std::vector<double>& pin_z) {
+  AssemblySeam seam;
+  seam.plane_point = Eigen::Vector3d::Zero();
+  seam.plane_normal = Eigen::Vector3d::UnitY();
+  seam.limb_direction = Eigen::Vector3d::UnitZ();
+  for (const double z : pin_z) {
+    seam.pin_seam_points.emplace_back(r_in, 0, z);
+    seam.pin_seam_points.emplace_back(-r_in, 0, z);
+  }
+  return seam;
+}
+
+CastAnalysisOptions rig() {
+  CastAnalysisOptions o;
+  o.voxel_size_mm = 1;
+  o.three_point.limb_direction = Eigen::Vector3d::UnitZ();  // load on +y, split plane y = 0
+  return o;
+}
+
+}  // namespace
+
+TEST(SeparateHalves, cuts_the_tube_along_the_plane_and_bridges_the_cut_only_at_the_pins) {
+  const fea::VoxelGrid tube = tubeVoxels(30, 4, 120, 1);
+  const AssemblySeam seam = tubeSeam(30, {30, 60, 90});
+  const SeparatedHalves s = separateHalves(tube, seam);
+  EXPECT_EQ(s.pins_joined, 6u);
+  EXPECT_EQ(s.pins_missed, 0u);
+  EXPECT_EQ(s.voxels_a + s.voxels_b, s.grid.voxels.size());
+  EXPECT_EQ(s.grid.voxels.size() + s.gap_voxels, tube.voxels.size());
+  // The gap: one voxel layer of half B over the two seams' walls (4 voxels deep, 120 long, less the pins).
+  EXPECT_GT(s.gap_voxels, 2u * 4 * 120 * 8 / 10);
+  EXPECT_LT(s.gap_voxels, 2u * 4 * 120 * 12 / 10);
+  // A pin of 2.5 mm diameter at 1 mm voxels: a few voxels of cross-section, each bonded to half A.
+  EXPECT_GE(s.joint_voxels, 6u * 2);
+  EXPECT_LE(s.joint_voxels, 6u * 9);
+  // After the cut, the only elements of half B that share a node with half A are the joints.
+  const fea::HexLevel level = fea::buildHexLevel(s.grid);
+  const std::vector<char> joint = jointElements(level, seam);
+  std::size_t joined = 0;
+  for (const char j : joint) joined += j != 0;
+  EXPECT_EQ(joined, s.joint_voxels);
+  // Without pins the cut is complete: no element of B touches A.
+  const SeparatedHalves apart = separateHalves(tube, tubeSeam(30, {}));
+  const std::vector<char> none = jointElements(fea::buildHexLevel(apart.grid), seam);
+  for (const char j : none) ASSERT_EQ(j, 0);
+}
+
+TEST(AssemblyAnalysis, two_halves_joined_at_pins_are_less_stiff_than_one_piece_and_stiffer_than_one_half) {
+  // A thick PLA tube (radii 10 / 16 mm, 250 mm long: a beam, bending dominates its deflection) in the
+  // 3-point rig (200 N on +y at mid-length, rollers at 15 % from the ends), split by the plane y = 0
+  // into the loaded front half A and the supported back half B with 3 pins on each seam. Beam theory
+  // brackets it: one piece I = pi (R^4 - r^4) / 4 = 43,600 mm^4; one half about its own centroid
+  // 4,440 mm^4; the two halves bending together 8,880 mm^4 with no shear between them, more with the
+  // pins' shear.
+  const fea::VoxelGrid tube = tubeVoxels(10, 6, 250, 1);
+  const AssemblySeam seam = tubeSeam(10, {65, 125, 185});
+  const CastAnalysis one_piece = analyzeCast(tube, rig());
+  const CastAnalysis half = analyzeCast(singleHalf(tube, seam, 'A'), rig());
+  CastAnalysisOptions as_printed = rig();
+  as_printed.assembly = seam;
+  const CastAnalysis assembly = analyzeCast(tube, as_printed);
+  std::printf("beam: iterations %d / %d / %d, solve ms %.0f / %.0f / %.0f\n", one_piece.fea_iterations, assembly.fea_iterations,
+              half.fea_iterations, one_piece.solve_ms, assembly.solve_ms, half.solve_ms);
+  std::printf("beam: stiffness N/mm: one piece %.1f, assembly %.1f, half A alone %.1f; peak MPa: %.2f, %.2f (joints %.2f), %.2f\n",
+              one_piece.stiffness_n_per_mm, assembly.stiffness_n_per_mm, half.stiffness_n_per_mm, one_piece.peak_von_mises_mpa,
+              assembly.peak_von_mises_mpa, assembly.joint_peak_von_mises_mpa, half.peak_von_mises_mpa);
+  EXPECT_TRUE(assembly.assembly);
+  EXPECT_EQ(assembly.pins_joined, 6u);
+  EXPECT_LT(assembly.stiffness_n_per_mm, 0.9 * one_piece.stiffness_n_per_mm);
+  EXPECT_GT(assembly.stiffness_n_per_mm, 1.1 * half.stiffness_n_per_mm);
+  // What the one-piece analysis hides: the halves bend separately, so the stress away from the pins
+  // and the rig's patches is higher in the assembly.
+  EXPECT_GT(assembly.peak_von_mises_mpa, one_piece.peak_von_mises_mpa);
+}
+
+TEST(AssemblyAnalysis, a_thin_cast_shell_as_two_halves_is_far_less_stiff_than_in_one_piece) {
+  // A cast-like shell (4 mm wall, inner radius 30 mm, 200 mm): under the rig's 10 mm load patch its
+  // deflection is mostly the wall flattening, not beam bending. In one piece the ring resists that;
+  // as two halves joined at 3 pins per seam, the front half's arch is held only at the pins and the
+  // load reaches the rollers through the back half's arch. Measured 2026-12-23: one piece 2352 N/mm,
+  // assembly 938 N/mm, and the front half alone on the rollers (held along its cut edges) 1814 N/mm:
+  // on a shell the single half sitting on its cut faces is stiffer than the pinned assembly, which
+  // carries nothing across the seam but the pins (docs/structural.md "The assembly").
+  const fea::VoxelGrid tube = tubeVoxels(30, 4, 200, 1);
+  const AssemblySeam seam = tubeSeam(30, {50, 100, 150});
+  const CastAnalysis one_piece = analyzeCast(tube, rig());
+  CastAnalysisOptions as_printed = rig();
+  as_printed.assembly = seam;
+  const CastAnalysis assembly = analyzeCast(tube, as_printed);
+  std::printf("shell: iterations %d / %d, solve ms %.0f / %.0f\n", one_piece.fea_iterations, assembly.fea_iterations,
+              one_piece.solve_ms, assembly.solve_ms);
+  std::printf("shell: stiffness N/mm: one piece %.1f, assembly %.1f; peak MPa %.2f, %.2f\n", one_piece.stiffness_n_per_mm,
+              assembly.stiffness_n_per_mm, one_piece.peak_von_mises_mpa, assembly.peak_von_mises_mpa);
+  EXPECT_LT(assembly.stiffness_n_per_mm, 0.6 * one_piece.stiffness_n_per_mm);
+  EXPECT_GT(assembly.stiffness_n_per_mm, 0.2 * one_piece.stiffness_n_per_mm);
+  EXPECT_GT(assembly.peak_von_mises_mpa, 2 * one_piece.peak_von_mises_mpa);
+}
+
+TEST(AssemblyAnalysis, halves_without_pins_are_refused_as_not_held) {
+  const fea::VoxelGrid tube = tubeVoxels(30, 4, 120, 2);
+  CastAnalysisOptions o = rig();
+  o.voxel_size_mm = 2;
+  o.assembly = tubeSeam(30, {});
+  try {
+    analyzeCast(tube, o);
+    FAIL() << "two halves without pins were analysed";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("two halves joined at 0 pins"), std::string::npos) << e.what();
+  }
+}
+
+TEST(AssemblyAnalysis, the_assembly_tolerance_changes_nothing_that_is_reported) {
+  // CastAnalysisOptions::assembly_tolerance (1e-4): the split thick tube solved to 1e-6 and to the
+  // default gives the same stiffness and stresses.
+  const fea::VoxelGrid tube = tubeVoxels(10, 6, 250, 1);
+  CastAnalysisOptions o = rig();
+  o.assembly = tubeSeam(10, {65, 125, 185});
+  const CastAnalysis fast = analyzeCast(tube, o);
+  o.assembly_tolerance = 1e-6;
+  const CastAnalysis tight = analyzeCast(tube, o);
+  std::printf("assembly to 1e-4: %d iterations, to 1e-6: %d\n", fast.fea_iterations, tight.fea_iterations);
+  EXPECT_LT(fast.fea_iterations, tight.fea_iterations);
+  EXPECT_NEAR(fast.stiffness_n_per_mm, tight.stiffness_n_per_mm, 1e-4 * tight.stiffness_n_per_mm);
+  EXPECT_NEAR(fast.peak_von_mises_mpa, tight.peak_von_mises_mpa, 1e-4 * tight.peak_von_mises_mpa);
+  EXPECT_NEAR(fast.p999_von_mises_mpa, tight.p999_von_mises_mpa, 1e-4 * tight.p999_von_mises_mpa);
+}
