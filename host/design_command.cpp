@@ -145,7 +145,7 @@ design::DesignJob jobFrom(const Flags& f) {
     if (f.triangles) throw InputError("--triangles is for --sample");
     if (f.body_part) scan->part = sample::parseBodyPart(*f.body_part);
     if (f.units) {
-      if (*f.units != "auto") mesh::unitScaleToMm(*f.units, "--units");
+      mesh::checkLimbUnits(*f.units, "--units");
       scan->units = *f.units;
     }
     if (f.capture && f.thermal && *f.thermal == "synthetic")

@@ -16,11 +16,10 @@ namespace {
 
 /// The mesh at `path` in mm for --units `units` (auto: mesh::resolveLimbUnits, its choice on stderr).
 mesh::TriangleMesh readInUnits(const std::string& path, const std::string& units, mesh::ReadReport* read = nullptr) {
-  if (units != "auto") return mesh::readMesh(path, {.scale = mesh::unitScaleToMm(units, "--units")}, read);
-  mesh::TriangleMesh m = mesh::readMesh(path, {.refuse_tiny = false}, read);
-  const mesh::LimbUnits u = mesh::resolveLimbUnits(m, units, path, "--units");
+  mesh::LimbUnits u;
+  // Any mesh, not only a limb: no size check after the unit.
+  mesh::TriangleMesh m = mesh::readLimbMesh(path, units, "--units", &u, read, /*check_extent=*/false);
   if (u.guessed) std::cerr << "castforge: warning: " << u.warning << "\n";
-  mesh::scaleToMm(m, u);
   return m;
 }
 

@@ -56,7 +56,7 @@ void validateJobFields(const DesignJob& job) {
   } else {
     const auto& scan = std::get<ScanInput>(job.input);
     if (scan.mesh.empty()) throw InputError("input.mesh must name a scan file");
-    if (scan.units != "auto") mesh::unitScaleToMm(scan.units, "input.units");
+    mesh::checkLimbUnits(scan.units, "input.units");
     mesh::validate(scan.preparation, "input");
     if (scan.capture && scan.capture->empty()) throw InputError("input.capture must name a capture.json");
     validateRegion(scan.region);
@@ -173,7 +173,7 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
     } else {
       ScanInput scan;
       scan.mesh = mesh;
-      if (units != "auto") mesh::unitScaleToMm(units, source + ": input.units");
+      mesh::checkLimbUnits(units, source + ": input.units");
       scan.units = units;
       try {
         mesh::validate(preparation, "input");

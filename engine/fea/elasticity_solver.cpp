@@ -3,8 +3,10 @@
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
-#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
+#include <Eigen/SparseCholesky>
+#include <map>
+#include <unordered_map>
 
 #include <bit>
 #include <chrono>
@@ -32,16 +34,20 @@ struct ElasticitySolver::Device {
   std::vector<float> host;                         // 3 #N floats for uploads and downloads
 };
 
-/// The coarse space of ElasticitySolverOptions::element_body: each body cut into slabs across the
-/// model's longest extent, and the affine motions u = t + G (x - centre) / scale of each slab of each
-/// body (12: the rigid motions and the uniform strains), zero on fixed DOFs; a node on two bodies (a
-/// joint) is in both. The multigrid's coarse levels glue the bodies; these fields jump between them,
-/// so the correction Z E^+ Z^T r (E = Z^T A Z) adds what the cycle cannot represent: the bodies
-/// moving, turning and bending against each other at the scale of a slab. Z is never stored:
-/// Z^T v and v += Z c run over each slab's nodes.
+/// The coarse space of ElasticitySolverOptions::element_body: each body cut into cubic blocks of
+/// kBlockVoxels elements (its nodes binned by position), and the affine motions u = t + G (x - centre) / scale of
+/// each block of each body (12: the rigid motions and the uniform strains), zero on fixed DOFs; a
+/// node on two bodies (a joint) is in a block of each. The multigrid's coarse levels glue the
+/// bodies; these piecewise-affine fields jump between them, so the correction Z E^-1 Z^T r
+/// (E = Z^T A Z) adds what the cycle cannot represent: the bodies moving and deforming against each
+/// other at the scale of a block. E is sparse (blocks couple with their neighbours only) and is
+/// assembled element by element, E = sum_e Z_e^T K_e Z_e, then factorized once (SimplicialLDLT).
+/// Z is never stored: Z^T v and v += Z c run over each block's nodes.
 class ElasticitySolver::BodyModes {
  public:
-  static constexpr double kSlabMm = 20;
+  /// Measured on a split tube and shell at 1 mm (to 1e-4): blocks of 4 / 8 / 16 / 24 voxels gave
+  /// 16-30 / 29-46 / 52-76 / 70-94 iterations, 8 the fastest solve (smaller blocks make E costly).
+  static constexpr int kBlockVoxels = 8;
   static constexpr int kModes = 12;
 
   BodyModes(const HexLevel& hex, const std::vector<uint32_t>& element_body, const ElasticityOperator& A)
@@ -49,123 +55,163 @@ class ElasticitySolver::BodyModes {
     const std::size_t M = hex.elementCount(), N = hex.nodeCount();
     uint32_t bodies = 0;
     for (const uint32_t b : element_body) bodies = std::max(bodies, b + 1);
-    std::vector<std::vector<char>> member(bodies, std::vector<char>(N, 0));
-    for (std::size_t e = 0; e < M; ++e)
-      for (int c = 0; c < 8; ++c) member[element_body[e]][hex.element_nodes[8 * e + std::size_t(c)]] = 1;
-    Eigen::Vector3d lo = position(0), hi = lo;
-    for (std::size_t n = 0; n < N; ++n) lo = lo.cwiseMin(position(uint32_t(n))), hi = hi.cwiseMax(position(uint32_t(n)));
-    Eigen::Index axis = 0;
-    const double extent = std::max((hi - lo).maxCoeff(&axis), hex.element_size_mm);
-    const int slabs = std::max(1, int(std::round(extent / kSlabMm)));
-    for (uint32_t b = 0; b < bodies; ++b) {
-      std::vector<std::vector<uint32_t>> slab_nodes(static_cast<std::size_t>(slabs));
-      for (std::size_t n = 0; n < N; ++n)
-        if (member[b][n]) {
-          const int k = std::min(slabs - 1, int((position(uint32_t(n))[axis] - lo[axis]) / extent * slabs));
-          slab_nodes[std::size_t(k)].push_back(uint32_t(n));
-        }
-      for (int k = 0; k < slabs; ++k) {
-        if (slab_nodes[std::size_t(k)].empty()) continue;
-        Slab slab;
-        slab.nodes = std::move(slab_nodes[std::size_t(k)]);
-        slab.body = b;
-        slab.index = k;
-        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-        for (const uint32_t n : slab.nodes) sum += position(n);
-        slab.centre = sum / double(slab.nodes.size());
-        double r2 = 0;
-        for (const uint32_t n : slab.nodes) r2 += (position(n) - slab.centre).squaredNorm();
-        slab.scale = std::max(std::sqrt(r2 / double(slab.nodes.size())), hex.element_size_mm);
-        slabs_.push_back(std::move(slab));
+    // Each node's block in each body it is on (kNone where it is not on that body).
+    block_of_.assign(std::size_t(bodies), std::vector<uint32_t>(N, kNone));
+    const double H = kBlockVoxels * hex.element_size_mm;
+    std::unordered_map<uint64_t, uint32_t> index;
+    auto key = [&](uint32_t b, uint32_t n) {
+      const Eigen::Vector3d p = position(n) / H;
+      const auto cell = [](double x) { return uint64_t(int64_t(std::floor(x)) + (int64_t(1) << 19)) & 0xFFFFF; };
+      return (uint64_t(b) << 60) | (cell(p.x()) << 40) | (cell(p.y()) << 20) | cell(p.z());
+    };
+    for (std::size_t e = 0; e < M; ++e) {
+      const uint32_t b = element_body[e];
+      for (int c = 0; c < 8; ++c) {
+        const uint32_t n = hex.element_nodes[8 * e + std::size_t(c)];
+        if (block_of_[b][n] != kNone) continue;
+        const auto [it, fresh] = index.try_emplace(key(b, n), uint32_t(blocks_.size()));
+        if (fresh) blocks_.push_back(Block{{}, b});
+        block_of_[b][n] = it->second;
       }
     }
-    // E = Z^T A Z by probing: A couples a slab only with the slabs next to it (of any body, through
-    // the joints), so one product with the same mode on every third slab of one body gives the
-    // columns of all those slabs: 3 x 12 products per body instead of 12 per slab. Then E^+ (a slab
-    // held by the supports has columns that are zero or nearly so).
-    const std::size_t k = size(), n = 3 * N;
-    CASTFORGE_ASSERT(kSlabMm > 2 * hex.element_size_mm, "slabs wider than the operator's reach");
-    std::vector<double> z(n), w(n);
-    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(Eigen::Index(k), Eigen::Index(k));
     for (uint32_t b = 0; b < bodies; ++b)
-      for (int colour = 0; colour < 3; ++colour)
-        for (int mode = 0; mode < kModes; ++mode) {
-          Eigen::VectorXd probe = Eigen::VectorXd::Zero(Eigen::Index(k));
-          for (std::size_t j = 0; j < slabs_.size(); ++j)
-            if (slabs_[j].body == b && slabs_[j].index % 3 == colour) probe[Eigen::Index(kModes * j + std::size_t(mode))] = 1;
-          if (probe.sum() == 0) continue;
-          std::fill(z.begin(), z.end(), 0.0);
-          add(probe, z.data());
-          A.apply(z.data(), w.data());
-          const Eigen::VectorXd column = project(w.data());
-          for (std::size_t j = 0; j < slabs_.size(); ++j) {
-            if (slabs_[j].body != b || slabs_[j].index % 3 != colour) continue;
-            for (std::size_t i = 0; i < slabs_.size(); ++i)
-              if (std::abs(slabs_[i].index - slabs_[j].index) <= 1)
-                E.block<kModes, 1>(Eigen::Index(kModes * i), Eigen::Index(kModes * j + std::size_t(mode))) =
-                    column.segment<kModes>(Eigen::Index(kModes * i));
+      for (std::size_t n = 0; n < N; ++n)
+        if (block_of_[b][n] != kNone) blocks_[block_of_[b][n]].nodes.push_back(uint32_t(n));
+    for (Block& block : blocks_) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (const uint32_t n : block.nodes) sum += position(n);
+      block.centre = sum / double(block.nodes.size());
+      double r2 = 0;
+      for (const uint32_t n : block.nodes) r2 += (position(n) - block.centre).squaredNorm();
+      block.scale = std::max(std::sqrt(r2 / double(block.nodes.size())), hex.element_size_mm);
+    }
+    // E element by element: an element's corners lie in one block of each body they are on, so
+    // most elements touch one block, those on a block's or the joint's border a few. Deterministic:
+    // each element belongs to the first block it touches, each block sums its elements in order, and
+    // the blocks' sums are added in block order.
+    using Block12 = Eigen::Matrix<double, kModes, kModes>;
+    auto touchedBlocks = [&](std::size_t e, std::vector<uint32_t>& touched) {
+      touched.clear();
+      for (int c = 0; c < 8; ++c)
+        for (uint32_t b = 0; b < bodies; ++b)
+          if (const uint32_t g = block_of_[b][hex.element_nodes[8 * e + std::size_t(c)]]; g != kNone) touched.push_back(g);
+      std::sort(touched.begin(), touched.end());
+      touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+    };
+    std::vector<uint32_t> owner_offsets(blocks_.size() + 1, 0), owned(M);
+    {
+      std::vector<uint32_t> owner(M), touched;
+      for (std::size_t e = 0; e < M; ++e) {
+        touchedBlocks(e, touched);
+        owner[e] = touched.front();
+        ++owner_offsets[owner[e] + 1];
+      }
+      for (std::size_t g = 0; g < blocks_.size(); ++g) owner_offsets[g + 1] += owner_offsets[g];
+      std::vector<uint32_t> fill(owner_offsets.begin(), owner_offsets.end() - 1);
+      for (std::size_t e = 0; e < M; ++e) owned[fill[owner[e]]++] = uint32_t(e);
+    }
+    std::vector<std::map<uint64_t, Block12>> per_owner(blocks_.size());
+    tbb::parallel_for(std::size_t(0), blocks_.size(), [&](std::size_t owner) {
+      auto& blocks = per_owner[owner];
+      std::vector<uint32_t> touched;
+      Eigen::MatrixXd Z, KZ;
+      for (uint32_t k = owner_offsets[owner]; k < owner_offsets[owner + 1]; ++k) {
+        const std::size_t e = owned[k];
+        touchedBlocks(e, touched);
+        Z.setZero(24, Eigen::Index(kModes * touched.size()));
+        for (int c = 0; c < 8; ++c) {
+          const uint32_t n = hex.element_nodes[8 * e + std::size_t(c)];
+          for (std::size_t t = 0; t < touched.size(); ++t) {
+            const Block& block = blocks_[touched[t]];
+            if (block_of_[block.body][n] != touched[t]) continue;
+            const Eigen::Vector3d d = (position(n) - block.centre) / block.scale;
+            for (int a = 0; a < 3; ++a) {
+              if (mask_[n] >> a & 1) continue;
+              const Eigen::Index row = 3 * c + a, col = Eigen::Index(kModes * t);
+              Z(row, col + a) = 1;
+              for (int j = 0; j < 3; ++j) Z(row, col + 3 + 3 * a + j) = d[j];
+            }
           }
         }
-    E = 0.5 * (E + E.transpose()).eval();
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(E);
-    const Eigen::VectorXd& lambda = eig.eigenvalues();
-    const double cut = 1e-10 * std::max(lambda.cwiseAbs().maxCoeff(), 1e-300);
-    Eigen::VectorXd inv(lambda.size());
-    for (Eigen::Index i = 0; i < lambda.size(); ++i) inv[i] = lambda[i] > cut ? 1.0 / lambda[i] : 0.0;
-    pseudo_inverse_ = eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+        KZ = A.elementMatrix(e) * Z;
+        const Eigen::MatrixXd Ee = Z.transpose() * KZ;
+        for (std::size_t i = 0; i < touched.size(); ++i)
+          for (std::size_t j = 0; j < touched.size(); ++j) {
+            const uint64_t pair = (uint64_t(touched[i]) << 32) | touched[j];
+            auto [it, fresh] = blocks.try_emplace(pair, Block12::Zero());
+            it->second += Ee.block<kModes, kModes>(Eigen::Index(kModes * i), Eigen::Index(kModes * j));
+          }
+      }
+    });
+    std::map<uint64_t, Block12> sum;
+    for (const auto& blocks : per_owner)
+      for (const auto& [pair, m] : blocks) {
+        auto [it, fresh] = sum.try_emplace(pair, Block12::Zero());
+        it->second += m;
+      }
+    const Eigen::Index k = Eigen::Index(size());
+    std::vector<Eigen::Triplet<double>> triplets;
+    Eigen::VectorXd diagonal = Eigen::VectorXd::Zero(k);
+    for (const auto& [pair, m] : sum) {
+      const Eigen::Index gi = Eigen::Index(pair >> 32), gj = Eigen::Index(pair & 0xFFFFFFFFu);
+      for (int r = 0; r < kModes; ++r)
+        for (int c = 0; c < kModes; ++c)
+          if (m(r, c) != 0) triplets.emplace_back(kModes * gi + r, kModes * gj + c, m(r, c));
+      if (gi == gj) diagonal.segment<kModes>(kModes * gi) = m.diagonal();
+    }
+    // Modes that vanish (fixed DOFs, a flat block's gradient across itself) get an identity row;
+    // the rest a relative 1e-10 shift against near-dependent columns.
+    const double largest = std::max(diagonal.maxCoeff(), 1e-300);
+    for (Eigen::Index i = 0; i < k; ++i)
+      triplets.emplace_back(i, i, diagonal[i] <= 1e-12 * largest ? 1.0 : 1e-10 * diagonal[i]);
+    Eigen::SparseMatrix<double> E(k, k);
+    E.setFromTriplets(triplets.begin(), triplets.end());
+    factor_.compute(E);
+    if (factor_.info() != Eigen::Success) throw Error("fea solve: the bodies' coarse matrix could not be factorized");
   }
 
-  std::size_t size() const { return kModes * slabs_.size(); }
+  std::size_t size() const { return kModes * blocks_.size(); }
   const std::vector<uint8_t>& mask() const { return mask_; }
-  /// c = E^+ s.
-  Eigen::VectorXd solve(const Eigen::VectorXd& s) const { return pseudo_inverse_ * s; }
+  /// c = E^-1 s.
+  Eigen::VectorXd solve(const Eigen::VectorXd& s) const { return factor_.solve(s); }
 
-  /// Z^T v (v: 3 #N), deterministic.
+  /// Z^T v (v: 3 #N), deterministic (each block summed in order).
   Eigen::VectorXd project(const double* v) const {
     Eigen::VectorXd out = Eigen::VectorXd::Zero(Eigen::Index(size()));
-    using VecK = Eigen::Matrix<double, kModes, 1>;
-    for (std::size_t s = 0; s < slabs_.size(); ++s) {
-      const Slab& slab = slabs_[s];
-      const VecK sum = tbb::parallel_deterministic_reduce(
-          tbb::blocked_range<std::size_t>(0, slab.nodes.size(), 4096), VecK(VecK::Zero()),
-          [&](const tbb::blocked_range<std::size_t>& r, VecK acc) {
-            for (std::size_t i = r.begin(); i < r.end(); ++i) {
-              const uint32_t n = slab.nodes[i];
-              const Eigen::Vector3d f = free(n, Eigen::Vector3d(v[3 * n], v[3 * n + 1], v[3 * n + 2]));
-              const Eigen::Vector3d d = (position(n) - slab.centre) / slab.scale;
-              acc.head<3>() += f;
-              for (int a = 0; a < 3; ++a) acc.segment<3>(3 + 3 * a) += f[a] * d;  // mode u_a = d_j
-            }
-            return acc;
-          },
-          [](const VecK& a, const VecK& c) -> VecK { return a + c; });
-      out.segment<kModes>(Eigen::Index(kModes * s)) = sum;
-    }
+    tbb::parallel_for(std::size_t(0), blocks_.size(), [&](std::size_t g) {
+      const Block& block = blocks_[g];
+      Eigen::Matrix<double, kModes, 1> acc = Eigen::Matrix<double, kModes, 1>::Zero();
+      for (const uint32_t n : block.nodes) {
+        const Eigen::Vector3d f = free(n, Eigen::Vector3d(v[3 * n], v[3 * n + 1], v[3 * n + 2]));
+        const Eigen::Vector3d d = (position(n) - block.centre) / block.scale;
+        acc.head<3>() += f;
+        for (int a = 0; a < 3; ++a) acc.segment<3>(3 + 3 * a) += f[a] * d;  // mode u_a = d_j
+      }
+      out.segment<kModes>(Eigen::Index(kModes * g)) = acc;
+    });
     return out;
   }
 
-  /// v += Z c.
+  /// v += Z c (body by body: a joint node is in one block of each).
   void add(const Eigen::VectorXd& c, double* v) const {
-    for (std::size_t s = 0; s < slabs_.size(); ++s) {
-      const Slab& slab = slabs_[s];
-      const Eigen::Vector3d t = c.segment<3>(Eigen::Index(kModes * s));
-      Eigen::Matrix3d G;  // row a: the gradient of u_a
-      for (int a = 0; a < 3; ++a) G.row(a) = c.segment<3>(Eigen::Index(kModes * s + 3 + 3 * std::size_t(a))).transpose();
-      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, slab.nodes.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
-        for (std::size_t i = r.begin(); i < r.end(); ++i) {
-          const uint32_t n = slab.nodes[i];
-          const Eigen::Vector3d d = free(n, t + G * ((position(n) - slab.centre) / slab.scale));
+    for (uint32_t b = 0; b < block_of_.size(); ++b)
+      tbb::parallel_for(std::size_t(0), blocks_.size(), [&](std::size_t g) {
+        const Block& block = blocks_[g];
+        if (block.body != b) return;
+        const Eigen::Vector3d t = c.segment<3>(Eigen::Index(kModes * g));
+        Eigen::Matrix3d G;  // row a: the gradient of u_a
+        for (int a = 0; a < 3; ++a) G.row(a) = c.segment<3>(Eigen::Index(kModes * g + 3 + 3 * std::size_t(a))).transpose();
+        for (const uint32_t n : block.nodes) {
+          const Eigen::Vector3d d = free(n, t + G * ((position(n) - block.centre) / block.scale));
           for (int a = 0; a < 3; ++a) v[3 * n + std::size_t(a)] += d[a];
         }
       });
-    }
   }
 
  private:
-  struct Slab {  // one slab of one body
+  struct Block {  // one block of one body
     std::vector<uint32_t> nodes;
     uint32_t body = 0;
-    int index = 0;
     Eigen::Vector3d centre = Eigen::Vector3d::Zero();
     double scale = 1;
   };
@@ -181,8 +227,9 @@ class ElasticitySolver::BodyModes {
   }
   const HexLevel& hex_;
   std::vector<uint8_t> mask_;
-  std::vector<Slab> slabs_;
-  Eigen::MatrixXd pseudo_inverse_;
+  std::vector<std::vector<uint32_t>> block_of_;  ///< [body][node]: its block, kNone off the body
+  std::vector<Block> blocks_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> factor_;
 };
 
 namespace {

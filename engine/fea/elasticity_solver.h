@@ -56,10 +56,10 @@ struct ElasticitySolverOptions {
   /// model of bodies joined only at small patches (the two halves of a cast joined at pins,
   /// solid/assembly.h): the geometric multigrid's coarse cells span the gap between the bodies and
   /// glue them, so its cycle cannot represent their motions against each other, and the iterations
-  /// stall (a 250 mm tube split in two and joined at 6 pins: 200 iterations to 2e-5). The
-  /// preconditioner then adds the coarse correction Z E^+ Z^T r (additive two-level: Z = the six
-  /// rigid-body motions of each body, zero on fixed DOFs, E = Z^T A Z), on both backends
-  /// (docs/fea-solver.md "Bodies").
+  /// stall (a 250 mm tube split in two and joined at 6 pins: 2e-5 after 200 iterations). The
+  /// preconditioner then adds the coarse correction Z E^-1 Z^T r (additive two-level: Z = the affine
+  /// motions of 8-voxel blocks of each body, zero on fixed DOFs, E = Z^T A Z): 42 iterations there,
+  /// on both backends (docs/fea-solver.md "Bodies").
   std::vector<uint32_t> element_body;
   Progress progress;            ///< stages "fea multigrid hierarchy", "fea multigrid operators", "fea solve"
 };

@@ -219,21 +219,28 @@ void scaleToMm(TriangleMesh& mesh, const LimbUnits& units) {
   for (auto& p : mesh.positions) p *= units.scale_to_mm;
 }
 
+void checkLimbUnits(const std::string& units, const std::string& field) {
+  if (units == "auto") return;
+  if (units != "mm" && units != "cm" && units != "m" && units != "in")
+    throw InputError(field + " = " + units + " must be auto, mm, cm, m or in");
+}
+
 TriangleMesh readLimbMesh(const std::filesystem::path& path, const std::string& units, const std::string& field,
-                          LimbUnits* used) {
+                          LimbUnits* used, ReadReport* report, bool check_extent) {
   const std::string name = path.string();
+  checkLimbUnits(units, field);  // a misspelt unit is refused before the file is read
   ReadOptions read;
   if (units == "auto") read.refuse_tiny = false;  // decided below; a wrong unit is refused by checkLimbExtent
-  else read.scale = unitScaleToMm(units, field);  // a misspelt unit is refused before the file is read
-  TriangleMesh mesh = readMesh(path, read);
+  else read.scale = unitScaleToMm(units, field);
+  TriangleMesh mesh = readMesh(path, read, report);
   if (units != "auto") {
-    checkLimbExtent(mesh, name);
+    if (check_extent) checkLimbExtent(mesh, name);
     if (used) *used = LimbUnits{units, read.scale, false, {}};
     return mesh;
   }
   const LimbUnits u = resolveLimbUnits(mesh, units, name, field);
   scaleToMm(mesh, u);
-  checkLimbExtent(mesh, name);  // a unit mistake is refused here, not minutes into the work
+  if (check_extent) checkLimbExtent(mesh, name);  // a unit mistake is refused here, not minutes into the work
   if (used) *used = u;
   return mesh;
 }

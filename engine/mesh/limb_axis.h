@@ -21,6 +21,8 @@
 
 namespace castforge::mesh {
 
+struct ReadReport;  // mesh/mesh_io.h
+
 struct LimbAxis {
   Eigen::Vector3d point = Eigen::Vector3d::Zero();      ///< on the axis: midpoint of the end-loop centres, or the centroid
   Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();  ///< unit; its largest-magnitude component is positive
@@ -52,14 +54,21 @@ struct LimbUnits {
 LimbUnits resolveLimbUnits(const TriangleMesh& mesh_in_file_units, const std::string& units, const std::string& source,
                            const std::string& field);
 
+/// Refuses (InputError "<field> = <units> must be auto, mm, cm, m or in") anything but a unit
+/// readLimbMesh accepts; for checking a job or a command line before any file is read.
+void checkLimbUnits(const std::string& units, const std::string& field);
+
 /// `mesh` scaled in place by `units.scale_to_mm` (positions only).
 void scaleToMm(TriangleMesh& mesh, const LimbUnits& units);
 
 /// The one way a command reads a limb mesh: readMesh, the unit resolved (`units`: auto, mm, cm, m or
 /// in; `field` names the option in messages), scaled to mm, and checkLimbExtent. `used` (optional)
 /// receives the unit, with its warning when auto chose cm, m or in.
+///
+/// `check_extent` false: no limb size check after the unit (castforge info and trim on any mesh);
+/// `report`: readMesh's report of the file.
 TriangleMesh readLimbMesh(const std::filesystem::path& path, const std::string& units, const std::string& field,
-                          LimbUnits* used = nullptr);
+                          LimbUnits* used = nullptr, ReadReport* report = nullptr, bool check_extent = true);
 
 /// The principal axis of the surface (the eigenvector of the largest eigenvalue of its exact,
 /// area-weighted second moment), whatever its boundary. Same sign rule and errors as limbAxis.

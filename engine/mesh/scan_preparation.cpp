@@ -127,7 +127,9 @@ ScanPreparation prepareScan(TriangleMesh& scan, const ScanPreparationOptions& op
     }
   }
   if (!holes.empty()) {
-    const TriangleMesh before = scan;
+    // The properties' old values are needed only when there are properties (a bare scan has none).
+    const bool has_properties = !scan.vertex_properties.empty() || !scan.face_properties.empty();
+    const TriangleMesh before = has_properties ? scan : TriangleMesh{};
     const std::size_t faces_before = scan.faceCount();
     std::vector<bool> faired;
     try {
@@ -138,20 +140,22 @@ ScanPreparation prepareScan(TriangleMesh& scan, const ScanPreparationOptions& op
     r.fill_faces_added = scan.faceCount() - faces_before;
     r.unfaired_holes = std::size_t(std::count(faired.begin(), faired.end(), false));
     // Old elements kept their indices; the new ones take the nearest old values.
-    TriangleMesh props;
-    props.positions = scan.positions;
-    props.triangles = scan.triangles;
-    transferProperties(before, props);
-    for (auto& [name, values] : props.vertex_properties) {
-      const auto& old = before.vertex_properties.at(name);
-      std::copy(old.begin(), old.end(), values.begin());
+    if (has_properties) {
+      TriangleMesh props;
+      props.positions = scan.positions;
+      props.triangles = scan.triangles;
+      transferProperties(before, props);
+      for (auto& [name, values] : props.vertex_properties) {
+        const auto& old = before.vertex_properties.at(name);
+        std::copy(old.begin(), old.end(), values.begin());
+      }
+      for (auto& [name, values] : props.face_properties) {
+        const auto& old = before.face_properties.at(name);
+        std::copy(old.begin(), old.end(), values.begin());
+      }
+      scan.vertex_properties = std::move(props.vertex_properties);
+      scan.face_properties = std::move(props.face_properties);
     }
-    for (auto& [name, values] : props.face_properties) {
-      const auto& old = before.face_properties.at(name);
-      std::copy(old.begin(), old.end(), values.begin());
-    }
-    scan.vertex_properties = std::move(props.vertex_properties);
-    scan.face_properties = std::move(props.face_properties);
   }
   reportProgress(options.progress, "prepare scan", 0.4);
 

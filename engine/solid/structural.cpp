@@ -89,7 +89,6 @@ void validate(const CastAnalysisOptions& o, std::string_view path) {
   check::voxelSize(o.voxel_size_mm, path, "voxel_size_mm");
   check::atLeast(o.max_dimension, 0, path, "max_dimension");
   check::nonNegative(o.contact_zone_mm, path, "contact_zone_mm");
-  check::inRange(o.assembly_tolerance, 0, 1, path, "assembly_tolerance", true);
 }
 
 void validate(const StructuralOptions& o, std::string_view path) {
@@ -116,7 +115,6 @@ CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOpti
 }
 
 CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options) {
-  constexpr int kAssemblyMaxIterations = 800;
   fea::checkSolveMemory(grid.voxels.size(), grid.voxel_size_mm, "cast solid");  // before the hierarchy is built
   CastAnalysis a;
   Timer t;
@@ -163,14 +161,8 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
 
   t = Timer();
   fea::ElasticitySolverOptions solver_options = options.solver;
-  if (a.assembly) {
-    // The halves' own motions for the preconditioner, and room for the slower convergence of a model
-    // whose multigrid glues its bodies (docs/fea-solver.md "Bodies": 105-190 iterations on tubes
-    // that take 11-15 in one piece).
-    solver_options.element_body = halfOfEachVoxel(grid, *options.assembly);
-    solver_options.max_iterations = std::max(solver_options.max_iterations, kAssemblyMaxIterations);
-    solver_options.tolerance = std::max(solver_options.tolerance, options.assembly_tolerance);
-  }
+  // The halves' own motions for the preconditioner: the multigrid alone glues them (docs/fea-solver.md "Bodies").
+  if (a.assembly) solver_options.element_body = halfOfEachVoxel(grid, *options.assembly);
   fea::ElasticitySolver solver(grid, options.material, solver_options);
   const fea::ElasticityResult r = solver.solve(load);
   a.solve_ms = t.milliseconds();

@@ -51,12 +51,6 @@ struct CastAnalysisOptions {
   /// (separateHalves, solid/assembly.h); the zone of contact_zone_mm around each pin's bonded patch
   /// is left out of the peak and of R like the rig's patches. None: the one-piece solid.
   std::optional<AssemblySeam> assembly;
-  /// The relative residual the assembly's solves stop at. Its multigrid converges slowly (its coarse
-  /// levels glue the halves; docs/fea-solver.md "Bodies") and the last decades change nothing that
-  /// is reported: on a split thick tube and a split 4 mm shell (tests/solid/assembly_test.cpp,
-  /// 2026-12-23) stiffness, peak and 99.9th percentile stress at 1e-4 agree with 1e-6 to 5 digits,
-  /// in 68 / 121 iterations instead of 105 / 188.
-  double assembly_tolerance = 1e-4;
   fea::ElasticitySolverOptions solver;     ///< tolerance 1e-6, backend auto, ...
 };
 

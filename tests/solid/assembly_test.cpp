@@ -100,6 +100,8 @@ TEST(AssemblyAnalysis, two_halves_joined_at_pins_are_less_stiff_than_one_piece_a
               assembly.peak_von_mises_mpa, assembly.joint_peak_von_mises_mpa, half.peak_von_mises_mpa);
   EXPECT_TRUE(assembly.assembly);
   EXPECT_EQ(assembly.pins_joined, 6u);
+  // The bodies' coarse correction (docs/fea-solver.md "Bodies"): without it, 2e-5 after 200 iterations.
+  EXPECT_LE(assembly.fea_iterations, 6 * one_piece.fea_iterations);
   EXPECT_LT(assembly.stiffness_n_per_mm, 0.9 * one_piece.stiffness_n_per_mm);
   EXPECT_GT(assembly.stiffness_n_per_mm, 1.1 * half.stiffness_n_per_mm);
   // What the one-piece analysis hides: the halves bend separately, so the stress away from the pins
@@ -125,6 +127,7 @@ TEST(AssemblyAnalysis, a_thin_cast_shell_as_two_halves_is_far_less_stiff_than_in
               one_piece.solve_ms, assembly.solve_ms);
   std::printf("shell: stiffness N/mm: one piece %.1f, assembly %.1f; peak MPa %.2f, %.2f\n", one_piece.stiffness_n_per_mm,
               assembly.stiffness_n_per_mm, one_piece.peak_von_mises_mpa, assembly.peak_von_mises_mpa);
+  EXPECT_LE(assembly.fea_iterations, 6 * one_piece.fea_iterations);
   EXPECT_LT(assembly.stiffness_n_per_mm, 0.6 * one_piece.stiffness_n_per_mm);
   EXPECT_GT(assembly.stiffness_n_per_mm, 0.2 * one_piece.stiffness_n_per_mm);
   EXPECT_GT(assembly.peak_von_mises_mpa, 2 * one_piece.peak_von_mises_mpa);
@@ -141,20 +144,4 @@ TEST(AssemblyAnalysis, halves_without_pins_are_refused_as_not_held) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("two halves joined at 0 pins"), std::string::npos) << e.what();
   }
-}
-
-TEST(AssemblyAnalysis, the_assembly_tolerance_changes_nothing_that_is_reported) {
-  // CastAnalysisOptions::assembly_tolerance (1e-4): the split thick tube solved to 1e-6 and to the
-  // default gives the same stiffness and stresses.
-  const fea::VoxelGrid tube = tubeVoxels(10, 6, 250, 1);
-  CastAnalysisOptions o = rig();
-  o.assembly = tubeSeam(10, {65, 125, 185});
-  const CastAnalysis fast = analyzeCast(tube, o);
-  o.assembly_tolerance = 1e-6;
-  const CastAnalysis tight = analyzeCast(tube, o);
-  std::printf("assembly to 1e-4: %d iterations, to 1e-6: %d\n", fast.fea_iterations, tight.fea_iterations);
-  EXPECT_LT(fast.fea_iterations, tight.fea_iterations);
-  EXPECT_NEAR(fast.stiffness_n_per_mm, tight.stiffness_n_per_mm, 1e-4 * tight.stiffness_n_per_mm);
-  EXPECT_NEAR(fast.peak_von_mises_mpa, tight.peak_von_mises_mpa, 1e-4 * tight.peak_von_mises_mpa);
-  EXPECT_NEAR(fast.p999_von_mises_mpa, tight.p999_von_mises_mpa, 1e-4 * tight.p999_von_mises_mpa);
 }
