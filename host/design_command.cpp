@@ -195,10 +195,10 @@ void addDesignCommand(CLI::App& app) {
       "(docs/design-job.md)");
   auto f = std::make_shared<Flags>();
   cmd->add_option("JOB", f->job_file, "Job file (JSON, docs/design-job.md); flags override its fields");
-  cmd->add_option("--sample", f->sample, "A generated sample with its synthetic capture: forearm, lower-leg or neck");
+  cmd->add_option("--sample", f->sample, "A generated sample with its synthetic capture: forearm, lower-leg, neck or wrist");
   cmd->add_option("--triangles", f->triangles, "--sample: triangles of the sample (default 120000)")->check(kNotNegative);
   cmd->add_option("--mesh", f->mesh, "A scan (STL, OBJ, PLY, OFF; mm)");
-  cmd->add_option("--body-part", f->body_part, "--mesh: forearm, lower-leg or neck (alpha of Eq. 2)");
+  cmd->add_option("--body-part", f->body_part, "--mesh: forearm, lower-leg, neck or wrist (alpha of Eq. 2)");
   cmd->add_option("--units", f->units, "input.units: the scan's unit, auto (default: mm unless only cm, m or in make it a limb), mm, cm, m or in");
   cmd->add_option("--capture", f->capture, "--mesh: capture.json of the thermal images (docs/capture-format.md)");
   cmd->add_option("--thermal", f->thermal, "--mesh: 'synthetic' to invent a plausible capture (for trying the tool; every output says so); a scan needs this or --capture");

@@ -27,7 +27,7 @@ void addSampleCommand(CLI::App& app) {
     double noise_celsius = 0;
   };
   auto args = std::make_shared<Args>();
-  cmd->add_option("PART", args->part, "forearm, lower-leg or neck")->required();
+  cmd->add_option("PART", args->part, "forearm, lower-leg, neck or wrist")->required();
   cmd->add_option("-o,--output", args->output, "Output mesh (.ply, .stl or .obj)")->required();
   cmd->add_option("--triangles", args->triangles, "Approximate number of triangles (within 3%), 500 to 20,000,000")
       ->capture_default_str()->check(kNotNegative);

@@ -64,18 +64,18 @@ mesh::TriangleMesh castRegion(const DesignJob& job, DesignResult& result, const 
     return std::move(region.mesh);
   }
   if (const auto* p = std::get_if<PlaneRegion>(&scan_input.region)) {
-    mesh::TriangleMesh region = mesh::trimByPlanes(scan, p->planes, mesh::TrimCheck::kOpenTube);
+    mesh::TriangleMesh region = mesh::trimByPlanes(scan, p->planes, mesh::TrimCheck::kCastRegion);
     report = "region: " + std::to_string(p->planes.size()) + " planes; kept " + std::to_string(region.faceCount()) + " of " +
              std::to_string(scan.faceCount()) + " triangles";
     return region;
   }
   if (const auto* m = std::get_if<MaskRegion>(&scan_input.region)) {
-    mesh::TriangleMesh region = mesh::trimByMask(scan, m->property, mesh::TrimCheck::kOpenTube);
+    mesh::TriangleMesh region = mesh::trimByMask(scan, m->property, mesh::TrimCheck::kCastRegion);
     report = "region: mask '" + m->property + "'; kept " + std::to_string(region.faceCount()) + " of " +
              std::to_string(scan.faceCount()) + " triangles";
     return region;
   }
-  mesh::requireOpenTube(scan, name + " (input.region = none)");
+  mesh::requireCastRegion(scan, name + " (input.region = none)");
   return scan;
 }
 
@@ -135,6 +135,10 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
 
   // 1. Scan and cast region, thermal fields, C and rho.
   r.region = castRegion(job, r, progress);
+  r.region_openings = mesh::inspectMesh(r.region, {.self_intersections = false}).boundary_loops.size() - 2;
+  if (r.region_openings > 0)
+    r.region_report += std::string(r.region_report.empty() ? "region: " : "; ") + std::to_string(r.region_openings) +
+                       (r.region_openings == 1 ? " opening" : " openings") + " besides the two ends, kept open with a rim";
   try {
     // What depends on the region's size, before the thermal and pattern work starts (job file names).
     pattern::validateFit(job.pattern, r.region, "pattern", {.cells = "cells", .band_width = "r_mm"});

@@ -59,6 +59,9 @@ struct DesignResult {
   mesh::TriangleMesh region;
   /// "region auto: axis (...), ..." or "region: 2 planes; ...": how the scan was cut (empty for a sample).
   std::string region_report;
+  /// Boundary loops of the region besides its two end loops: openings the cast keeps open, each with
+  /// a rim (a thumb hole, a window; mesh::requireCastRegion).
+  std::size_t region_openings = 0;
   /// A scan's unit as read (mm, cm, m or in; empty for a sample) and what its preparation changed
   /// (mesh::ScanPreparation::lines: dropped parts, filled holes, remeshing).
   std::string scan_units;

@@ -182,7 +182,7 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
       }
       scan.preparation = preparation;
       if (body_part.empty())
-        throw InputError(source + ": input.body_part is required with input.mesh (forearm, lower-leg or neck: it sets alpha of Eq. 2)");
+        throw InputError(source + ": input.body_part is required with input.mesh (forearm, lower-leg, neck or wrist: it sets alpha of Eq. 2)");
       scan.part = sample::parseBodyPart(body_part);
       if (!thermal.empty() && thermal != "synthetic" && thermal != "capture")
         throw InputError(source + ": input.thermal = " + thermal + " must be synthetic or capture");

@@ -40,7 +40,7 @@ struct AutoRegion {
   /// (mesh::limbRegion): closed ends (a foot, a stump) and ragged scan borders go. In [0, 0.4).
   double margin_fraction = 0.08;
 };
-/// The scan is the cast region already (an open tube with two boundary loops).
+/// The scan is the cast region already (two end loops and any openings: mesh::requireCastRegion).
 struct WholeScan {};
 /// Cutting planes, each keeping the side its normal points to.
 struct PlaneRegion {

@@ -116,6 +116,7 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
                       {"region", r.region_report.empty() ? regionName(job) : json(r.region_report)},
                       {"units", r.scan_units.empty() ? json(nullptr) : json(r.scan_units)},
                       {"scan_preparation", r.scan_preparation},
+                      {"openings", r.region_openings},
                       {"vertices", r.region.vertexCount()},
                       {"triangles", r.region.faceCount()},
                       {"thermal", scan_input && scan_input->capture ? "capture" : "synthetic"},

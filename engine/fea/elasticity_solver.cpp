@@ -35,7 +35,7 @@ struct ElasticitySolver::Device {
 };
 
 /// The coarse space of ElasticitySolverOptions::element_body: each body cut into cubic blocks of
-/// kBlockVoxels elements (its nodes binned by position), and the affine motions u = t + G (x - centre) / scale of
+/// kBlockMm (its nodes binned by position), and the affine motions u = t + G (x - centre) / scale of
 /// each block of each body (12: the rigid motions and the uniform strains), zero on fixed DOFs; a
 /// node on two bodies (a joint) is in a block of each. The multigrid's coarse levels glue the
 /// bodies; these piecewise-affine fields jump between them, so the correction Z E^-1 Z^T r
@@ -45,9 +45,12 @@ struct ElasticitySolver::Device {
 /// Z is never stored: Z^T v and v += Z c run over each block's nodes.
 class ElasticitySolver::BodyModes {
  public:
-  /// Measured on a split tube and shell at 1 mm (to 1e-4): blocks of 4 / 8 / 16 / 24 voxels gave
-  /// 16-30 / 29-46 / 52-76 / 70-94 iterations, 8 the fastest solve (smaller blocks make E costly).
-  static constexpr int kBlockVoxels = 8;
+  /// Block edge: 8 mm, and at least 4 voxels. Measured on a split tube and shell at 1 mm voxels (to
+  /// 1e-4): blocks of 4 / 8 / 16 / 24 mm gave 16-30 / 29-46 / 52-76 / 70-94 iterations, 8 the fastest
+  /// solve (smaller blocks make E costly); at 2 mm voxels 16 mm blocks left two reduced-size sample
+  /// casts at 4e-6 after 200 iterations.
+  static constexpr double kBlockMm = 8;
+  static constexpr int kMinBlockVoxels = 4;
   static constexpr int kModes = 12;
 
   BodyModes(const HexLevel& hex, const std::vector<uint32_t>& element_body, const ElasticityOperator& A)
@@ -57,7 +60,7 @@ class ElasticitySolver::BodyModes {
     for (const uint32_t b : element_body) bodies = std::max(bodies, b + 1);
     // Each node's block in each body it is on (kNone where it is not on that body).
     block_of_.assign(std::size_t(bodies), std::vector<uint32_t>(N, kNone));
-    const double H = kBlockVoxels * hex.element_size_mm;
+    const double H = std::max(kBlockMm, kMinBlockVoxels * hex.element_size_mm);
     std::unordered_map<uint64_t, uint32_t> index;
     auto key = [&](uint32_t b, uint32_t n) {
       const Eigen::Vector3d p = position(n) / H;

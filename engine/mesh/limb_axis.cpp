@@ -81,7 +81,6 @@ bool tubeEndCentres(const TriangleMesh& mesh, Eigen::Vector3d& first, Eigen::Vec
     const uint32_t root = loops.find(topo.boundary_edges[2 * e]);
     const std::size_t k = std::size_t(std::find(roots.begin(), roots.end(), root) - roots.begin());
     if (k == roots.size()) {
-      if (roots.size() == 2) return false;  // a third loop: not a simple tube
       roots.push_back(root);
       sums.push_back(Eigen::Vector3d::Zero());
       lengths.push_back(0);
@@ -90,9 +89,21 @@ bool tubeEndCentres(const TriangleMesh& mesh, Eigen::Vector3d& first, Eigen::Vec
     sums[k] += 0.5 * len * (a + b);
     lengths[k] += len;
   }
-  if (roots.size() != 2 || !(lengths[0] > 0) || !(lengths[1] > 0)) return false;
-  Eigen::Vector3d c0 = sums[0] / lengths[0], c1 = sums[1] / lengths[1];
-  if (!((c1 - c0).norm() > 0)) return false;
+  // The end loops (the limb's cut ends): of the loops at least half as long as the longest, the two
+  // whose centres lie farthest apart; every other loop is an opening between them (a thumb hole, a
+  // window over a wound, a hole of the band), shorter than the limb's girth or nearer the middle.
+  if (roots.size() < 2) return false;
+  const double longest = *std::max_element(lengths.begin(), lengths.end());
+  std::size_t end0 = 0, end1 = 1;
+  double farthest = -1;
+  for (std::size_t i = 0; i < roots.size(); ++i)
+    for (std::size_t j = i + 1; j < roots.size(); ++j) {
+      if (!(lengths[i] >= 0.5 * longest) || !(lengths[j] >= 0.5 * longest) || !(lengths[i] > 0) || !(lengths[j] > 0)) continue;
+      const double d = (sums[i] / lengths[i] - sums[j] / lengths[j]).norm();
+      if (d > farthest) farthest = d, end0 = i, end1 = j;
+    }
+  if (!(farthest > 0)) return false;
+  Eigen::Vector3d c0 = sums[end0] / lengths[end0], c1 = sums[end1] / lengths[end1];
   if ((c1 - c0).dot(oriented(c1 - c0)) < 0) std::swap(c0, c1);
   first = c0;
   second = c1;

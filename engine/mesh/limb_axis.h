@@ -3,14 +3,15 @@
 // rig and mapping, the automatic cast region, the 3-point bending preset, the thickness loop's cut
 // ends, the split into two halves, the viewer's camera).
 //
-//   mesh::LimbAxis axis = mesh::limbAxis(region);   // region: an open tube (two boundary loops)
+//   mesh::LimbAxis axis = mesh::limbAxis(region);   // region: open around the limb (two end loops)
 //   double s = axis.direction.dot(p - axis.point);   // position along the limb, mm
 //
-// For an open tube with exactly two boundary loops (a trimmed scan, a sample body part) the axis
-// joins the centres of the two end loops. The direction of largest variance alone is not enough: on a
-// short, wide part such as the neck (100 mm long, 120 mm across) it lies across the tube. Anything
-// else (a raw scan with ragged borders, a closed solid, a band surface with holes) gets the principal
-// axis of its surface (exact area-weighted second moment).
+// For a surface with two or more boundary loops (a trimmed scan, a sample body part, a wrist region
+// with a thumb opening) the axis joins the centres of the two end loops: of the loops at least half
+// as long as the longest, the two whose centres lie farthest apart (the others are openings). The
+// direction of largest variance alone is not enough: on a short, wide part such as the neck (100 mm
+// long, 120 mm across) it lies across the tube. Anything else (a closed solid, a scan open at one
+// end) gets the principal axis of its surface (exact area-weighted second moment).
 
 #include <Eigen/Core>
 #include <filesystem>
@@ -78,8 +79,8 @@ LimbAxis principalAxis(const TriangleMesh& mesh);
 /// rule; throws InputError for fewer than two points or no long axis.
 LimbAxis principalAxisOfPoints(const std::vector<Eigen::Vector3d>& points, const std::vector<double>& weights = {});
 
-/// The centres (length-weighted edge midpoints) of the two boundary loops of an open tube, ordered
-/// along the axis' direction; false when the mesh does not have exactly two boundary loops.
+/// The centres (length-weighted edge midpoints) of the two end loops (see above), ordered along the
+/// axis' direction; false when the mesh has fewer than two boundary loops.
 bool tubeEndCentres(const TriangleMesh& mesh, Eigen::Vector3d& first, Eigen::Vector3d& second);
 
 }  // namespace castforge::mesh

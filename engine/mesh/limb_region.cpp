@@ -18,7 +18,7 @@ LimbRegion limbRegion(const TriangleMesh& scan, double margin_fraction) {
   const double cut = margin_fraction * (hi - lo);
   std::vector<CuttingPlane> planes{{mean + (lo + cut) * axis, axis}, {mean + (hi - cut) * axis, -axis}};
   LimbRegion region;
-  region.mesh = trimByPlanes(scan, planes, TrimCheck::kOpenTube);
+  region.mesh = trimByPlanes(scan, planes, TrimCheck::kCastRegion);
   std::ostringstream s;
   s.precision(4);
   s << "region auto: axis (" << axis.x() << ", " << axis.y() << ", " << axis.z() << "), length " << hi - lo << " mm; cut " << cut

@@ -106,7 +106,7 @@ struct MeshReport {
   std::size_t boundaryLoopCount() const { return boundary_loops.size(); }
   /// One counted line per problem, e.g. "3 non-manifold edges", "1 self-intersecting face pair".
   /// Openness ("2 boundary loops") and several components are listed too: whether they are a
-  /// problem depends on the stage (a cast region must be an open tube).
+  /// problem depends on the stage (a cast region must be open at its two ends, mesh::requireCastRegion).
   std::vector<std::string> findings() const;
   /// One line with the main counts, for logs.
   std::string summary() const;

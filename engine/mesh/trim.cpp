@@ -95,7 +95,7 @@ TriangleMesh cutByPlane(const TriangleMesh& in, const Eigen::Vector3d& point, co
 
 void finish(TriangleMesh& mesh, TrimCheck check, const std::string& context) {
   keepLargestComponent(mesh);
-  if (check == TrimCheck::kOpenTube) requireOpenTube(mesh, context);
+  if (check == TrimCheck::kCastRegion) requireCastRegion(mesh, context);
 }
 
 }  // namespace
@@ -148,11 +148,11 @@ TriangleMesh trimByMask(const TriangleMesh& mesh, const std::string& property, T
   return result;
 }
 
-void requireOpenTube(const TriangleMesh& mesh, const std::string& context) {
+void requireCastRegion(const TriangleMesh& mesh, const std::string& context) {
   const MeshReport r = inspectMesh(mesh, {.self_intersections = false});
-  if (r.components == 1 && r.manifold && r.boundary_loops.size() == 2) return;
-  throw InputError(context + ": the cast region must be one manifold open tube (1 component with 2 boundary "
-                   "loops), but it has " + std::to_string(r.components) + " component(s), " +
+  if (r.components == 1 && r.manifold && r.boundary_loops.size() >= 2) return;
+  throw InputError(context + ": the cast region must be one manifold open surface around the limb (1 component "
+                   "with 2 end loops and any openings), but it has " + std::to_string(r.components) + " component(s), " +
                    std::to_string(r.boundary_loops.size()) + " boundary loop(s), " +
                    std::to_string(r.non_manifold_edges) + " non-manifold edge(s) and " +
                    std::to_string(r.non_manifold_vertices) + " non-manifold vertex(es)");

@@ -1,6 +1,6 @@
 #pragma once
-// @brief The cast region: cut a limb surface down to the open tube the cast covers, by planes or by a
-// per-vertex mask.
+// @brief The cast region: cut a limb surface down to the open surface the cast covers (two end loops,
+// any number of openings), by planes or by a per-vertex mask.
 //
 //   using castforge::mesh::CuttingPlane;
 //   // Keep 40 mm <= z <= 220 mm: each plane keeps the side its normal points to.
@@ -24,7 +24,7 @@ struct CuttingPlane {
 
 /// What trimming checks on its result.
 enum class TrimCheck {
-  kOpenTube,  ///< requireOpenTube(result): what a cast region must be
+  kCastRegion,  ///< requireCastRegion(result): what a cast region must be
   kNone,
 };
 
@@ -36,15 +36,17 @@ enum class TrimCheck {
 /// `check`. Throws InputError for a zero or non-finite normal, when nothing is left, or when the check
 /// fails.
 TriangleMesh trimByPlanes(const TriangleMesh& mesh, const std::vector<CuttingPlane>& planes,
-                          TrimCheck check = TrimCheck::kOpenTube);
+                          TrimCheck check = TrimCheck::kCastRegion);
 
 /// Keeps the faces whose three vertices all have `property` > 0.5 (a per-vertex 0/1 mask), then the
 /// largest connected component, drops unused vertices, and runs `check`. Throws InputError when the
 /// property is missing, no face is kept, or the check fails.
-TriangleMesh trimByMask(const TriangleMesh& mesh, const std::string& property, TrimCheck check = TrimCheck::kOpenTube);
+TriangleMesh trimByMask(const TriangleMesh& mesh, const std::string& property, TrimCheck check = TrimCheck::kCastRegion);
 
 /// Throws InputError (message starting with `context`, giving the counts found) unless the mesh is one
-/// manifold connected component with exactly two boundary loops: an open tube.
-void requireOpenTube(const TriangleMesh& mesh, const std::string& context);
+/// manifold connected component with at least two boundary loops: the two end loops of the limb
+/// (mesh::limbAxis: the two loops whose centres lie farthest apart) and any number of openings (a
+/// thumb hole, a window over a wound or a pin site), which the cast keeps open with a rim.
+void requireCastRegion(const TriangleMesh& mesh, const std::string& context);
 
 }  // namespace castforge::mesh

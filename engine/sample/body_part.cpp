@@ -2,6 +2,7 @@
 
 #include "core/error.h"
 #include "core/random.h"
+#include "mesh/mesh_repair.h"
 
 #include <algorithm>
 #include <cmath>
@@ -20,7 +21,7 @@ constexpr std::size_t kMaxTriangles = 20'000'000;
 // Row height over in-ring spacing of an equilateral triangle.
 const double kRowHeight = std::sqrt(3.0) / 2;
 
-constexpr std::string_view kValidNames = "forearm|lower-leg|neck";
+constexpr std::string_view kValidNames = "forearm|lower-leg|neck|wrist";
 
 // ---- the analytic surface ----------------------------------------------------------------------
 
@@ -165,6 +166,15 @@ void validateShape(const BodyPartShape& shape) {
     invalidShape("bulge.half_width_rad = " + number(g.half_width_rad) + " must be in (0, pi/2]");
   if (!std::isfinite(g.center_fraction) || !std::isfinite(g.direction_rad))
     invalidShape("bulge.center_fraction and bulge.direction_rad must be finite");
+  const ShapeOpening& o = shape.opening;
+  if (o.present) {
+    if (!(o.half_length_mm > 0) || !(o.half_width_mm > 0) || !std::isfinite(o.half_length_mm) || !std::isfinite(o.half_width_mm))
+      invalidShape("opening.half_length_mm and opening.half_width_mm must be > 0");
+    // It must stay clear of both ends, or it would merge with an end loop.
+    const double z = o.center_fraction * shape.length_mm;
+    if (!(z - o.half_length_mm > 5 && z + o.half_length_mm < shape.length_mm - 5) || !std::isfinite(o.direction_rad))
+      invalidShape("opening.center_fraction = " + number(o.center_fraction) + " puts the opening within 5 mm of an end");
+  }
 }
 
 void validateTarget(std::size_t target_triangles) {
@@ -267,12 +277,33 @@ void placeRing(const Section& s, std::size_t n, double offset, std::vector<doubl
   }
 }
 
+/// Leaves out the faces whose centroids lie inside shape.opening's ellipse, and the vertices left
+/// without a face. The ellipse is many edges across, so the faces left out around any vertex are
+/// contiguous and the new boundary is one manifold loop.
+void cutOpening(const BodyPartShape& shape, mesh::TriangleMesh& m) {
+  const ShapeOpening& o = shape.opening;
+  const double zc = o.center_fraction * shape.length_mm;
+  const Eigen::Vector3d centre = surfacePoint(shape, zc, o.direction_rad);
+  std::vector<char> keep(m.faceCount(), 1);
+  for (std::size_t f = 0; f < m.faceCount(); ++f) {
+    const auto& t = m.triangles[f];
+    const Eigen::Vector3d c = (m.positions[t[0]] + m.positions[t[1]] + m.positions[t[2]]) / 3;
+    if (c.head<2>().dot(centre.head<2>()) <= 0) continue;  // the other side of the limb
+    const double along = (c.z() - zc) / o.half_length_mm;
+    const double across = (c.head<2>() - centre.head<2>()).norm() / o.half_width_mm;
+    if (along * along + across * across < 1) keep[f] = 0;
+  }
+  mesh::keepFaces(m, keep);
+  mesh::removeUnusedVertices(m);
+}
+
 }  // namespace
 
 BodyPart parseBodyPart(std::string_view name) {
   if (name == "forearm") return BodyPart::Forearm;
   if (name == "lower-leg") return BodyPart::LowerLeg;
   if (name == "neck") return BodyPart::Neck;
+  if (name == "wrist") return BodyPart::Wrist;
   throw InputError("unknown body part \"" + std::string(name) + "\": expected " + std::string(kValidNames));
 }
 
@@ -281,6 +312,7 @@ std::string_view bodyPartName(BodyPart part) {
     case BodyPart::Forearm: return "forearm";
     case BodyPart::LowerLeg: return "lower-leg";
     case BodyPart::Neck: return "neck";
+    case BodyPart::Wrist: return "wrist";
   }
   throw Error("unknown body part enumerator " + std::to_string(static_cast<int>(part)));
 }
@@ -313,6 +345,17 @@ BodyPartShape nominalShape(BodyPart part) {
       s.stations = {{0.00, 130, 118}, {0.30, 122, 111.5}, {0.60, 120, 110}, {1.00, 119, 109}};
       // Laryngeal prominence at the front (+y).
       s.bulge = {0.60, 0.25, 3.0, kPi / 2, 30 * kPi / 180};
+      break;
+    case BodyPart::Wrist:
+      // A wrist splint's surface: mid-palm (over the metacarpals) across the wrist crease to the
+      // middle of the forearm, with the thumb's opening on the radial (+x) side at the thumb's base.
+      s.length_mm = 200;
+      s.stations = {{0.00, 84, 30}, {0.18, 80, 38}, {0.32, 58, 40}, {0.55, 62, 44}, {1.00, 76, 58}};
+      s.flattening = 0.45;  // the flat palm and back of the hand
+      s.flattening_fraction = 0.45;
+      // The thenar eminence on the palm's (-y) radial side.
+      s.bulge = {0.14, 0.12, 3.0, -kPi / 2 + 0.7, 40 * kPi / 180};
+      s.opening = {true, 0.17, 0.0, 16, 13};
       break;
   }
   return s;
@@ -418,6 +461,7 @@ mesh::TriangleMesh generateSample(const BodyPartShape& shape, std::size_t target
       }
     }
   }
+  if (shape.opening.present) cutOpening(shape, m);
   return m;
 }
 

@@ -1,6 +1,6 @@
 #pragma once
-// @brief Deterministic sample body parts (forearm, lower leg, neck): anatomically proportioned open
-// tubes meshed with near-equilateral triangles, for tests, benchmarks and demos without a 3D scan.
+// @brief Deterministic sample body parts (forearm, lower leg, neck, wrist): anatomically proportioned
+// open tubes meshed with near-equilateral triangles, for tests, benchmarks and demos without a 3D scan.
 //
 //   using namespace castforge::sample;
 //   mesh::TriangleMesh arm = generateSample(BodyPart::Forearm, {});            // nominal, ~120k faces
@@ -9,8 +9,9 @@
 //
 // The tube runs along +z from z = 0 (distal end: wrist, ankle, base of the neck) to z = length_mm.
 // +x is the width axis (radio-ulnar, medio-lateral), +y the depth axis pointing dorsal (forearm) or
-// anterior (leg, neck). Both ends are open: the mesh has exactly two boundary loops, in the planes
-// z = 0 and z = length_mm. Dimensions and meshing are documented in docs/samples.md.
+// anterior (leg, neck). Both ends are open: the mesh has two boundary loops in the planes z = 0 and
+// z = length_mm, and the wrist a third, its thumb opening (BodyPartShape::opening). Dimensions and
+// meshing are documented in docs/samples.md.
 
 #include "mesh/triangle_mesh.h"
 
@@ -22,9 +23,9 @@
 
 namespace castforge::sample {
 
-enum class BodyPart { Forearm, LowerLeg, Neck };
+enum class BodyPart { Forearm, LowerLeg, Neck, Wrist };
 
-/// "forearm", "lower-leg" or "neck"; anything else throws InputError naming the value.
+/// "forearm", "lower-leg", "neck" or "wrist"; anything else throws InputError naming the value.
 BodyPart parseBodyPart(std::string_view name);
 /// The name parseBodyPart accepts.
 std::string_view bodyPartName(BodyPart part);
@@ -53,6 +54,17 @@ struct ShapeBulge {
   double half_width_rad;        ///< zero beyond direction +- this, in (0, pi/2]
 };
 
+/// An opening through the wall (the wrist's thumb hole): the faces whose centroids lie inside the
+/// ellipse of these half axes around the surface point at (center_fraction, direction_rad), measured
+/// along z and across it in the cross-section's plane, are left out.
+struct ShapeOpening {
+  bool present = false;
+  double center_fraction = 0;  ///< z / length_mm of its centre, in (0, 1)
+  double direction_rad = 0;    ///< cross-section parameter angle of its centre (0 = +x side)
+  double half_length_mm = 0;   ///< along z, > 0
+  double half_width_mm = 0;    ///< across z, > 0
+};
+
 /// An analytic tube: cross-sections interpolated between stations (monotone cubic, so the profile is
 /// smooth and never overshoots the stations), an optional distal flattening and one bulge.
 struct BodyPartShape {
@@ -64,6 +76,7 @@ struct BodyPartShape {
   double flattening = 0;
   double flattening_fraction = 0.3;    ///< z / length_mm where the flattening has vanished, > 0
   ShapeBulge bulge{};
+  ShapeOpening opening{};              ///< none but on the wrist
 };
 
 /// The documented nominal shape of a body part (table in docs/samples.md).

@@ -3,7 +3,7 @@
 // interlocking halves closed by straps), by OpenVDB level-set CSG. See docs/cast-halves.md.
 //
 //   using namespace castforge;
-//   solid::LimbAxis axis = solid::limbAxis(cast_region);          // the open tube of the cast region
+//   solid::LimbAxis axis = solid::limbAxis(cast_region);          // the cast region (two end loops, any openings)
 //   solid::SplitResult split = solid::splitCast(q, axis, {.voxel_size_mm = 0.25});
 //   mesh::writeMesh("out/half_a.stl", split.half_a);
 //   mesh::write3mf("out/cast.3mf", {{"half_a", &split.half_a}, {"half_b", &split.half_b}});

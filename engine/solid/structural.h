@@ -51,7 +51,10 @@ struct CastAnalysisOptions {
   /// (separateHalves, solid/assembly.h); the zone of contact_zone_mm around each pin's bonded patch
   /// is left out of the peak and of R like the rig's patches. None: the one-piece solid.
   std::optional<AssemblySeam> assembly;
-  fea::ElasticitySolverOptions solver;     ///< tolerance 1e-6, backend auto, ...
+  /// Tolerance 1e-6, backend auto; at most 500 iterations (the solver's default is 200): the cast's web
+  /// at 2 mm voxels takes 150-200 in one piece and as two halves (reduced-size robustness rows,
+  /// 2026-12-23), and a limit is a safety net, not a stopping rule.
+  fea::ElasticitySolverOptions solver = {.max_iterations = 500};
 };
 
 /// Throws InputError "<path>.<field> = <value> ..." for an invalid material, 3-point preset, voxel

@@ -11,6 +11,7 @@ namespace castforge::thermal {
 double alphaForBodyPart(sample::BodyPart part) {
   switch (part) {
     case sample::BodyPart::Forearm: return 0.7;
+    case sample::BodyPart::Wrist: return 0.7;  // a wrist cast covers the distal forearm: paper 1's forearm alpha
     case sample::BodyPart::Neck: return 1.25;
     case sample::BodyPart::LowerLeg: return 0.4;
   }

@@ -68,6 +68,8 @@ PartModel partModel(sample::BodyPart part) {
       return {true, 75, 90};
     case sample::BodyPart::Neck:
       return {false, 55, 65};
+    case sample::BodyPart::Wrist:  // a forearm's size: warmer towards the elbow, as the forearm
+      return {true, 65, 75};
   }
   throw InputError("synthetic fields: unknown body part " + std::to_string(int(part)));
 }

@@ -11,6 +11,7 @@
 #include <string>
 #include <nlohmann/json.hpp>
 
+#include "mesh/limb_axis.h"
 #include "mesh/mesh_io.h"
 #include "mesh/mesh_repair.h"
 #include "mesh/three_mf.h"
@@ -31,6 +32,27 @@ void expectClosedManifold(const mesh::TriangleMesh& m, const std::string& what) 
   const auto report = mesh::inspectMesh(m, options);
   EXPECT_TRUE(report.closed) << what << " is not closed";
   EXPECT_TRUE(report.manifold) << what << " is not manifold";
+}
+
+/// A design folder's cast leaves an opening of the region open (nothing of either half within 8 mm of
+/// its centre) and rims it (its band P, pattern.ply, has a boundary loop of the opening's length,
+/// within 15 %, centred within `centre_tolerance_mm` of it).
+void expectOpenAndRimmed(const fs::path& out, const Eigen::Vector3d& centre, double length_mm, double centre_tolerance_mm,
+                         const std::string& what) {
+  const mesh::TriangleMesh a = mesh::readMesh(out / "half_a.stl"), b = mesh::readMesh(out / "half_b.stl");
+  expectClosedManifold(a, what + " half_a");
+  expectClosedManifold(b, what + " half_b");
+  for (const auto* half : {&a, &b})
+    for (const auto& p : half->positions) ASSERT_GT((p - centre).norm(), 8) << "the cast covers the " << what;
+  const mesh::TriangleMesh pattern = mesh::readMesh(out / "pattern.ply");
+  bool rimmed = false;
+  for (const auto& loop : mesh::inspectMesh(pattern, {.self_intersections = false}).boundary_loops) {
+    if (std::abs(loop.length - length_mm) > 0.15 * length_mm) continue;
+    Eigen::Vector3d c = Eigen::Vector3d::Zero();
+    for (const uint32_t v : loop.vertices) c += pattern.positions[v] / double(loop.vertexCount());
+    rimmed = rimmed || (c - centre).norm() < centre_tolerance_mm;
+  }
+  EXPECT_TRUE(rimmed) << "no boundary of the band runs along the " << what;
 }
 }  // namespace
 
@@ -313,4 +335,66 @@ TEST(CliDesign, a_load_case_file_replaces_the_preset_in_the_thickness_loop) {
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("--load-n and --side set the 3-point preset, which --load-case replaces"), std::string::npos)
       << r.output;
+}
+
+TEST(CliDesign, a_forearm_scan_with_a_window_gets_a_cast_that_keeps_it_open_with_a_rim) {
+  // A round window (24 mm across, 75 mm around: larger than the scan holes prepareScan fills) on the
+  // front of a forearm at 65 % of its length: the region has two end loops and one opening.
+  const fs::path dir = scratchDir("cli_design_window");
+  auto r = runCommand(exe() + " sample forearm --triangles 40000 -o " + (dir / "arm.obj").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  mesh::TriangleMesh scan = mesh::readMesh(dir / "arm.obj");
+  const mesh::LimbAxis axis = mesh::limbAxis(scan);
+  const double s_window = axis.min_projection + 0.65 * (axis.max_projection - axis.min_projection);
+  Eigen::Vector3d centre = axis.point;
+  for (const auto& p : scan.positions)
+    if (std::abs(axis.direction.dot(p - axis.point) - s_window) < 3 && p.y() > centre.y()) centre = p;
+  std::vector<char> keep(scan.faceCount(), 1);
+  for (std::size_t f = 0; f < scan.faceCount(); ++f) {
+    const auto& t = scan.triangles[f];
+    const Eigen::Vector3d c = (scan.positions[t[0]] + scan.positions[t[1]] + scan.positions[t[2]]) / 3;
+    if ((c - centre).norm() < 12) keep[f] = 0;
+  }
+  mesh::keepFaces(scan, keep);
+  mesh::writeMesh(dir / "window.obj", scan);
+  const mesh::MeshReport before = mesh::inspectMesh(scan, {.self_intersections = false});
+  ASSERT_EQ(before.boundary_loops.size(), 3u);
+  double window_length = 1e300;
+  for (const auto& loop : before.boundary_loops) window_length = std::min(window_length, loop.length);
+  ASSERT_GT(window_length, 40) << "the window must not be one of the holes prepareScan fills";
+
+  const fs::path out = dir / "out";
+  r = runCommand(exe() + " design --mesh " + (dir / "window.obj").string() +
+                 " --body-part forearm --thermal synthetic --cells 120 --fea-voxel 2 --sigma-bar 40 -o " + out.string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 opening besides the two ends"), std::string::npos) << r.output;
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  EXPECT_EQ(m["input"]["openings"], 1);
+  EXPECT_GE(m["halves"]["pins_per_seam"][0].get<int>(), 2);
+  EXPECT_GE(m["halves"]["pins_per_seam"][1].get<int>(), 2);
+  expectOpenAndRimmed(out, centre, window_length, 6, "window");
+}
+
+TEST(CliDesign, the_wrist_sample_gets_a_cast_with_a_rimmed_thumb_opening) {
+  // The wrist sample (docs/samples.md): palm to mid-forearm with the thumb's opening on the radial
+  // side, on a seam of the default split.
+  const fs::path out = scratchDir("cli_design_wrist") / "out";
+  const auto r = runCommand(exe() + " design --sample wrist --triangles 40000 --cells 150 --fea-voxel 2 --sigma-bar 40 -o " +
+                            out.string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  EXPECT_EQ(m["input"]["openings"], 1);
+  EXPECT_GE(m["halves"]["pins_per_seam"][0].get<int>(), 2);
+  EXPECT_GE(m["halves"]["pins_per_seam"][1].get<int>(), 2);
+  EXPECT_EQ(m["halves"]["slots"], 8);
+  const mesh::TriangleMesh region = mesh::readMesh(out / "surface.ply");
+  const mesh::MeshReport loops = mesh::inspectMesh(region, {.self_intersections = false});
+  ASSERT_EQ(loops.boundary_loops.size(), 3u);
+  // The thumb opening: the shortest loop of the region; its centre.
+  const mesh::BoundaryLoop* thumb = &loops.boundary_loops[0];
+  for (const auto& loop : loops.boundary_loops)
+    if (loop.length < thumb->length) thumb = &loop;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const uint32_t v : thumb->vertices) centre += region.positions[v] / double(thumb->vertexCount());
+  expectOpenAndRimmed(out, centre, thumb->length, 4, "thumb opening");
 }

@@ -267,23 +267,34 @@ TEST(TrimByMask, Errors) {
   EXPECT_EQ(trimByMask(m, "cast").faceCount(), m.faceCount());
 }
 
-TEST(RequireOpenTube, CountsInTheMessage) {
-  EXPECT_NO_THROW(requireOpenTube(tube(30, 0, 50, 24, 3), "tube"));
+TEST(RequireCastRegion, CountsInTheMessage) {
+  EXPECT_NO_THROW(requireCastRegion(tube(30, 0, 50, 24, 3), "tube"));
   try {
-    requireOpenTube(cube(100), "cast region of leg.stl");
+    requireCastRegion(cube(100), "cast region of leg.stl");
     FAIL() << "no exception";
   } catch (const InputError& e) {
     EXPECT_STREQ(e.what(),
-                 "cast region of leg.stl: the cast region must be one manifold open tube (1 component with 2 "
-                 "boundary loops), but it has 1 component(s), 0 boundary loop(s), 0 non-manifold edge(s) and 0 "
-                 "non-manifold vertex(es)");
+                 "cast region of leg.stl: the cast region must be one manifold open surface around the limb (1 "
+                 "component with 2 end loops and any openings), but it has 1 component(s), 0 boundary loop(s), 0 "
+                 "non-manifold edge(s) and 0 non-manifold vertex(es)");
   }
   TriangleMesh two = tube(30, 0, 50, 24, 3);
   const TriangleMesh other = tube(30, 100, 150, 24, 3);
   const auto base = static_cast<uint32_t>(two.positions.size());
   two.positions.insert(two.positions.end(), other.positions.begin(), other.positions.end());
   for (auto t : other.triangles) two.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
-  EXPECT_THROW(requireOpenTube(two, "two tubes"), InputError);
+  EXPECT_THROW(requireCastRegion(two, "two tubes"), InputError);
+  // A tube with a window: 2 end loops and an opening, a cast region.
+  TriangleMesh window = tube(30, 0, 50, 24, 10);
+  std::vector<char> keep(window.faceCount(), 1);
+  for (std::size_t f = 0; f < window.faceCount(); ++f) {
+    const auto& t = window.triangles[f];
+    const Eigen::Vector3d c = (window.positions[t[0]] + window.positions[t[1]] + window.positions[t[2]]) / 3;
+    if ((c - Eigen::Vector3d(30, 0, 25)).norm() < 6) keep[f] = 0;
+  }
+  keepFaces(window, keep);
+  ASSERT_EQ(inspectMesh(window, {.self_intersections = false}).boundary_loops.size(), 3u);
+  EXPECT_NO_THROW(requireCastRegion(window, "tube with a window"));
 }
 
 // Cuts a real leg between 20 % and 80 % of its height: a tube around the shank.

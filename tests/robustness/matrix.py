@@ -2,9 +2,9 @@
 """The robustness matrix of issue 16: castforge design on every input we have, and whether each cast
 closes.
 
-    tests/robustness/matrix.py [--exe build/castforge] [--reduced] [--check] [--out DIR]
+    tests/robustness/matrix.py [--exe build/castforge] [--reduced] [--check] [--out DIR] [--only LABEL_PREFIX]
 
-Rows: the samples (forearm, lower-leg, neck) at input.sample_seed 0, 1 and 2, the real scans in
+Rows: the samples (forearm, lower-leg, neck, wrist) at input.sample_seed 0, 1 and 2, the real scans in
 ../shared/data (lower-leg-ampscan.stl, lower-leg-openlimb-mean-skin.stl; skipped with a message when
 the folder is absent) and the forearm sample written in metres (read by --units auto). Each row is
 one `castforge design` run with a synthetic capture; the table (markdown, printed) gives the exit
@@ -29,7 +29,7 @@ SHARED = os.path.join(os.path.dirname(ROOT), "shared", "data")
 
 def rows(reduced):
     size = ["--cells", "200", "--fea-voxel", "2"] if reduced else []
-    for part in ("forearm", "lower-leg", "neck"):
+    for part in ("forearm", "lower-leg", "neck", "wrist"):
         for seed in (0, 1, 2):
             if reduced and part == "lower-leg" and seed == 0:
                 # the 330 mm lower leg at the default 1 mm FEA voxels (no voxel count limit per axis)
@@ -145,11 +145,14 @@ def main():
     p.add_argument("--reduced", action="store_true")
     p.add_argument("--check", action="store_true")
     p.add_argument("--out")
+    p.add_argument("--only", help="run only the rows whose label starts with this")
     a = p.parse_args()
     scratch = a.out or tempfile.mkdtemp(prefix="castforge-robustness-")
     os.makedirs(scratch, exist_ok=True)
     results = []
     for label, kind, what, seed, size in rows(a.reduced):
+        if a.only and not label.startswith(a.only):
+            continue
         row = run_row(a.exe, label, kind, what, seed, size, scratch, a.reduced)
         if row is None:
             print(f"skipping {label}: ../shared/data is absent (a user's clone has no shared test meshes)", flush=True)

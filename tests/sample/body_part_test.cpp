@@ -1,6 +1,7 @@
 #include "sample/body_part.h"
 
 #include "core/error.h"
+#include "mesh/mesh_repair.h"
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
@@ -487,5 +488,47 @@ TEST(BodyPart, RejectsInvalidShapes) {
   expectRejected(s, "bulge.half_width_rad = 2");
 }
 
+// The wrist: the tube parts' checks above assume a tube of rings; its thumb opening is a third
+// boundary loop, so it has its own.
+TEST(WristSample, IsOneManifoldSurfaceWithTwoPlanarEndsAndAThumbOpening) {
+  for (const uint64_t seed : {uint64_t(0), uint64_t(7)}) {
+    const mesh::TriangleMesh m = generateSample(BodyPart::Wrist, {40000, seed});
+    const BodyPartShape shape = individualShape(BodyPart::Wrist, seed);
+    const Topology t = topologyOf(m);
+    EXPECT_EQ(t.max_faces_per_edge, 2u);
+    EXPECT_EQ(t.repeated_directed_edges, 0u);
+    EXPECT_EQ(t.components, 1u);
+    EXPECT_EQ(t.unused_vertices, 0u);
+    EXPECT_EQ(t.euler, -1) << "2 - 2 genus - 3 loops with genus 0";
+    const mesh::MeshReport report = mesh::inspectMesh(m, {.self_intersections = false});
+    EXPECT_TRUE(report.manifold);
+    ASSERT_EQ(report.boundary_loops.size(), 3u);
+    EXPECT_LT(std::abs(double(m.faceCount()) / 40000 - 1), 0.05);
+    // Two loops in z = 0 and z = L; the third around the opening's centre on the radial (+x) side.
+    int planar = 0;
+    for (const auto& loop : report.boundary_loops) {
+      double lo = INFINITY, hi = -INFINITY;
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      for (const uint32_t v : loop.vertices) {
+        lo = std::min(lo, m.positions[v].z()), hi = std::max(hi, m.positions[v].z());
+        c += m.positions[v] / double(loop.vertexCount());
+      }
+      if (lo == hi && (lo == 0 || lo == shape.length_mm)) {
+        ++planar;
+        continue;
+      }
+      const Eigen::Vector3d centre = surfacePoint(shape, shape.opening.center_fraction * shape.length_mm, shape.opening.direction_rad);
+      EXPECT_LT((c - centre).norm(), 6) << "seed " << seed;
+      // An ellipse of half axes 16 x 13 mm is 91 mm around; the faces' staircase adds a little.
+      EXPECT_GT(loop.length, 88) << "seed " << seed;
+      EXPECT_LT(loop.length, 125) << "seed " << seed;
+    }
+    EXPECT_EQ(planar, 2) << "seed " << seed;
+  }
+  const auto a = generateSample(BodyPart::Wrist, {20000, 7}), b = generateSample(BodyPart::Wrist, {20000, 7});
+  EXPECT_EQ(a.positions, b.positions);
+  EXPECT_EQ(a.triangles, b.triangles);
+  EXPECT_EQ(parseBodyPart("wrist"), BodyPart::Wrist);
+}
 }  // namespace
 }  // namespace castforge::sample
