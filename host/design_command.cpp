@@ -204,7 +204,8 @@ void addDesignCommand(CLI::App& app) {
   cmd->add_option("--thermal", f->thermal, "--mesh: 'synthetic' to invent a plausible capture (for trying the tool; every output says so); a scan needs this or --capture");
   cmd->add_option("--region", f->region,
                   "--mesh: auto (trim to the tube along the limb axis, cutting input.region_margin_fraction of the "
-                  "length off each end), none, or cutting planes 'px,py,pz,nx,ny,nz;px,py,pz,nx,ny,nz' (mm, the side the "
+                  "length off each end; an end's plane moves inward where it does not cut the limb in one place, e.g. "
+                  "across the fingers), none, or cutting planes 'px,py,pz,nx,ny,nz;px,py,pz,nx,ny,nz' (mm, the side the "
                   "normal points to is kept)");
   cmd->add_option("-o,--out,--output", f->output, "Output folder (created if missing)");
   cmd->add_option("--cells", f->cells, "pattern.cells: generators at the start (default 1000)")->check(kNotNegative);

@@ -10,6 +10,11 @@ target_compile_definitions(castforge_test_support PUBLIC
   CASTFORGE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   CASTFORGE_BINARY_DIR="${PROJECT_BINARY_DIR}")
 
+# Generated scans no sample body part gives (a closed hand-wrist-forearm skin), made with OpenVDB.
+add_library(castforge_test_scans STATIC support/hand_scan.cpp)
+target_link_libraries(castforge_test_scans PUBLIC castforge_mesh PRIVATE OpenVDB::openvdb)
+target_include_directories(castforge_test_scans PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+
 function(castforge_add_test_suite module)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/*_test.cpp)
   if(NOT sources)
@@ -25,7 +30,7 @@ endfunction()
 file(MAKE_DIRECTORY ${PROJECT_BINARY_DIR}/xdg)
 castforge_add_test_suite(core castforge_core)
 castforge_add_test_suite(gpu castforge_gpu castforge_shaders)
-castforge_add_test_suite(mesh castforge_mesh castforge_sample)
+castforge_add_test_suite(mesh castforge_mesh castforge_sample castforge_test_scans)
 castforge_add_test_suite(sample castforge_sample castforge_mesh)
 castforge_add_test_suite(thermal castforge_thermal castforge_sample castforge_shaders ${OpenCV_LIBS})
 if(TARGET castforge_thermal_tests)
@@ -35,7 +40,7 @@ castforge_add_test_suite(pattern castforge_pattern castforge_sample castforge_th
 castforge_add_test_suite(fea castforge_fea castforge_sample castforge_mesh castforge_gpu castforge_shaders)
 castforge_add_test_suite(solid castforge_solid castforge_pattern castforge_sample castforge_thermal castforge_shaders)
 castforge_add_test_suite(design castforge_design)
-castforge_add_test_suite(cli castforge_mesh castforge_thermal)
+castforge_add_test_suite(cli castforge_mesh castforge_thermal castforge_test_scans)
 # The command-line tests run the real castforge binary.
 if(TARGET castforge_cli_tests)
   add_dependencies(castforge_cli_tests castforge)

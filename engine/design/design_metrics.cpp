@@ -193,7 +193,7 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
                        {"slots", halves.slots}, {"slots_a", slots_a}, {"slots_b", slots_b}, {"fixing_sites", r.fixing_sites.size()}, {"volume_a_mm3", halves.volume_a}, {"volume_b_mm3", halves.volume_b},
                        {"triangles_a", halves.half_a.faceCount()}, {"triangles_b", halves.half_b.faceCount()},
                        {"plane_normal", vec(halves.plane_normal)}, {"strap_slots", slot_places},
-                       {"components_a", halves.components_a}, {"components_b", halves.components_b},
+                       {"components_a", halves.components_a}, {"components_b", halves.components_b}, {"moved_pieces", halves.moved_pieces},
                        {"pin_bosses", {{"band_vertices", boss_vertices}, {"max_thickness_mm", boss_max}}}};
   metrics["backend"] = r.optimized.backend;
   metrics["device"] = r.thermal.device;

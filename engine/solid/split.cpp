@@ -1,6 +1,8 @@
 #include "solid/split.h"
 
 #include <openvdb/openvdb.h>
+#include <openvdb/tools/Composite.h>
+#include <openvdb/tools/LevelSetUtil.h>
 #include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <openvdb/tree/LeafManager.h>
@@ -232,9 +234,9 @@ bool tileMeetsTools(const Tools& a, const Tools& b, const Vec3& lo, const Vec3& 
   return false;
 }
 
-/// The half's level set from Q's (already densified near the tools), meshed at 0.
-mesh::TriangleMesh meshHalf(const openvdb::FloatGrid& q_grid, const Tools& tools, double h, double ex, double in,
-                            double speck_volume, std::size_t& specks) {
+/// The half's level set from Q's (already densified near the tools): the composite field, clamped
+/// to the band [-in, ex].
+openvdb::FloatGrid::Ptr composeHalf(const openvdb::FloatGrid& q_grid, const Tools& tools, double h, double ex, double in) {
   openvdb::FloatGrid::Ptr grid = q_grid.deepCopy();
   const double reach = in + ex + h;
   // Every voxel of every leaf, active or not: inactive voxels next to the band carry only a sign in
@@ -265,11 +267,36 @@ mesh::TriangleMesh meshHalf(const openvdb::FloatGrid& q_grid, const Tools& tools
       it.setValueOff();
     }
   }
-  // Specks: closed pieces of a few triangles the polygonization leaves where the composite field
-  // touches zero at single voxels (e.g. where a hole's edge grazes the cut).
-  mesh::TriangleMesh m = detail::polygonizeLevelSet(*grid, true);
+  return grid;
+}
+
+/// A half's level set meshed at 0. Specks: closed pieces of a few triangles the polygonization
+/// leaves where the composite field touches zero at single voxels (e.g. where a hole's edge grazes
+/// the cut).
+mesh::TriangleMesh meshHalf(const openvdb::FloatGrid& grid, double speck_volume, std::size_t& specks) {
+  mesh::TriangleMesh m = detail::polygonizeLevelSet(grid, true);
   specks += detail::dropSmallPieces(m, speck_volume).first;
   return m;
+}
+
+/// Pieces the plane cuts off from their half (a sliver of a thumb's sleeve that rises a millimetre
+/// across the plane, away from the half's body): every piece of each half but its largest goes to
+/// the other half, which it meets across the plane (the piece was cut from Q there). Level sets, so
+/// the union is exact where they meet. Returns the pieces moved.
+std::size_t exchangeCutOffPieces(openvdb::FloatGrid::Ptr& a, openvdb::FloatGrid::Ptr& b) {
+  std::vector<openvdb::FloatGrid::Ptr> pieces_a, pieces_b;
+  tbb::parallel_invoke([&] { openvdb::tools::segmentSDF(*a, pieces_a); },
+                       [&] { openvdb::tools::segmentSDF(*b, pieces_b); });
+  if (pieces_a.size() < 2 && pieces_b.size() < 2) return 0;
+  // segmentSDF orders the pieces by their surface voxels, largest first.
+  openvdb::FloatGrid::Ptr new_a = pieces_a.empty() ? a : pieces_a.front();
+  openvdb::FloatGrid::Ptr new_b = pieces_b.empty() ? b : pieces_b.front();
+  std::size_t moved = 0;
+  for (std::size_t k = 1; k < pieces_b.size(); ++k, ++moved) openvdb::tools::csgUnion(*new_a, *pieces_b[k]);
+  for (std::size_t k = 1; k < pieces_a.size(); ++k, ++moved) openvdb::tools::csgUnion(*new_b, *pieces_a[k]);
+  a = new_a;
+  b = new_b;
+  return moved;
 }
 
 /// Smooths the vertices of the given faces and their neighbours (two rings) towards the average of
@@ -810,16 +837,26 @@ SplitResult splitImpl(const mesh::TriangleMesh& solid, const SolidLevelSet* leve
   // serial) beside the other. The checks report no progress from there (two threads would race on
   // the callback); cancelling takes effect after them.
   std::size_t specks_a = 0, specks_b = 0, unfolded_a = 0, unfolded_b = 0;
-  tbb::parallel_invoke(
-      [&] {
-        result.half_a = meshHalf(*q_grid, tools_a, h, ex, in, speck_volume, specks_a);
-        requireGoodHalf(result.half_a, "A", result.volume_a, result.components_a, unfolded_a, nullptr);
-      },
-      [&] {
-        result.half_b = meshHalf(*q_grid, tools_b, h, ex, in, speck_volume, specks_b);
-        requireGoodHalf(result.half_b, "B", result.volume_b, result.components_b, unfolded_b, nullptr);
-      });
+  openvdb::FloatGrid::Ptr grid_a, grid_b;
+  auto meshBoth = [&] {
+    specks_a = specks_b = unfolded_a = unfolded_b = 0;
+    tbb::parallel_invoke(
+        [&] {
+          result.half_a = meshHalf(*grid_a, speck_volume, specks_a);
+          requireGoodHalf(result.half_a, "A", result.volume_a, result.components_a, unfolded_a, nullptr);
+        },
+        [&] {
+          result.half_b = meshHalf(*grid_b, speck_volume, specks_b);
+          requireGoodHalf(result.half_b, "B", result.volume_b, result.components_b, unfolded_b, nullptr);
+        });
+  };
+  tbb::parallel_invoke([&] { grid_a = composeHalf(*q_grid, tools_a, h, ex, in); },
+                       [&] { grid_b = composeHalf(*q_grid, tools_b, h, ex, in); });
   q_grid.reset();
+  meshBoth();
+  // Only where a half came out in pieces (so the common case is meshed once, as before).
+  if ((result.components_a > 1 || result.components_b > 1) && (result.moved_pieces = exchangeCutOffPieces(grid_a, grid_b)) > 0)
+    meshBoth();
   result.dropped_specks += specks_a + specks_b;
   result.unfolded_pairs += unfolded_a + unfolded_b;
   reportProgress(options.progress, kStage, 0.95);

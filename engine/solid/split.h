@@ -164,6 +164,9 @@ struct SplitResult {
   Eigen::Vector3d seam_direction = Eigen::Vector3d::UnitX();
   double volume_solid = 0, volume_a = 0, volume_b = 0;  ///< mm^3 (input solid, the two halves)
   std::size_t components_a = 0, components_b = 0;       ///< vertex-connected pieces of each half
+  /// Pieces the plane cut off from their half's body and that went to the other half, which they
+  /// meet across the plane (a sliver of a thumb's sleeve rising across it); 0 on a plain tube.
+  std::size_t moved_pieces = 0;
   /// Self-intersecting face pairs the polygonization left (where the cut meets another sharp edge,
   /// e.g. the cast's end rims) and that were unfolded by local smoothing (docs/cast-halves.md).
   std::size_t unfolded_pairs = 0;

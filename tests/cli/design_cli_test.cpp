@@ -15,6 +15,7 @@
 #include "mesh/mesh_io.h"
 #include "mesh/mesh_repair.h"
 #include "mesh/three_mf.h"
+#include "support/hand_scan.h"
 #include "support/test_support.h"
 
 using castforge::test::readFile;
@@ -53,6 +54,17 @@ void expectOpenAndRimmed(const fs::path& out, const Eigen::Vector3d& centre, dou
     rimmed = rimmed || (c - centre).norm() < centre_tolerance_mm;
   }
   EXPECT_TRUE(rimmed) << "no boundary of the band runs along the " << what;
+}
+/// The centre (vertex mean) and length of the shortest boundary loop of `region` (a thumb opening).
+Eigen::Vector3d shortestLoopCentre(const mesh::TriangleMesh& region, double& length_mm) {
+  const mesh::MeshReport report = mesh::inspectMesh(region, {.self_intersections = false});
+  const mesh::BoundaryLoop* shortest = &report.boundary_loops.at(0);
+  for (const auto& loop : report.boundary_loops)
+    if (loop.length < shortest->length) shortest = &loop;
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  for (const uint32_t v : shortest->vertices) centre += region.positions[v] / double(shortest->vertexCount());
+  length_mm = shortest->length;
+  return centre;
 }
 }  // namespace
 
@@ -387,14 +399,41 @@ TEST(CliDesign, the_wrist_sample_gets_a_cast_with_a_rimmed_thumb_opening) {
   EXPECT_GE(m["halves"]["pins_per_seam"][0].get<int>(), 2);
   EXPECT_GE(m["halves"]["pins_per_seam"][1].get<int>(), 2);
   EXPECT_EQ(m["halves"]["slots"], 8);
+  // The thumb opening: the shortest loop of the region.
   const mesh::TriangleMesh region = mesh::readMesh(out / "surface.ply");
-  const mesh::MeshReport loops = mesh::inspectMesh(region, {.self_intersections = false});
-  ASSERT_EQ(loops.boundary_loops.size(), 3u);
-  // The thumb opening: the shortest loop of the region; its centre.
-  const mesh::BoundaryLoop* thumb = &loops.boundary_loops[0];
-  for (const auto& loop : loops.boundary_loops)
-    if (loop.length < thumb->length) thumb = &loop;
-  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-  for (const uint32_t v : thumb->vertices) centre += region.positions[v] / double(thumb->vertexCount());
-  expectOpenAndRimmed(out, centre, thumb->length, 4, "thumb opening");
+  ASSERT_EQ(mesh::inspectMesh(region, {.self_intersections = false}).boundary_loops.size(), 3u);
+  double thumb_length = 0;
+  const Eigen::Vector3d centre = shortestLoopCentre(region, thumb_length);
+  expectOpenAndRimmed(out, centre, thumb_length, 4, "thumb opening");
+}
+
+TEST(CliDesign, a_closed_hand_wrist_forearm_scan_gets_an_automatic_region_with_a_rimmed_thumb_opening) {
+  // A scanner's closed skin of hand, wrist and forearm (test::closedHandScan): the automatic region's
+  // plane at the hand moves off the fingers to the palm, where the thumb leaves the opening; the cast
+  // closes around it and keeps the thumb free with a rim.
+  const fs::path dir = scratchDir("cli_design_closed_hand");
+  mesh::writeMesh(dir / "hand.stl", test::closedHandScan());
+  const fs::path out = dir / "out";
+  const auto r = runCommand(exe() + " design --mesh " + (dir / "hand.stl").string() +
+                            " --body-part wrist --thermal synthetic --cells 150 --fea-voxel 2 --sigma-bar 40 -o " +
+                            out.string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("plane moved to"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("1 opening besides the two ends"), std::string::npos) << r.output;
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  EXPECT_EQ(m["input"]["openings"], 1);
+  EXPECT_GE(m["halves"]["pins_per_seam"][0].get<int>(), 2);
+  EXPECT_GE(m["halves"]["pins_per_seam"][1].get<int>(), 2);
+  EXPECT_EQ(m["halves"]["slots"], 8);
+  // Each half in one piece: the millimetre of the thumb's sleeve that rises across the split's plane
+  // joins the half it was cut from (halves.moved_pieces).
+  EXPECT_EQ(m["halves"]["components_a"], 1);
+  EXPECT_EQ(m["halves"]["components_b"], 1);
+  EXPECT_EQ(r.output.find("pieces"), std::string::npos) << r.output;
+  const mesh::TriangleMesh region = mesh::readMesh(out / "surface.ply");
+  ASSERT_EQ(mesh::inspectMesh(region, {.self_intersections = false}).boundary_loops.size(), 3u);
+  double thumb_length = 0;
+  const Eigen::Vector3d centre = shortestLoopCentre(region, thumb_length);
+  EXPECT_GT(centre.x(), 45) << "the shortest loop is the thumb's, on the radial side";
+  expectOpenAndRimmed(out, centre, thumb_length, 4, "thumb opening");
 }
