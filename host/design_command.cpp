@@ -94,6 +94,15 @@ std::string summary(const design::DesignResult& r, const fs::path& out) {
                   one->peak_von_mises_mpa, one->stiffness_n_per_mm);
     s << line;
   }
+  if (const auto& dirs = r.structural.analysis.directions; dirs.size() > 1) {
+    // The envelope's parts: each rig direction about the limb axis, the optimized cast.
+    s << "  load directions    ";
+    for (const auto& d : dirs) {
+      std::snprintf(line, sizeof line, " %g deg: %.2f MPa, %.0f N/mm;", d.angle_deg, d.peak_von_mises_mpa, d.stiffness_n_per_mm);
+      s << line;
+    }
+    s << " (peak and stiffness above: the envelope)\n";
+  }
   if (const auto* scan = std::get_if<design::ScanInput>(&r.job.input); scan && scan->synthetic_thermal)
     s << "  temperatures        synthetic (--thermal synthetic): not measured on this patient\n";
   const auto& t = r.structural.thickness_mm;
@@ -111,7 +120,7 @@ struct Flags {
   std::optional<std::size_t> cells, triangles;
   std::optional<double> r, lambda, t_min, t_max, delta_t, sigma_bar, safety_factor, load_n, split_angle, solid_voxel, fea_voxel;
   std::optional<uint64_t> seed;
-  std::optional<int> structural_iterations;
+  std::optional<int> structural_iterations, load_directions;
 };
 
 design::Region regionFlag(const std::string& text) {
@@ -174,8 +183,10 @@ design::DesignJob jobFrom(const Flags& f) {
   set(s.analysis.voxel_size_mm, f.fea_voxel);
   set(s.analysis.three_point.load_n, f.load_n);
   set(s.analysis.three_point.side, f.side);
+  set(s.analysis.load_directions, f.load_directions);
   if (f.load_case) {
-    if (f.load_n || f.side) throw InputError("--load-n and --side set the 3-point preset, which --load-case replaces");
+    if (f.load_n || f.side || f.load_directions)
+      throw InputError("--load-n, --side and --load-directions set the 3-point preset, which --load-case replaces");
     s.analysis.load_case = fea::readLoadCase(*f.load_case);
   }
   set(job.split.angle_deg, f.split_angle);
@@ -224,6 +235,9 @@ void addDesignCommand(CLI::App& app) {
   cmd->add_option("--fea-voxel", f->fea_voxel, "fea.voxel_size_mm (default 1)");
   cmd->add_option("--load-n", f->load_n, "fea.load_n: 3-point bending load, N (default 200)");
   cmd->add_option("--side", f->side, "fea.side: loaded side, +x -x +y -y +z -z (default +y)");
+  cmd->add_option("--load-directions", f->load_directions,
+                  "fea.load_directions: the 3-point rig from this many directions about the limb axis, 180/n degrees "
+                  "apart (4: 0, 45, 90, 135); the thickness loop and the reports use their envelope (default 1)");
   cmd->add_option("--load-case", f->load_case,
                   "fea.load_case: supports and loads (castforge fea's load-case JSON, docs/fea.md; boxes and spheres in the "
                   "scan's coordinates, mm) analysed instead of the 3-point preset");

@@ -64,7 +64,7 @@ void addFeaCommand(CLI::App& app) {
       "displacement) and OUT/metrics.json (docs/fea.md)");
   struct Args {
     std::string mesh, output, load_case, side = "+y", material = "pla", backend = "auto", units = "auto";
-    double voxel_mm = 1.0, load_n = 200, tolerance = 1e-6;
+    double voxel_mm = 1.0, load_n = 200, tolerance = 1e-6, direction_deg = 0;
     std::optional<double> shell_mm;
     int max_iterations = 200, max_dimension = 0;
     bool three_point = false, drop_unsupported = false, json = false;
@@ -87,6 +87,11 @@ void addFeaCommand(CLI::App& app) {
   load_case->excludes(three_point);
   three_point->excludes(load_case);
   cmd->add_option("--load-n", args->load_n, "--three-point: total load, N")->capture_default_str()->needs(three_point);
+  cmd->add_option("--direction-deg", args->direction_deg,
+                  "--three-point: the rig turned about the limb axis from --side by this angle, degrees (off the grid "
+                  "axes the supports hold both components across the limb; docs/fea.md)")
+      ->capture_default_str()
+      ->needs(three_point);
   cmd->add_option("--side", args->side,
                   "--three-point: the loaded side (+y, -y, +x, -x, +z, -z); the load pushes towards -side")
       ->capture_default_str()
@@ -133,7 +138,8 @@ void addFeaCommand(CLI::App& app) {
         throw InputError("--load-n " + formatNumber(args->load_n) + ": the load must be a positive number of N");
       fea::parseSide(args->side, "--side");
       spec.source = "--three-point";
-      spec.three_point = fea::ThreePointBending{.load_n = args->load_n, .side = args->side, .limb_direction = {}};
+      spec.three_point = fea::ThreePointBending{.load_n = args->load_n, .side = args->side, .limb_direction = {},
+                                                .direction_deg = args->direction_deg};
     } else if (!args->load_case.empty()) {
       spec = fea::readLoadCase(args->load_case);
     } else {
@@ -258,6 +264,9 @@ void addFeaCommand(CLI::App& app) {
       const char* axes = "xyz";
       load_figures["three_point_bending"] = {{"load_n", spec.three_point->load_n},
                                              {"side", std::string(tp.side_sign > 0 ? "+" : "-") + axes[tp.side_axis]},
+                                             {"direction_deg", spec.three_point->direction_deg},
+                                             {"direction", vec(tp.direction)},
+                                             {"grid_aligned", tp.grid_aligned},
                                              {"support_fraction", spec.three_point->support_fraction},
                                              {"patch_width_mm", spec.three_point->patch_width_mm},
                                              {"support_width_mm", spec.three_point->support_width_mm},

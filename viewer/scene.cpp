@@ -107,6 +107,81 @@ Field plainField(std::string name, std::string title, std::size_t layer, std::si
   return f;
 }
 
+/// Appends to `m` an arrow whose tip is at `tip` and whose shaft runs back along `back` (unit):
+/// a cone `head_mm` long, then a shaft to `length_mm`, 16 sides, both ends capped.
+void appendArrow(mesh::TriangleMesh& m, const Eigen::Vector3d& tip, const Eigen::Vector3d& back, double length_mm,
+                 double head_mm, double head_radius_mm, double shaft_radius_mm) {
+  constexpr int kSides = 16;
+  const Eigen::Vector3d u = back.unitOrthogonal(), v = back.cross(u);
+  auto ring = [&](const Eigen::Vector3d& centre, double radius) {
+    const uint32_t first = uint32_t(m.positions.size());
+    for (int k = 0; k < kSides; ++k) {
+      const double a = 2 * std::acos(-1.0) * k / kSides;
+      m.positions.push_back(centre + radius * (std::cos(a) * u + std::sin(a) * v));
+    }
+    return first;
+  };
+  auto point = [&](const Eigen::Vector3d& p) {
+    m.positions.push_back(p);
+    return uint32_t(m.positions.size() - 1);
+  };
+  const uint32_t apex = point(tip);
+  const uint32_t head = ring(tip + head_mm * back, head_radius_mm);
+  const uint32_t shaft0 = ring(tip + head_mm * back, shaft_radius_mm);
+  const uint32_t shaft1 = ring(tip + length_mm * back, shaft_radius_mm);
+  const uint32_t end = point(tip + length_mm * back);
+  for (uint32_t k = 0; k < kSides; ++k) {
+    const uint32_t n = (k + 1) % kSides;
+    m.triangles.push_back({apex, head + n, head + k});       // the cone
+    m.triangles.push_back({head + k, head + n, shaft0 + n});  // the head's back, out to the shaft
+    m.triangles.push_back({head + k, shaft0 + n, shaft0 + k});
+    m.triangles.push_back({shaft0 + k, shaft0 + n, shaft1 + n});  // the shaft
+    m.triangles.push_back({shaft0 + k, shaft1 + n, shaft1 + k});
+    m.triangles.push_back({shaft1 + k, shaft1 + n, end});     // the cap
+  }
+}
+
+bool intersect(const Ray& ray, const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c, double& t, double& u, double& v);
+
+/// Where the line through `point` along `outward` first meets `solid` coming from outside (a patch's
+/// centroid is a mean over faces across a curved part, inside it); `point` itself when the line
+/// meets nothing above it (it passes through a hole of the web).
+Eigen::Vector3d surfaceAbove(const mesh::TriangleMesh& solid, const Eigen::Vector3d& point, const Eigen::Vector3d& outward) {
+  constexpr double kFarMm = 1000;
+  const Ray ray{point + kFarMm * outward, -outward};
+  double nearest = kFarMm;
+  for (const auto& tri : solid.triangles) {
+    double t = 0, u = 0, v = 0;
+    if (intersect(ray, solid.positions[tri[0]], solid.positions[tri[1]], solid.positions[tri[2]], t, u, v)) nearest = std::min(nearest, t);
+  }
+  return ray.origin + nearest * ray.direction;
+}
+
+/// The 3-point rig of each analysed direction (metrics.json optimized.fea.directions): an arrow
+/// pressing on the load patch along -d and one under each support pushing back along +d, their tips
+/// on the solid's surface (2 mm off it). Empty when the metrics have no rig (a load case of the
+/// user's, an older folder).
+std::optional<Layer> rigLayer(const nlohmann::json& metrics, const mesh::TriangleMesh& solid) {
+  const nlohmann::json* directions = &metrics;
+  for (const char* key : {"optimized", "fea", "directions"}) {
+    if (!directions->is_object() || !directions->contains(key)) return std::nullopt;
+    directions = &(*directions)[key];
+  }
+  if (!directions->is_array()) return std::nullopt;
+  auto vec = [](const nlohmann::json& j) { return Eigen::Vector3d(j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()); };
+  Layer layer;
+  layer.name = "rig";
+  for (const nlohmann::json& d : *directions) {
+    if (!d.contains("load_centroid_mm") || !d.contains("load_direction")) continue;
+    const Eigen::Vector3d dir = vec(d["load_direction"]).normalized();
+    appendArrow(layer.mesh, surfaceAbove(solid, vec(d["load_centroid_mm"]), dir) + 2 * dir, dir, 45, 10, 4, 1.5);
+    for (const nlohmann::json& support : d.value("support_centroids_mm", nlohmann::json::array()))
+      appendArrow(layer.mesh, surfaceAbove(solid, vec(support), -dir) - 2 * dir, -dir, 25, 7, 3, 1.2);
+  }
+  if (layer.mesh.empty()) return std::nullopt;
+  return layer;
+}
+
 std::size_t addLayer(Scene& scene, Layer layer) {
   scene.layers.push_back(std::move(layer));
   return scene.layers.size() - 1;
@@ -461,6 +536,18 @@ Scene loadScene(const fs::path& path) {
     if (const auto* vm = vertexProperty(l, design::keys::kVonMises)) {
       Field f = scalarField("stress", "von Mises stress", "MPa", ColourMap::Inferno, q, toValues(*vm), "the final cast under 3-point bending (voxel FEA)");
       f.deformable = !l.displacement_mm.empty();
+      // The loaded directions: the rig's arrows, drawn plain beside the stress.
+      if (std::optional<Layer> rig = rigLayer(metrics, l.mesh)) {
+        const std::size_t vertices = rig->mesh.vertexCount();
+        const std::size_t directions = metrics["optimized"]["fea"]["directions"].size();
+        f.description += directions > 1 ? "; the envelope of " + std::to_string(directions) + " load directions (arrows)"
+                                        : std::string("; arrows: the load and the supports");
+        FieldPart arrows;
+        arrows.layer = addLayer(scene, std::move(*rig));
+        arrows.values.assign(vertices, 0.0f);
+        arrows.plain = true;
+        f.parts.push_back(std::move(arrows));
+      }
       scene.fields.push_back(std::move(f));
     } else {
       scene.fields.push_back(plainField("solid", "solid Q", q, l.mesh.vertexCount()));

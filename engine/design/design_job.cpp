@@ -232,6 +232,8 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
     f->number("patch_width_mm", s.analysis.three_point.patch_width_mm);
     f->number("support_width_mm", s.analysis.three_point.support_width_mm);
     f->number("contact_zone_mm", s.analysis.contact_zone_mm);
+    f->number("direction_deg", s.analysis.three_point.direction_deg);
+    f->number("load_directions", s.analysis.load_directions);
     std::string model;
     f->nonEmptyString("model", model);
     if (!model.empty()) job.analyse_assembly = parseAnalysisModel(model, source + ": " + f->name("model"));
@@ -240,7 +242,8 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
     if (!load_case.empty()) {
       // Read now: a bad file is refused before any work, naming its own field and value.
       s.analysis.load_case = fea::readLoadCase(load_case);
-      for (const char* preset : {"load_n", "side", "support_fraction", "patch_width_mm", "support_width_mm"})
+      for (const char* preset : {"load_n", "side", "support_fraction", "patch_width_mm", "support_width_mm", "direction_deg",
+                                 "load_directions"})
         if (const json* v = f->value(preset))
           f->fail(f->name(preset), *v, "sets the 3-point preset, which fea.load_case replaces (give its three_point_bending there)");
     }

@@ -37,6 +37,14 @@ json castFigures(std::optional<double> coverage, std::optional<double> E_T, cons
   if (a.assembly)
     j["fea"]["assembly"] = {{"pins_joined", a.pins_joined}, {"pins_missed", a.pins_missed}, {"gap_voxels", a.gap_voxels},
                             {"joint_voxels", a.joint_voxels}, {"joint_peak_von_mises_mpa", a.joint_peak_von_mises_mpa}};
+  json directions = json::array();
+  for (const auto& d : a.directions)
+    directions.push_back({{"angle_deg", d.angle_deg},
+                          {"load_direction", vec(d.load_direction)},
+                          {"peak_von_mises_mpa", d.peak_von_mises_mpa}, {"stiffness_n_per_mm", d.stiffness_n_per_mm},
+                          {"iterations", d.fea_iterations}, {"load_centroid_mm", vec(d.load_centroid_mm)},
+                          {"support_centroids_mm", {vec(d.support_centroids_mm[0]), vec(d.support_centroids_mm[1])}}});
+  j["fea"]["directions"] = directions;
   return j;
 }
 
@@ -129,6 +137,7 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
                         {"risk_radius_mm", so.risk_radius_mm}, {"material", lowerCase(job.material.name)},
                         {"solid_voxel_mm", so.solid.voxel_size_mm}, {"fea_voxel_mm", so.analysis.voxel_size_mm},
                         {"load_n", so.analysis.three_point.load_n}, {"side", so.analysis.three_point.side},
+                        {"direction_deg", so.analysis.three_point.direction_deg}, {"load_directions", so.analysis.load_directions},
                         {"load_case", so.analysis.load_case ? json(so.analysis.load_case->source) : json(nullptr)},
                         {"split_angle_deg", job.split.angle_deg}, {"seam_rim_mm", job.split.seam_rim_mm}};
   metrics["material"] = {{"name", job.material.name}, {"youngs_modulus_mpa", job.material.youngs_modulus_mpa},

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <limits>
 #include <map>
+#include <numbers>
 #include <numeric>
 #include <set>
 #include <sstream>
@@ -317,12 +318,75 @@ void requireNonEmpty(const std::vector<const ExposedFace*>& patch, const std::st
   throw InputError(s.str());
 }
 
+/// The 3-point preset turned off the grid axes (ThreePointBending::direction_deg; t.direction = d,
+/// its supports' and load's positions along the axis set): patches seen from +d and -d in columns
+/// along d, supports holding both components across the limb (no grid axis is normal to the rig).
+void applyRotatedThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std::vector<ExposedFace>& faces,
+                            const std::vector<double>& s, ThreePointReport& t, Applier& applier) {
+  const ThreePointBending& tp = *spec.three_point;
+  const double h = level.element_size_mm;
+  const Vec3 d = t.direction;
+  const Vec3 across = d.cross(t.axis).normalized();  // the columns' second coordinate (first: along the axis)
+  // A face is seen from +d (facing = +1) or -d when its outward normal points that way; of each
+  // column (one voxel by one voxel across d) the outermost such face is the rig's contact.
+  auto patch = [&](double centre_s, int facing, double half_width) {
+    std::map<std::pair<int64_t, int64_t>, std::pair<double, const ExposedFace*>> outermost;
+    for (std::size_t i = 0; i < faces.size(); ++i) {
+      const ExposedFace& f = faces[i];
+      if (facing * f.sign * d[f.axis] <= 1e-9 || std::abs(s[i] - centre_s) > half_width) continue;
+      const std::pair<int64_t, int64_t> column{std::llround(s[i] / h), std::llround(across.dot(f.centre) / h)};
+      const double height = facing * d.dot(f.centre);
+      auto [it, fresh] = outermost.try_emplace(column, height, &f);
+      if (!fresh && height > it->second.first) it->second = {height, &f};
+    }
+    std::vector<const ExposedFace*> out;
+    for (const auto& [column, best] : outermost) out.push_back(best.second);
+    std::sort(out.begin(), out.end());  // face order (deterministic, as the grid-aligned patches)
+    return out;
+  };
+  const double support_half_width = 0.5 * std::max(tp.support_width_mm, h) * (1 + 1e-9);
+  const auto support_1 = patch(t.support_s_mm[0], -1, support_half_width);
+  const auto support_2 = patch(t.support_s_mm[1], -1, support_half_width);
+  const auto load = patch(t.load_s_mm, 1, 0.5 * tp.patch_width_mm);
+  std::ostringstream dir;
+  dir << "(" << formatNumber(std::round(d.x() * 1000) / 1000) << ", " << formatNumber(std::round(d.y() * 1000) / 1000)
+      << ", " << formatNumber(std::round(d.z() * 1000) / 1000) << ")";
+  requireNonEmpty(support_1, spec.source, "three_point_bending support_1",
+                  "the side facing -" + dir.str() + " at s = " + formatNumber(t.support_s_mm[0]) + " mm", level);
+  requireNonEmpty(support_2, spec.source, "three_point_bending support_2",
+                  "the side facing -" + dir.str() + " at s = " + formatNumber(t.support_s_mm[1]) + " mm", level);
+  requireNonEmpty(load, spec.source, "three_point_bending load",
+                  "the side facing " + dir.str() + " at s = " + formatNumber(t.load_s_mm) + " mm", level);
+  // No grid axis is normal to the rig, so a support line cannot hold that component alone: it holds
+  // both components across the limb (a line that does not slip round the limb either). Turning about
+  // the line moves its nodes along the limb, which stays free, so the part is still simply supported;
+  // the one mode left, sliding along the limb, is held at one node of support_1.
+  Eigen::Index axial;
+  t.axis.cwiseAbs().maxCoeff(&axial);
+  const uint8_t transverse = uint8_t(kHoldAll & ~(1 << axial));
+  const RegionReport r1 = applier.apply(support_1, "support_1", transverse, Vec3::Zero(), heldName(transverse));
+  applier.apply(support_2, "support_2", transverse, Vec3::Zero(), heldName(transverse));
+  uint32_t best = kNone;
+  double best_d2 = std::numeric_limits<double>::infinity();
+  for (const ExposedFace* f : support_1)
+    for (uint32_t n : f->nodes) {
+      const double d2 = (nodePosition(level, n) - r1.centroid_mm).squaredNorm();
+      if (d2 < best_d2 || (d2 == best_d2 && n < best)) best_d2 = d2, best = n;
+    }
+  applier.out.fixed_mask[best] = uint8_t(applier.out.fixed_mask[best] | (1 << axial));
+  t.pin_node_mm[0] = nodePosition(level, best);
+  t.pin_held[0] = kAxisName[axial];
+  t.pin_node_mm[1] = Vec3::Zero();
+  t.pin_held[1].clear();
+  applier.apply(load, "load", 0, -tp.load_n * d, "load");
+}
+
 void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std::vector<ExposedFace>& faces,
                      Applier& applier, LoadCaseReport& report) {
   const ThreePointBending& tp = *spec.three_point;
   const std::string where = spec.source + ": three_point_bending";
   validate(tp, where);
-  const auto [side_axis, side_sign] = parseSide(tp.side, where + ".side");
+  auto [side_axis, side_sign] = parseSide(tp.side, where + ".side");
 
   // The limb axis: the caller's (mesh::limbAxis of the cast region), else the principal axis of the
   // voxel centres.
@@ -345,8 +409,27 @@ void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std:
                      formatNumber(std::round(t.axis.x() * 1000) / 1000) + ", " +
                      formatNumber(std::round(t.axis.y() * 1000) / 1000) + ", " +
                      formatNumber(std::round(t.axis.z() * 1000) / 1000) + ") here; choose a side across it");
+  // A rotated rig: the side's direction turned about the limb axis (across it first, so that the
+  // angle is measured around the limb).
+  Vec3 d = Vec3::Zero();
+  d[side_axis] = side_sign;
+  if (tp.direction_deg != 0) {
+    d = (d - d.dot(t.axis) * t.axis).normalized();
+    d = Eigen::AngleAxisd(tp.direction_deg * std::numbers::pi / 180, t.axis) * d;
+    Eigen::Index largest;
+    d.cwiseAbs().maxCoeff(&largest);
+    side_axis = int(largest);
+    side_sign = d[largest] > 0 ? 1 : -1;
+    if (std::abs(d[largest]) > 1 - 1e-9) {  // a grid axis: the preset as it is
+      d = Vec3::Zero();
+      d[side_axis] = side_sign;
+    } else {
+      t.grid_aligned = false;
+    }
+  }
   t.side_axis = side_axis;
   t.side_sign = side_sign;
+  t.direction = d;
 
   std::vector<double> s(faces.size());
   t.s_min_mm = std::numeric_limits<double>::infinity();
@@ -361,6 +444,11 @@ void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std:
   t.support_s_mm[1] = t.s_max_mm - tp.support_fraction * L;
   t.load_s_mm = 0.5 * (t.s_min_mm + t.s_max_mm);
 
+  if (!t.grid_aligned) {
+    applyRotatedThreePoint(level, spec, faces, s, t, applier);
+    report.three_point = t;
+    return;
+  }
   // The outermost voxel of each column along the side axis, seen from +side and from -side.
   const int u = (side_axis + 1) % 3, v = (side_axis + 2) % 3;
   auto column = [&](const IntCoord& c) { return (uint64_t(uint32_t(c[u])) << 32) | uint32_t(c[v]); };
@@ -449,6 +537,7 @@ void validate(const ThreePointBending& tp, std::string_view path) {
   check::inRange(tp.support_fraction, 0, 0.5, path, "support_fraction", /*open=*/true);
   check::positive(tp.patch_width_mm, path, "patch_width_mm");
   check::nonNegative(tp.support_width_mm, path, "support_width_mm");
+  check::finite(tp.direction_deg, path, "direction_deg");
   if (tp.limb_direction && (!tp.limb_direction->allFinite() || !(tp.limb_direction->norm() > 0)))
     throw InputError(check::fieldPath(path, "limb_direction") + " must be a finite non-zero vector");
 }
@@ -478,7 +567,7 @@ LoadCaseSpec parseLoadCase(std::string_view json_text, const std::string& source
   if (const json* regions = top.array("regions"))
     for (std::size_t i = 0; i < regions->size(); ++i) spec.regions.push_back(parseRegion(top.element(*regions, "regions", i)));
   if (auto t = top.object("three_point_bending")) {
-    t->allow({"load_n", "side", "support_fraction", "patch_width_mm", "support_width_mm"});
+    t->allow({"load_n", "side", "support_fraction", "patch_width_mm", "support_width_mm", "direction_deg"});
     t->finish();
     ThreePointBending tp;
     t->number("load_n", tp.load_n);
@@ -486,6 +575,7 @@ LoadCaseSpec parseLoadCase(std::string_view json_text, const std::string& source
     t->number("support_fraction", tp.support_fraction);
     t->number("patch_width_mm", tp.patch_width_mm);
     t->number("support_width_mm", tp.support_width_mm);
+    t->number("direction_deg", tp.direction_deg);
     try {
       validate(tp, "three_point_bending");  // the preset's own checks, once
     } catch (const InputError& e) {

@@ -82,6 +82,15 @@ struct ThreePointBending {
   /// The limb axis' direction (mesh::limbAxis of the cast region, which the design passes); none: the
   /// principal axis of the voxel centres (castforge fea on a solid alone).
   std::optional<Eigen::Vector3d> limb_direction;
+  /// The rig turned about the limb axis by this angle from `side` (degrees, right-handed about the
+  /// axis): the load then acts from d = side's direction rotated so. Where d is a grid axis (0, and
+  /// 90 degrees on a limb along a grid axis) the preset is exactly as above with that axis as the side.
+  /// Elsewhere (45 degrees) no grid axis is normal to the rig: the patches are the outermost exposed
+  /// faces seen from +d (load) and -d (supports) in columns along d, the load acts along -d, and each
+  /// support line holds both components across the limb (the grid axes other than the one nearest
+  /// the limb axis), one node of support_1 the third: a support line that does not slip round the
+  /// limb; still simply supported along it (docs/fea.md "Rotated rigs").
+  double direction_deg = 0;
 };
 
 /// Throws InputError "<path>.<field> = <value> ..." for a non-positive load or patch width, a support
@@ -123,7 +132,10 @@ struct ThreePointReport {
   Eigen::Vector3d pin_node_mm[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
   std::string pin_held[2];
   double load_s_mm = 0;
-  int side_axis = 1, side_sign = 1;  ///< the loaded side: +y = (1, +1)
+  /// The loaded side: +y = (1, +1); for a rotated rig off the grid axes, the grid axis nearest it.
+  int side_axis = 1, side_sign = 1;
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitY();  ///< unit: the loaded side's outward direction d
+  bool grid_aligned = true;  ///< d is a grid axis: the supports are rollers along it
   double length() const { return s_max_mm - s_min_mm; }
 };
 struct LoadCaseReport {

@@ -89,6 +89,10 @@ void validate(const CastAnalysisOptions& o, std::string_view path) {
   check::voxelSize(o.voxel_size_mm, path, "voxel_size_mm");
   check::atLeast(o.max_dimension, 0, path, "max_dimension");
   check::nonNegative(o.contact_zone_mm, path, "contact_zone_mm");
+  check::atLeast(o.load_directions, 1, path, "load_directions");
+  if (o.load_directions > 12) check::fail(path, "load_directions", o.load_directions, "must be at most 12 (15 degrees apart)");
+  if (o.load_case && o.load_directions > 1)
+    check::fail(path, "load_directions", o.load_directions, "must be 1 with a load case (its loads are where it puts them)");
 }
 
 void validate(const StructuralOptions& o, std::string_view path) {
@@ -115,6 +119,7 @@ CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOpti
 }
 
 CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options) {
+  validate(options, "CastAnalysisOptions");
   fea::checkSolveMemory(grid.voxels.size(), grid.voxel_size_mm, "cast solid");  // before the hierarchy is built
   CastAnalysis a;
   Timer t;
@@ -131,70 +136,126 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
                        " has no voxels (the cutting plane misses the solid)");
   }
   a.level = fea::buildHexLevel(grid);
-  fea::LoadCaseSpec spec;
+  // One load case per direction of the rig (the preset turned about the limb axis), or the given one.
+  std::vector<fea::LoadCaseSpec> specs;
   if (options.load_case) {
-    spec = *options.load_case;
-    if (spec.three_point && !spec.three_point->limb_direction) spec.three_point->limb_direction = options.three_point.limb_direction;
+    specs.push_back(*options.load_case);
+    if (specs[0].three_point && !specs[0].three_point->limb_direction)
+      specs[0].three_point->limb_direction = options.three_point.limb_direction;
   } else {
-    spec.source = "3-point bending preset";
-    spec.three_point = options.three_point;
+    for (int k = 0; k < options.load_directions; ++k) {
+      fea::LoadCaseSpec spec;
+      spec.source = "3-point bending preset";
+      spec.three_point = options.three_point;
+      spec.three_point->direction_deg += 180.0 * k / options.load_directions;
+      specs.push_back(std::move(spec));
+    }
   }
-  const std::string loaded_by = (options.load_case ? spec.source : std::string("3-point bending")) +
+  const std::string loaded_by = (options.load_case ? specs[0].source : std::string("3-point bending")) +
                                 (a.assembly ? " (two halves joined at " + std::to_string(a.pins_joined) + " pins)" : "");
-  fea::LoadCase load = fea::buildLoadCase(a.level, spec);
-  fea::SupportCheck check = fea::findUnsupportedComponents(a.level, load);
+  std::vector<fea::LoadCase> loads;
+  std::vector<fea::LoadCaseReport> reports(specs.size());
+  auto buildLoads = [&] {
+    loads.clear();
+    for (std::size_t k = 0; k < specs.size(); ++k) loads.push_back(fea::buildLoadCase(a.level, specs[k], nullptr, &reports[k]));
+  };
+  buildLoads();
+  // Loose crumbs of the voxelization (a strut thinner than a voxel cut through) carry no load; a
+  // loaded or partly held piece is a real problem of the design. Crumbs are the same for every
+  // direction (none touches a patch), so the first direction's check decides which go.
+  fea::SupportCheck check = fea::findUnsupportedComponents(a.level, loads[0]);
   if (!check.ok()) {
-    // Loose crumbs of the voxelization (a strut thinner than a voxel cut through) carry no load; a
-    // loaded or partly held piece is a real problem of the design.
     for (const auto& c : check.unsupported)
       if (c.force_n.squaredNorm() > 0 || c.held_dofs > 0 || check.unsupported.size() >= check.components)
         throw InputError("cast solid under " + loaded_by + ": " + check.message());
     for (const auto& c : check.unsupported) a.dropped_voxels += c.elements.size();
     grid = fea::withoutUnsupported(grid, check);
     a.level = fea::buildHexLevel(grid);
-    load = fea::buildLoadCase(a.level, spec);
+    buildLoads();
+  }
+  for (const fea::LoadCase& load : loads) {
     check = fea::findUnsupportedComponents(a.level, load);
     if (!check.ok()) throw InputError("cast solid under " + loaded_by + ": " + check.message());
   }
   a.voxels = grid.voxels.size();
   a.voxelize_ms = t.milliseconds();
 
-  t = Timer();
-  fea::ElasticitySolverOptions solver_options = options.solver;
-  // The halves' own motions for the preconditioner: the multigrid alone glues them (docs/fea-solver.md "Bodies").
-  if (a.assembly) solver_options.element_body = halfOfEachVoxel(grid, *options.assembly);
-  fea::ElasticitySolver solver(grid, options.material, solver_options);
-  const fea::ElasticityResult r = solver.solve(load);
-  a.solve_ms = t.milliseconds();
-  a.dofs = r.dofs;
-  a.fea_iterations = r.iterations;
-  a.final_residual = r.final_residual;
-  a.backend = r.backend;
-  a.peak_displacement_mm = r.peak_displacement_mm;
-  // Stiffness: the total applied force over the peak displacement (the preset: load_n / peak).
-  Eigen::Vector3d total_force = Eigen::Vector3d::Zero();
-  for (const auto& f : load.nodal_force_n) total_force += f;
-  const double force_n = options.load_case ? total_force.norm() : options.three_point.load_n;
-  a.stiffness_n_per_mm = r.peak_displacement_mm > 0 ? force_n / r.peak_displacement_mm : 0.0;
-  a.compliance_nmm = r.compliance_nmm;
-  a.von_mises_mpa = r.von_mises_mpa;
-  a.displacement_mm = r.displacement_mm;
-  a.contact_zone = fea::patchNeighbourhood(a.level, load, options.contact_zone_mm);
+  // The joints' zone (the assembly): the same for every direction.
+  std::vector<char> near_joint;
   if (a.assembly) {
     const std::vector<char> joint = jointElements(a.level, *options.assembly);
     std::vector<char> seeds(a.level.nodeCount(), 0);
     for (std::size_t e = 0; e < joint.size(); ++e)
       if (joint[e])
         for (int c = 0; c < 8; ++c) seeds[a.level.element_nodes[8 * e + std::size_t(c)]] = 1;
-    const std::vector<char> near_joint = fea::nodeNeighbourhood(a.level, seeds, options.contact_zone_mm);
-    for (std::size_t e = 0; e < near_joint.size(); ++e)
-      if (near_joint[e]) {
-        a.contact_zone[e] = 1;
-        a.joint_peak_von_mises_mpa = std::max(a.joint_peak_von_mises_mpa, a.von_mises_mpa[e]);
-      }
+    near_joint = fea::nodeNeighbourhood(a.level, seeds, options.contact_zone_mm);
   }
+
+  t = Timer();
+  fea::ElasticitySolverOptions solver_options = options.solver;
+  // The halves' own motions for the preconditioner: the multigrid alone glues them (docs/fea-solver.md "Bodies").
+  if (a.assembly) solver_options.element_body = halfOfEachVoxel(grid, *options.assembly);
+  // One solver, so one hierarchy, for every direction: a direction's own supports rebuild only the
+  // operators that depend on them (ElasticitySolver::solve).
+  fea::ElasticitySolver solver(grid, options.material, solver_options);
+  const std::size_t M = a.level.elementCount();
+  a.von_mises_mpa.assign(M, 0.0);
+  a.contact_zone.assign(M, 1);
+  std::vector<double> counted(M, -1.0);  // per voxel the largest stress outside a direction's contact zone
+  for (std::size_t k = 0; k < loads.size(); ++k) {
+    const fea::LoadCase& load = loads[k];
+    fea::ElasticityResult r = solver.solve(load);
+    CastAnalysis::Direction dir;
+    dir.angle_deg = options.load_case ? 0.0 : specs[k].three_point->direction_deg;
+    if (reports[k].three_point) {
+      dir.load_direction = reports[k].three_point->direction;
+      for (const fea::RegionReport& region : reports[k].regions) {
+        if (region.label == "load") dir.load_centroid_mm = region.centroid_mm;
+        if (region.label == "support_1") dir.support_centroids_mm[0] = region.centroid_mm;
+        if (region.label == "support_2") dir.support_centroids_mm[1] = region.centroid_mm;
+      }
+    }
+    dir.fea_iterations = r.iterations;
+    // Stiffness: the total applied force over the peak displacement (the preset: load_n / peak).
+    Eigen::Vector3d total_force = Eigen::Vector3d::Zero();
+    for (const auto& f : load.nodal_force_n) total_force += f;
+    const double force_n = options.load_case ? total_force.norm() : options.three_point.load_n;
+    dir.stiffness_n_per_mm = r.peak_displacement_mm > 0 ? force_n / r.peak_displacement_mm : 0.0;
+    std::vector<char> zone = fea::patchNeighbourhood(a.level, load, options.contact_zone_mm);
+    for (std::size_t e = 0; e < M; ++e) {
+      if (!near_joint.empty() && near_joint[e]) {
+        zone[e] = 1;
+        a.joint_peak_von_mises_mpa = std::max(a.joint_peak_von_mises_mpa, r.von_mises_mpa[e]);
+      }
+      a.von_mises_mpa[e] = std::max(a.von_mises_mpa[e], r.von_mises_mpa[e]);
+      if (!zone[e]) {
+        counted[e] = std::max(counted[e], r.von_mises_mpa[e]);
+        dir.peak_von_mises_mpa = std::max(dir.peak_von_mises_mpa, r.von_mises_mpa[e]);
+      }
+    }
+    a.fea_iterations += r.iterations;
+    a.final_residual = std::max(a.final_residual, r.final_residual);
+    a.peak_displacement_mm = std::max(a.peak_displacement_mm, r.peak_displacement_mm);
+    if (k == 0) {
+      a.dofs = r.dofs;
+      a.backend = r.backend;
+      a.compliance_nmm = r.compliance_nmm;
+      a.displacement_mm = std::move(r.displacement_mm);
+      a.stiffness_n_per_mm = dir.stiffness_n_per_mm;
+    }
+    a.stiffness_n_per_mm = std::min(a.stiffness_n_per_mm, dir.stiffness_n_per_mm);
+    a.directions.push_back(dir);
+  }
+  a.solve_ms = t.milliseconds();
+  // The envelope: a voxel counts (for the peak and for R) with its largest stress among the
+  // directions whose contact zone it is not in; in every direction's zone, it is contact.
+  for (std::size_t e = 0; e < M; ++e)
+    if (counted[e] >= 0) {
+      a.contact_zone[e] = 0;
+      a.von_mises_mpa[e] = counted[e];
+    }
   std::vector<double> away;
-  for (std::size_t e = 0; e < a.von_mises_mpa.size(); ++e) {
+  for (std::size_t e = 0; e < M; ++e) {
     a.peak_von_mises_all_mpa = std::max(a.peak_von_mises_all_mpa, a.von_mises_mpa[e]);
     if (!a.contact_zone[e]) away.push_back(a.von_mises_mpa[e]);
   }

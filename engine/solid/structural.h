@@ -54,11 +54,23 @@ struct CastAnalysisOptions {
   /// Tolerance 1e-6, backend auto; at most 500 iterations (the solver's default is 200): the cast's web
   /// at 2 mm voxels takes 150-200 in one piece and as two halves (reduced-size robustness rows,
   /// 2026-12-23), and a limit is a safety net, not a stopping rule.
-  fea::ElasticitySolverOptions solver = {.max_iterations = 500};
+  fea::ElasticitySolverOptions solver = make500IterationSolver();
+  /// The 3-point preset applied from this many directions about the limb axis, 180 / n degrees apart
+  /// from three_point.direction_deg (4: 0, 45, 90 and 135 degrees; 180 degrees on is the same rig
+  /// upside down), on one grid and one solver hierarchy; the analysis is their envelope (per voxel
+  /// the largest von Mises stress outside that direction's contact zone; the stiffness the smallest).
+  /// 1 (default): the preset's own direction. Only with the preset (not with load_case).
+  int load_directions = 1;
+
+  static fea::ElasticitySolverOptions make500IterationSolver() {
+    fea::ElasticitySolverOptions o;
+    o.max_iterations = 500;
+    return o;
+  }
 };
 
 /// Throws InputError "<path>.<field> = <value> ..." for an invalid material, 3-point preset, voxel
-/// size, max_dimension or contact zone.
+/// size, max_dimension, contact zone or load_directions (1 to 12; 1 with a load_case).
 void validate(const CastAnalysisOptions& options, std::string_view path);
 
 struct CastAnalysis {
@@ -84,6 +96,22 @@ struct CastAnalysis {
   double joint_peak_von_mises_mpa = 0;
   std::string backend;                  ///< of the solve: "native" or "vulkan"
   double voxelize_ms = 0, solve_ms = 0;
+  /// Each direction of CastAnalysisOptions::load_directions (one entry for a single one): the rig's
+  /// angle about the limb axis and its own figures. The fields above are their envelope: von_mises_mpa
+  /// and the peaks the largest, stiffness the smallest, fea_iterations the sum; displacement_mm and
+  /// compliance are the first direction's.
+  struct Direction {
+    double angle_deg = 0;
+    Eigen::Vector3d load_direction = Eigen::Vector3d::UnitY();  ///< unit, the loaded side (the load pushes along -it)
+    double peak_von_mises_mpa = 0;  ///< outside its contact zone
+    double stiffness_n_per_mm = 0;
+    int fea_iterations = 0;
+    /// Where the rig touches (the patches' face centroids, mm; the preset only): the load and the two
+    /// supports, for the viewer's arrows.
+    Eigen::Vector3d load_centroid_mm = Eigen::Vector3d::Zero();
+    Eigen::Vector3d support_centroids_mm[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+  };
+  std::vector<Direction> directions;
 };
 
 /// Voxelizes the closed solid, applies the 3-point preset, drops loose unloaded pieces, solves. Throws

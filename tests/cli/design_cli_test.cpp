@@ -342,11 +342,14 @@ TEST(CliDesign, a_load_case_file_replaces_the_preset_in_the_thickness_loop) {
   r = runCommand(design + " --load-case " + (dir / "vertices.json").string() + " -o " + (dir / "v").string() + " 2>&1");
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("vertex regions need the surface the file numbers"), std::string::npos) << r.output;
-  r = runCommand(design + " --load-case " + (dir / "cantilever.json").string() + " --load-n 300 -o " + (dir / "w").string() +
-                 " 2>&1");
-  EXPECT_EQ(r.exit_code, 2) << r.output;
-  EXPECT_NE(r.output.find("--load-n and --side set the 3-point preset, which --load-case replaces"), std::string::npos)
-      << r.output;
+  for (const char* preset_flag : {" --load-n 300", " --load-directions 4"}) {
+    r = runCommand(design + " --load-case " + (dir / "cantilever.json").string() + preset_flag + " -o " + (dir / "w").string() +
+                   " 2>&1");
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+    EXPECT_NE(r.output.find("--load-n, --side and --load-directions set the 3-point preset, which --load-case replaces"),
+              std::string::npos)
+        << r.output;
+  }
 }
 
 TEST(CliDesign, a_forearm_scan_with_a_window_gets_a_cast_that_keeps_it_open_with_a_rim) {
@@ -436,4 +439,34 @@ TEST(CliDesign, a_closed_hand_wrist_forearm_scan_gets_an_automatic_region_with_a
   const Eigen::Vector3d centre = shortestLoopCentre(region, thumb_length);
   EXPECT_GT(centre.x(), 45) << "the shortest loop is the thumb's, on the radial side";
   expectOpenAndRimmed(out, centre, thumb_length, 4, "thumb opening");
+}
+
+TEST(CliDesign, the_rig_from_four_directions_drives_the_thickness_by_their_envelope) {
+  // --load-directions 4: the 3-point rig at 0, 45, 90 and 135 degrees about the limb axis on one FEA
+  // hierarchy; the loop, the optimized and the uniform-thickness figures use the envelope.
+  const fs::path out = scratchDir("cli_design_directions") / "out";
+  const auto r = runCommand(exe() + " design --sample forearm --triangles 24000 --cells 200 --fea-voxel 2 --sigma-bar 8 "
+                                    "--load-directions 4 -o " + out.string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("load directions     0 deg:"), std::string::npos) << r.output;
+  const nlohmann::json m = nlohmann::json::parse(readFile(out / "metrics.json"));
+  EXPECT_EQ(m["options"]["load_directions"], 4);
+  for (const char* part : {"optimized", "uniform_thickness"}) {
+    const nlohmann::json& figures = m[part];
+    const nlohmann::json& directions = figures["fea"]["directions"];
+    ASSERT_EQ(directions.size(), 4u) << part;
+    double peak = 0, weakest = 1e300;
+    for (std::size_t k = 0; k < 4; ++k) {
+      EXPECT_DOUBLE_EQ(directions[k]["angle_deg"].get<double>(), 45.0 * double(k)) << part;
+      peak = std::max(peak, directions[k]["peak_von_mises_mpa"].get<double>());
+      weakest = std::min(weakest, directions[k]["stiffness_n_per_mm"].get<double>());
+    }
+    EXPECT_DOUBLE_EQ(figures["peak_von_mises_mpa"].get<double>(), peak) << part;
+    EXPECT_DOUBLE_EQ(figures["stiffness_n_per_mm"].get<double>(), weakest) << part;
+  }
+  // The loop stopped on the envelope: no direction is above sigma_bar outside the contact zones.
+  EXPECT_TRUE(m["structural"]["risky_set_empty"].get<bool>());
+  EXPECT_LE(m["optimized"]["peak_von_mises_mpa"].get<double>(), 8.0);
+  EXPECT_GE(m["halves"]["pins_per_seam"][0].get<int>(), 2);
+  EXPECT_GE(m["halves"]["pins_per_seam"][1].get<int>(), 2);
 }

@@ -163,10 +163,15 @@ TEST(CliFea, three_point_bending_of_the_forearm_shell_writes_vdb_ply_and_metrics
 // The preset itself, as a user runs it: the deflection under the load (compliance / F: the mean of
 // the displacement over the uniformly loaded patch) against a simply supported beam over the
 // preset's own span. Rollers, not a clamp: the old pinned patch deflected the rod less than half.
-void expectPresetMatchesBeamTheory(const std::string& name, double r_out, double r_in) {
+//
+// Turned about the limb axis by direction_deg (45: off the grid axes), the rig's supports hold both
+// components across the limb on their lines; turning about a line still moves it only along the limb,
+// so the beam is still simply supported.
+void expectPresetMatchesBeamTheory(const std::string& name, double r_out, double r_in, double direction_deg = 0) {
   const auto dir = scratchDir("cli_fea_preset_" + name + "_" + std::to_string(::getpid()));
   const auto mesh = tubeObj(dir, name + ".obj", r_out, r_in, 250);
-  const auto r = runCommand(quiet(exe() + " fea " + mesh.string() + " --three-point --voxel 1 --tolerance 1e-8 --json -o " +
+  const auto r = runCommand(quiet(exe() + " fea " + mesh.string() + " --three-point --direction-deg " +
+                                  std::to_string(direction_deg) + " --voxel 1 --tolerance 1e-8 --json -o " +
                                   (dir / "out").string()));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const auto m = nlohmann::json::parse(r.output);
@@ -176,9 +181,20 @@ void expectPresetMatchesBeamTheory(const std::string& name, double r_out, double
   const double E = m["material"]["youngs_modulus_mpa"].get<double>(), nu = m["material"]["poisson_ratio"].get<double>();
   const double theory = simplySupportedDeflection(F, L, r_out, r_in, E, nu);
   const double fe = m["results"]["compliance_nmm"].get<double>() / F;
-  std::printf("%s r = %g/%g mm, span %.1f mm, %g N: beam theory %.5f mm, FE %.5f mm (%+.2f %%)\n", name.c_str(), r_out,
-              r_in, L, F, theory, fe, 100 * (fe / theory - 1));
+  std::printf("%s r = %g/%g mm, rig at %g deg, span %.1f mm, %g N: beam theory %.5f mm, FE %.5f mm (%+.2f %%)\n",
+              name.c_str(), r_out, r_in, direction_deg, L, F, theory, fe, 100 * (fe / theory - 1));
   EXPECT_NEAR(fe / theory, 1.0, 0.05);
+  if (direction_deg == 45) {
+    // The load along -(0.707, 0.707)... rotated from +y about +z by 45 degrees: (-0.707, 0.707, 0).
+    EXPECT_FALSE(tp["grid_aligned"].get<bool>());
+    EXPECT_NEAR(tp["direction"][0].get<double>(), -std::sqrt(0.5), 1e-9);
+    EXPECT_NEAR(tp["direction"][1].get<double>(), std::sqrt(0.5), 1e-9);
+    EXPECT_NEAR(m["load_case"]["regions"][2]["force_n"][0].get<double>(), F * std::sqrt(0.5), 1e-9);
+    EXPECT_EQ(tp["pins"][0]["held"], "z");
+    EXPECT_EQ(m["load_case"]["regions"][0]["kind"], "held xy");
+    EXPECT_EQ(m["load_case"]["regions"][1]["kind"], "held xy");
+    return;
+  }
   // The extra constraints are single nodes on the supports' lowest line, holding what rollers leave free.
   EXPECT_EQ(tp["pins"][0]["held"], "xz");
   EXPECT_EQ(tp["pins"][1]["held"], "x");
@@ -192,6 +208,11 @@ TEST(CliFea, three_point_preset_on_a_solid_rod_deflects_as_a_simply_supported_be
 
 TEST(CliFea, three_point_preset_on_a_thick_tube_deflects_as_a_simply_supported_beam) {
   expectPresetMatchesBeamTheory("tube", 20, 13);
+}
+
+TEST(CliFea, three_point_preset_turned_off_the_grid_axes_still_deflects_as_a_simply_supported_beam) {
+  expectPresetMatchesBeamTheory("rod45", 15, 0, 45);
+  expectPresetMatchesBeamTheory("tube45", 20, 13, 45);
 }
 
 TEST(CliFea, json_cantilever_deflects_as_a_timoshenko_beam) {

@@ -145,3 +145,65 @@ TEST(AssemblyAnalysis, halves_without_pins_are_refused_as_not_held) {
     EXPECT_NE(std::string(e.what()).find("two halves joined at 0 pins"), std::string::npos) << e.what();
   }
 }
+
+TEST(CastAnalysisDirections, the_rig_from_four_directions_gives_their_envelope_on_one_hierarchy) {
+  // The thick tube of the beam test in the rig turned about its axis to 0, 45, 90 and 135 degrees
+  // (CastAnalysisOptions::load_directions 4). In one piece the round tube is the same beam in every
+  // direction: the four stiffnesses agree within 5 % (the voxels' staircase differs at 45 degrees).
+  // As the printed halves (plane y = 0, seams at +-x) they do not: at 0 degrees the seams lie on the
+  // neutral plane, at 90 degrees on the outermost fibres.
+  const fea::VoxelGrid tube = tubeVoxels(10, 6, 250, 1);
+  CastAnalysisOptions four = rig();
+  four.load_directions = 4;
+  const CastAnalysis a = analyzeCast(tube, four);
+  ASSERT_EQ(a.directions.size(), 4u);
+  double peak = 0, weakest = 1e300, slowest = 0;
+  int iterations = 0;
+  for (std::size_t k = 0; k < 4; ++k) {
+    const auto& d = a.directions[k];
+    std::printf("one piece at %g deg: load direction (%.3f, %.3f, %.3f), %.2f MPa, %.1f N/mm, %d iterations\n", d.angle_deg,
+                d.load_direction.x(), d.load_direction.y(), d.load_direction.z(), d.peak_von_mises_mpa, d.stiffness_n_per_mm,
+                d.fea_iterations);
+    EXPECT_DOUBLE_EQ(d.angle_deg, 45.0 * double(k));
+    // +y turned about +z by the angle.
+    const double angle = d.angle_deg * std::acos(-1.0) / 180;
+    EXPECT_NEAR(d.load_direction.x(), -std::sin(angle), 1e-9);
+    EXPECT_NEAR(d.load_direction.y(), std::cos(angle), 1e-9);
+    peak = std::max(peak, d.peak_von_mises_mpa);
+    weakest = std::min(weakest, d.stiffness_n_per_mm);
+    slowest = std::max(slowest, d.stiffness_n_per_mm);
+    iterations += d.fea_iterations;
+  }
+  EXPECT_DOUBLE_EQ(a.peak_von_mises_mpa, peak);
+  EXPECT_DOUBLE_EQ(a.stiffness_n_per_mm, weakest);
+  EXPECT_EQ(a.fea_iterations, iterations);
+  EXPECT_LT(slowest / weakest, 1.05);
+  // The first direction is the preset itself: the same figures as a one-direction analysis.
+  const CastAnalysis one = analyzeCast(tube, rig());
+  EXPECT_DOUBLE_EQ(one.directions.at(0).stiffness_n_per_mm, a.directions[0].stiffness_n_per_mm);
+  EXPECT_DOUBLE_EQ(one.peak_von_mises_mpa, a.directions[0].peak_von_mises_mpa);
+  // The envelope covers every direction's stress voxel by voxel.
+  for (std::size_t e = 0; e < one.von_mises_mpa.size(); ++e)
+    if (!one.contact_zone[e] && !a.contact_zone[e]) ASSERT_GE(a.von_mises_mpa[e], one.von_mises_mpa[e]);
+
+  CastAnalysisOptions printed = four;
+  printed.assembly = tubeSeam(10, {65, 125, 185});
+  const CastAnalysis halves = analyzeCast(tube, printed);
+  ASSERT_EQ(halves.directions.size(), 4u);
+  for (const auto& d : halves.directions)
+    std::printf("assembly at %g deg: %.2f MPa, %.1f N/mm, %d iterations\n", d.angle_deg, d.peak_von_mises_mpa,
+                d.stiffness_n_per_mm, d.fea_iterations);
+  EXPECT_GT(halves.directions[2].stiffness_n_per_mm, 1.1 * halves.directions[0].stiffness_n_per_mm);
+  for (std::size_t k = 0; k < 4; ++k) EXPECT_LT(halves.directions[k].stiffness_n_per_mm, a.directions[k].stiffness_n_per_mm);
+}
+
+TEST(CastAnalysisDirections, are_refused_out_of_range_or_with_a_load_case) {
+  CastAnalysisOptions o = rig();
+  o.load_directions = 0;
+  EXPECT_THROW(validate(o, "fea"), InputError);
+  o.load_directions = 13;
+  EXPECT_THROW(validate(o, "fea"), InputError);
+  o.load_directions = 4;
+  o.load_case = fea::LoadCaseSpec{};
+  EXPECT_THROW(validate(o, "fea"), InputError);
+}

@@ -264,6 +264,20 @@ TEST(ViewScene, a_design_folder_has_every_field_and_the_solid_carries_the_thickn
   EXPECT_GT(stress.range_max, 0.3 * stress.max);
   ASSERT_TRUE(scene.pattern);
   EXPECT_EQ(scene.pattern->cells, 200u);
+  // The loaded direction: the rig's arrows (one direction, the preset's: the load on +y at mid-length,
+  // the supports under it), a plain part of the stress field with their own layer.
+  ASSERT_EQ(stress.parts.size(), 2u);
+  const FieldPart& arrows = stress.parts[1];
+  EXPECT_TRUE(arrows.plain);
+  const Layer& rig = scene.layers.at(arrows.layer);
+  EXPECT_EQ(rig.name, "rig");
+  ASSERT_EQ(rig.mesh.vertexCount(), 3u * (2 + 3 * 16));  // three arrows of 16 sides
+  const Eigen::Vector3d load_tip = rig.mesh.positions[0];
+  const Eigen::Vector3d support_tip = rig.mesh.positions[2 + 3 * 16];
+  const Eigen::Vector3d load_tail = rig.mesh.positions[1 + 3 * 16];
+  EXPECT_GT(load_tip.y(), support_tip.y() + 30);   // pressing on the front, the supports under the back
+  EXPECT_GT(load_tail.y(), load_tip.y() + 40);     // the arrow comes from +y
+  EXPECT_NEAR(load_tail.x(), load_tip.x(), 1e-9);
 }
 
 }  // namespace
