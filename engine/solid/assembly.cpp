@@ -27,7 +27,62 @@ void forEachCorner(const fea::IntCoord& v, F&& f) {
   for (int c = 0; c < 8; ++c) f(nodeKey(v[0] + (c & 1), v[1] + ((c >> 1) & 1), v[2] + ((c >> 2) & 1)));
 }
 
+/// The side of the plane of each voxel: 0 (A, height >= 0) or 1 (B).
+std::vector<uint32_t> sideOfPlane(const fea::VoxelGrid& grid, const AssemblySeam& seam) {
+  const Vec3 n = seam.plane_normal.normalized();
+  std::vector<uint32_t> side(grid.voxels.size());
+  for (std::size_t v = 0; v < side.size(); ++v) side[v] = n.dot(voxelCentre(grid, grid.voxels[v]) - seam.plane_point) >= 0 ? 0 : 1;
+  return side;
+}
+
 }  // namespace
+
+std::vector<uint32_t> halfOfEachVoxel(const fea::VoxelGrid& grid, const AssemblySeam& seam) {
+  std::vector<uint32_t> half = sideOfPlane(grid, seam);
+  // The pieces of each side: voxels sharing a node (one of the 26 neighbours) on the same side.
+  const std::size_t M = grid.voxels.size();
+  std::vector<std::pair<uint64_t, uint32_t>> sorted(M);
+  for (std::size_t v = 0; v < M; ++v) {
+    const auto& c = grid.voxels[v];
+    sorted[v] = {nodeKey(c[0], c[1], c[2]), uint32_t(v)};
+  }
+  std::sort(sorted.begin(), sorted.end());
+  auto find = [&](int32_t x, int32_t y, int32_t z) -> int64_t {
+    const uint64_t key = nodeKey(x, y, z);
+    const auto it = std::lower_bound(sorted.begin(), sorted.end(), std::make_pair(key, uint32_t(0)));
+    return it != sorted.end() && it->first == key ? int64_t(it->second) : -1;
+  };
+  std::vector<uint32_t> parent(M);
+  for (std::size_t v = 0; v < M; ++v) parent[v] = uint32_t(v);
+  auto root = [&](uint32_t v) {
+    while (parent[v] != v) v = parent[v] = parent[parent[v]];
+    return v;
+  };
+  for (std::size_t v = 0; v < M; ++v) {
+    const auto& c = grid.voxels[v];
+    // Half of the 26 neighbours (the other half finds this voxel).
+    for (int dz = 0; dz <= 1; ++dz)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          if (dz == 0 && (dy < 0 || (dy == 0 && dx <= 0))) continue;
+          const int64_t w = find(c[0] + dx, c[1] + dy, c[2] + dz);
+          if (w < 0 || half[std::size_t(w)] != half[v]) continue;
+          const uint32_t a = root(uint32_t(v)), b = root(uint32_t(w));
+          if (a != b) parent[std::max(a, b)] = std::min(a, b);
+        }
+  }
+  // Each side's largest piece stays (ties: the lowest root); the others change sides.
+  std::vector<std::size_t> size(M, 0);
+  for (std::size_t v = 0; v < M; ++v) ++size[root(uint32_t(v))];
+  uint32_t largest[2] = {0, 0};
+  std::size_t largest_size[2] = {0, 0};
+  for (std::size_t v = 0; v < M; ++v)
+    if (parent[v] == v && size[v] > largest_size[half[v]]) largest_size[half[v]] = size[v], largest[half[v]] = uint32_t(v);
+  std::vector<uint32_t> side = half;
+  for (std::size_t v = 0; v < M; ++v)
+    if (root(uint32_t(v)) != largest[side[v]]) half[v] = 1 - side[v];
+  return half;
+}
 
 AssemblySeam assemblySeam(const mesh::LimbAxis& axis, const SplitOptions& split, const std::vector<FixingSite>& sites) {
   validate(split, "SplitOptions");
@@ -57,6 +112,9 @@ SeparatedHalves separateHalves(const fea::VoxelGrid& grid, const AssemblySeam& s
     height[v] = n.dot(voxelCentre(grid, grid.voxels[v]) - p);
     if (std::abs(height[v]) <= h) near.push_back(v);
   }
+  // The half of each voxel; only the voxels near the plane can touch the other half (a piece that
+  // changed sides touches nothing of its new half's other side).
+  const std::vector<uint32_t> half = halfOfEachVoxel(grid, seam);
 
   // Each pin's axis: along n through the middle of the wall at its seam point.
   struct PinAxis {
@@ -101,13 +159,13 @@ SeparatedHalves separateHalves(const fea::VoxelGrid& grid, const AssemblySeam& s
   // The nodes of half A's voxels near the plane.
   std::vector<uint64_t> a_nodes;
   for (std::size_t v = 0; v < M; ++v)
-    if (height[v] >= 0 && height[v] <= near_plane) forEachCorner(grid.voxels[v], [&](uint64_t k) { a_nodes.push_back(k); });
+    if (half[v] == 0 && std::abs(height[v]) <= near_plane) forEachCorner(grid.voxels[v], [&](uint64_t k) { a_nodes.push_back(k); });
   std::sort(a_nodes.begin(), a_nodes.end());
   a_nodes.erase(std::unique(a_nodes.begin(), a_nodes.end()), a_nodes.end());
 
   std::vector<char> remove(M, 0);
   for (std::size_t v = 0; v < M; ++v) {
-    if (height[v] >= 0 || height[v] < -near_plane) continue;
+    if (half[v] == 0 || std::abs(height[v]) > near_plane) continue;
     bool touches_a = false;
     forEachCorner(grid.voxels[v], [&](uint64_t k) { touches_a = touches_a || std::binary_search(a_nodes.begin(), a_nodes.end(), k); });
     if (!touches_a) continue;
@@ -131,50 +189,38 @@ SeparatedHalves separateHalves(const fea::VoxelGrid& grid, const AssemblySeam& s
     if (remove[v]) continue;
     out.grid.voxels.push_back(grid.voxels[v]);
     if (scaled) out.grid.youngs_scale.push_back(grid.youngs_scale[v]);
-    ++(height[v] >= 0 ? out.voxels_a : out.voxels_b);
+    out.half.push_back(half[v]);
+    ++(half[v] == 0 ? out.voxels_a : out.voxels_b);
   }
   return out;
 }
 
 fea::VoxelGrid singleHalf(const fea::VoxelGrid& grid, const AssemblySeam& seam, char half) {
   if (half != 'A' && half != 'B') throw InputError(std::string("single half: half = '") + half + "' must be 'A' or 'B'");
-  const Vec3 n = seam.plane_normal.normalized();
+  const std::vector<uint32_t> halves = halfOfEachVoxel(grid, seam);
   fea::VoxelGrid out;
   out.origin_mm = grid.origin_mm;
   out.voxel_size_mm = grid.voxel_size_mm;
   const bool scaled = !grid.youngs_scale.empty();
   for (std::size_t v = 0; v < grid.voxels.size(); ++v) {
-    const bool on_a = n.dot(voxelCentre(grid, grid.voxels[v]) - seam.plane_point) >= 0;
-    if (on_a != (half == 'A')) continue;
+    if ((halves[v] == 0) != (half == 'A')) continue;
     out.voxels.push_back(grid.voxels[v]);
     if (scaled) out.youngs_scale.push_back(grid.youngs_scale[v]);
   }
   return out;
 }
 
-std::vector<uint32_t> halfOfEachVoxel(const fea::VoxelGrid& grid, const AssemblySeam& seam) {
-  const Vec3 n = seam.plane_normal.normalized();
-  std::vector<uint32_t> body(grid.voxels.size());
-  for (std::size_t v = 0; v < body.size(); ++v) body[v] = n.dot(voxelCentre(grid, grid.voxels[v]) - seam.plane_point) >= 0 ? 0 : 1;
-  return body;
-}
-
-std::vector<char> jointElements(const fea::HexLevel& level, const AssemblySeam& seam) {
-  const Vec3 n = seam.plane_normal.normalized();
+std::vector<char> jointElements(const fea::HexLevel& level, const std::vector<uint32_t>& element_half) {
   const std::size_t M = level.elementCount(), N = level.nodeCount();
-  std::vector<char> on_a(M);
-  for (std::size_t e = 0; e < M; ++e) {
-    const auto& v = level.element_coords[e];
-    const Vec3 c = level.origin_mm + level.element_size_mm * Vec3(v[0] + 0.5, v[1] + 0.5, v[2] + 0.5);
-    on_a[e] = n.dot(c - seam.plane_point) >= 0;
-  }
+  if (element_half.size() != M)
+    throw InputError("joint elements: " + std::to_string(element_half.size()) + " halves for " + std::to_string(M) + " elements");
   std::vector<char> node_on_a(N, 0);
   for (std::size_t e = 0; e < M; ++e)
-    if (on_a[e])
+    if (element_half[e] == 0)
       for (int c = 0; c < 8; ++c) node_on_a[level.element_nodes[8 * e + std::size_t(c)]] = 1;
   std::vector<char> joint(M, 0);
   for (std::size_t e = 0; e < M; ++e)
-    if (!on_a[e])
+    if (element_half[e] != 0)
       for (int c = 0; c < 8; ++c) joint[e] = joint[e] || node_on_a[level.element_nodes[8 * e + std::size_t(c)]];
   return joint;
 }

@@ -48,7 +48,10 @@ struct SeparatedHalves {
   std::size_t joint_voxels = 0;   ///< voxels of half B kept at the pins (bonded to half A)
   std::size_t pins_joined = 0;    ///< pins with at least one joint voxel
   std::size_t pins_missed = 0;    ///< pins that found no wall around their seam point in the grid
-  std::size_t voxels_a = 0, voxels_b = 0;  ///< of the returned grid on each side of the plane
+  std::size_t voxels_a = 0, voxels_b = 0;  ///< of the returned grid on each half
+  /// Per voxel of `grid`: its half (halfOfEachVoxel of the input: 0 A, 1 B), for
+  /// ElasticitySolverOptions::element_body and jointElements.
+  std::vector<uint32_t> half;
 };
 
 /// Cuts `grid` along the seam's plane and bridges the cut at the pins (see above). A pin's axis goes
@@ -58,16 +61,18 @@ struct SeparatedHalves {
 /// axis, so a pin always has at least one column of voxels.
 SeparatedHalves separateHalves(const fea::VoxelGrid& grid, const AssemblySeam& seam);
 
-/// The voxels of one half of `grid` ('A': the plane's positive side, 'B': the negative side), for
-/// analysing a single half.
+/// The voxels of one half of `grid` (halfOfEachVoxel: 'A' 0, 'B' 1), for analysing a single half.
 fea::VoxelGrid singleHalf(const fea::VoxelGrid& grid, const AssemblySeam& seam, char half);
 
-/// Per voxel of `grid`: 0 on half A (the plane's positive side), 1 on half B: the bodies of
-/// fea::ElasticitySolverOptions::element_body.
+/// Per voxel of `grid`: 0 on half A, 1 on half B: the side of the plane (A positive), except for a
+/// piece the plane cuts off from its side's body (its voxels share no node with the rest of that
+/// side, and it is not that side's largest piece), which belongs to the other half, as in splitCast
+/// (SplitResult::moved_pieces). The bodies of fea::ElasticitySolverOptions::element_body.
 std::vector<uint32_t> halfOfEachVoxel(const fea::VoxelGrid& grid, const AssemblySeam& seam);
 
-/// Per element of `level`: 1 where the element is on half B and shares a node with an element on
-/// half A (after separateHalves: the pins' joints), else 0.
-std::vector<char> jointElements(const fea::HexLevel& level, const AssemblySeam& seam);
+/// Per element of `level` (whose half is `element_half`, halfOfEachVoxel of its grid): 1 where the
+/// element is on half B and shares a node with an element on half A (after separateHalves: the pins'
+/// joints), else 0.
+std::vector<char> jointElements(const fea::HexLevel& level, const std::vector<uint32_t>& element_half);
 
 }  // namespace castforge::solid

@@ -123,9 +123,11 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
   fea::checkSolveMemory(grid.voxels.size(), grid.voxel_size_mm, "cast solid");  // before the hierarchy is built
   CastAnalysis a;
   Timer t;
+  std::vector<uint32_t> element_half;  // the assembly: each voxel's half (the solver's bodies)
   if (options.assembly) {
     SeparatedHalves halves = separateHalves(grid, *options.assembly);
     grid = std::move(halves.grid);
+    element_half = std::move(halves.half);
     a.assembly = true;
     a.gap_voxels = halves.gap_voxels;
     a.joint_voxels = halves.joint_voxels;
@@ -169,6 +171,15 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
       if (c.force_n.squaredNorm() > 0 || c.held_dofs > 0 || check.unsupported.size() >= check.components)
         throw InputError("cast solid under " + loaded_by + ": " + check.message());
     for (const auto& c : check.unsupported) a.dropped_voxels += c.elements.size();
+    if (!element_half.empty()) {
+      std::vector<char> dropped(element_half.size(), 0);
+      for (const auto& c : check.unsupported)
+        for (const uint32_t e : c.elements) dropped[e] = 1;
+      std::vector<uint32_t> kept;
+      for (std::size_t e = 0; e < element_half.size(); ++e)
+        if (!dropped[e]) kept.push_back(element_half[e]);
+      element_half = std::move(kept);
+    }
     grid = fea::withoutUnsupported(grid, check);
     a.level = fea::buildHexLevel(grid);
     buildLoads();
@@ -183,7 +194,7 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
   // The joints' zone (the assembly): the same for every direction.
   std::vector<char> near_joint;
   if (a.assembly) {
-    const std::vector<char> joint = jointElements(a.level, *options.assembly);
+    const std::vector<char> joint = jointElements(a.level, element_half);
     std::vector<char> seeds(a.level.nodeCount(), 0);
     for (std::size_t e = 0; e < joint.size(); ++e)
       if (joint[e])
@@ -194,7 +205,7 @@ CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options
   t = Timer();
   fea::ElasticitySolverOptions solver_options = options.solver;
   // The halves' own motions for the preconditioner: the multigrid alone glues them (docs/fea-solver.md "Bodies").
-  if (a.assembly) solver_options.element_body = halfOfEachVoxel(grid, *options.assembly);
+  if (a.assembly) solver_options.element_body = element_half;
   // One solver, so one hierarchy, for every direction: a direction's own supports rebuild only the
   // operators that depend on them (ElasticitySolver::solve).
   fea::ElasticitySolver solver(grid, options.material, solver_options);

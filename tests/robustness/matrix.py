@@ -2,7 +2,8 @@
 """The robustness matrix of issue 16: castforge design on every input we have, and whether each cast
 closes.
 
-    tests/robustness/matrix.py [--exe build/castforge] [--reduced] [--check] [--out DIR] [--only LABEL_PREFIX]
+    tests/robustness/matrix.py [--exe build/castforge] [--reduced] [--check] [--out DIR] [--only LABEL_PREFIX,...]
+                               [--design-args "--load-directions 4"]
 
 Rows: the samples (forearm, lower-leg, neck, wrist) at input.sample_seed 0, 1 and 2, the real scans in
 ../shared/data (lower-leg-ampscan.stl, lower-leg-openlimb-mean-skin.stl; skipped with a message when
@@ -12,7 +13,8 @@ code, whether both halves are closed and manifold (castforge info), the pins on 
 slots on each half and whether every (half, seam, end) has one, the uniform baseline's coverage
 difference, E_T optimized vs uniform, the peak stress of the assembly (the two halves joined at the
 pins, docs/structural.md "The assembly") against sigma_bar, the stiffness of the assembly against
-that of the same solid in one piece, and the time.
+that of the same solid in one piece, and the time. --design-args: more flags for every row's
+`castforge design` (e.g. the rig from four directions).
 
 --reduced: about 20k triangles and 200 cells, 2 mm FEA voxels (the CI test; the lower leg at seed 0
 keeps 1 mm: the 330 mm leg at 1 mm is an ordinary case). --check: exit 1 unless
@@ -49,7 +51,7 @@ def info(exe, path):
     return json.loads(r.stdout)
 
 
-def run_row(exe, label, kind, what, seed, size, scratch, reduced):
+def run_row(exe, label, kind, what, seed, size, scratch, reduced, extra):
     out = os.path.join(scratch, label.replace(" ", "_").replace("/", "_").replace("(", "").replace(")", ""))
     if kind == "sample":
         job = out + ".json"
@@ -78,7 +80,7 @@ def run_row(exe, label, kind, what, seed, size, scratch, reduced):
                     g.write(line)
         args = [exe, "design", "--mesh", metres, "--body-part", "forearm", "--thermal", "synthetic"] + size
     start = time.time()
-    r = subprocess.run(args + ["-o", out], capture_output=True, text=True)
+    r = subprocess.run(args + extra + ["-o", out], capture_output=True, text=True)
     row = {"label": label, "exit": r.returncode, "seconds": time.time() - start, "stderr": r.stderr[-2000:]}
     if r.returncode != 0:
         return row
@@ -145,15 +147,16 @@ def main():
     p.add_argument("--reduced", action="store_true")
     p.add_argument("--check", action="store_true")
     p.add_argument("--out")
-    p.add_argument("--only", help="run only the rows whose label starts with this")
+    p.add_argument("--only", help="run only the rows whose label starts with one of these (comma-separated)")
+    p.add_argument("--design-args", default="", help="more flags for every castforge design run")
     a = p.parse_args()
     scratch = a.out or tempfile.mkdtemp(prefix="castforge-robustness-")
     os.makedirs(scratch, exist_ok=True)
     results = []
     for label, kind, what, seed, size in rows(a.reduced):
-        if a.only and not label.startswith(a.only):
+        if a.only and not any(label.startswith(prefix) for prefix in a.only.split(",")):
             continue
-        row = run_row(a.exe, label, kind, what, seed, size, scratch, a.reduced)
+        row = run_row(a.exe, label, kind, what, seed, size, scratch, a.reduced, a.design_args.split())
         if row is None:
             print(f"skipping {label}: ../shared/data is absent (a user's clone has no shared test meshes)", flush=True)
             continue

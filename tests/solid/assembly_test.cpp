@@ -69,13 +69,13 @@ TEST(SeparateHalves, cuts_the_tube_along_the_plane_and_bridges_the_cut_only_at_t
   EXPECT_LE(s.joint_voxels, 6u * 9);
   // After the cut, the only elements of half B that share a node with half A are the joints.
   const fea::HexLevel level = fea::buildHexLevel(s.grid);
-  const std::vector<char> joint = jointElements(level, seam);
+  const std::vector<char> joint = jointElements(level, s.half);
   std::size_t joined = 0;
   for (const char j : joint) joined += j != 0;
   EXPECT_EQ(joined, s.joint_voxels);
   // Without pins the cut is complete: no element of B touches A.
   const SeparatedHalves apart = separateHalves(tube, tubeSeam(30, {}));
-  const std::vector<char> none = jointElements(fea::buildHexLevel(apart.grid), seam);
+  const std::vector<char> none = jointElements(fea::buildHexLevel(apart.grid), apart.half);
   for (const char j : none) ASSERT_EQ(j, 0);
 }
 
@@ -206,4 +206,40 @@ TEST(CastAnalysisDirections, are_refused_out_of_range_or_with_a_load_case) {
   o.load_directions = 4;
   o.load_case = fea::LoadCaseSpec{};
   EXPECT_THROW(validate(o, "fea"), InputError);
+}
+
+TEST(HalfOfEachVoxel, gives_a_piece_the_plane_cuts_off_its_side_to_the_other_half) {
+  // A tube (inner radius 30, wall 4 mm, split by y = 0) with a knob on half B's wall that rises 2 mm
+  // across the plane, away from half A's wall: the knob's top is on A's side of the plane but
+  // touches nothing of A, so it belongs to B (as splitCast gives it to B: SplitResult::moved_pieces).
+  fea::VoxelGrid g = tubeVoxels(30, 4, 120, 1);
+  const std::size_t tube = g.voxels.size();
+  // Voxel centres x = -35 + i + 0.5, y = -35 + j + 0.5: a bridge from the wall at x 33.5 to 36.5 at
+  // y -2.5 and -1.5, and the knob at x 36.5 to 38.5 from y -0.5 up to 1.5.
+  for (int k = 50; k <= 52; ++k) {
+    for (int i = 68; i <= 71; ++i)
+      for (int j = 32; j <= 33; ++j) g.voxels.push_back({i, j, k});
+    for (int i = 71; i <= 73; ++i)
+      for (int j = 34; j <= 36; ++j) g.voxels.push_back({i, j, k});
+  }
+  const AssemblySeam seam = tubeSeam(30, {30, 60, 90});
+  const std::vector<uint32_t> half = halfOfEachVoxel(g, seam);
+  std::size_t knob_top = 0;
+  for (std::size_t v = 0; v < g.voxels.size(); ++v) {
+    const double y = g.origin_mm.y() + (g.voxels[v][1] + 0.5) * g.voxel_size_mm;
+    if (v >= tube && y > 0) {
+      EXPECT_EQ(half[v], 1u) << "the knob's top is half B's";
+      ++knob_top;
+    } else {
+      ASSERT_EQ(half[v], y >= 0 ? 0u : 1u) << "voxel " << v;
+    }
+  }
+  EXPECT_EQ(knob_top, 3u * 3 * 2);
+  // The cut treats it so: no gap is cut under the knob's top, and it counts on B.
+  const SeparatedHalves plain = separateHalves(tubeVoxels(30, 4, 120, 1), seam);
+  const SeparatedHalves knobbed = separateHalves(g, seam);
+  EXPECT_EQ(knobbed.gap_voxels, plain.gap_voxels);
+  EXPECT_EQ(knobbed.voxels_a, plain.voxels_a);
+  EXPECT_EQ(knobbed.voxels_b, plain.voxels_b + (g.voxels.size() - tube));
+  EXPECT_EQ(singleHalf(g, seam, 'B').voxels.size(), knobbed.voxels_b + knobbed.gap_voxels);
 }
