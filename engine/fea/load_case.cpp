@@ -318,6 +318,33 @@ void requireNonEmpty(const std::vector<const ExposedFace*>& patch, const std::st
   throw InputError(s.str());
 }
 
+/// Half the width along the axis of a support's contact: at least one voxel row (a roller's line).
+double supportHalfWidth(const ThreePointBending& tp, double voxel_mm) {
+  return 0.5 * std::max(tp.support_width_mm, voxel_mm) * (1 + 1e-9);
+}
+
+/// "(x, y, z)" to three decimals, for messages about directions.
+std::string roundedVector(const Vec3& v) {
+  return "(" + formatNumber(std::round(v.x() * 1000) / 1000) + ", " + formatNumber(std::round(v.y() * 1000) / 1000) + ", " +
+         formatNumber(std::round(v.z() * 1000) / 1000) + ")";
+}
+
+/// The node of `patch`'s faces nearest `centre` (ties: the lowest index): where the preset's single
+/// extra constraints go.
+uint32_t nearestPatchNode(const HexLevel& level, const std::vector<const ExposedFace*>& patch, const Vec3& centre) {
+  uint32_t best = kNone;
+  double best_d2 = std::numeric_limits<double>::infinity();
+  for (const ExposedFace* f : patch)
+    for (uint32_t n : f->nodes) {
+      const double d2 = (nodePosition(level, n) - centre).squaredNorm();
+      if (d2 < best_d2 || (d2 == best_d2 && n < best)) {
+        best_d2 = d2;
+        best = n;
+      }
+    }
+  return best;
+}
+
 /// The 3-point preset turned off the grid axes (ThreePointBending::direction_deg; t.direction = d,
 /// its supports' and load's positions along the axis set): patches seen from +d and -d in columns
 /// along d, supports holding both components across the limb (no grid axis is normal to the rig).
@@ -344,19 +371,17 @@ void applyRotatedThreePoint(const HexLevel& level, const LoadCaseSpec& spec, con
     std::sort(out.begin(), out.end());  // face order (deterministic, as the grid-aligned patches)
     return out;
   };
-  const double support_half_width = 0.5 * std::max(tp.support_width_mm, h) * (1 + 1e-9);
+  const double support_half_width = supportHalfWidth(tp, h);
   const auto support_1 = patch(t.support_s_mm[0], -1, support_half_width);
   const auto support_2 = patch(t.support_s_mm[1], -1, support_half_width);
   const auto load = patch(t.load_s_mm, 1, 0.5 * tp.patch_width_mm);
-  std::ostringstream dir;
-  dir << "(" << formatNumber(std::round(d.x() * 1000) / 1000) << ", " << formatNumber(std::round(d.y() * 1000) / 1000)
-      << ", " << formatNumber(std::round(d.z() * 1000) / 1000) << ")";
+  const std::string dir = roundedVector(d);
   requireNonEmpty(support_1, spec.source, "three_point_bending support_1",
-                  "the side facing -" + dir.str() + " at s = " + formatNumber(t.support_s_mm[0]) + " mm", level);
+                  "the side facing -" + dir + " at s = " + formatNumber(t.support_s_mm[0]) + " mm", level);
   requireNonEmpty(support_2, spec.source, "three_point_bending support_2",
-                  "the side facing -" + dir.str() + " at s = " + formatNumber(t.support_s_mm[1]) + " mm", level);
+                  "the side facing -" + dir + " at s = " + formatNumber(t.support_s_mm[1]) + " mm", level);
   requireNonEmpty(load, spec.source, "three_point_bending load",
-                  "the side facing " + dir.str() + " at s = " + formatNumber(t.load_s_mm) + " mm", level);
+                  "the side facing " + dir + " at s = " + formatNumber(t.load_s_mm) + " mm", level);
   // No grid axis is normal to the rig, so a support line cannot hold that component alone: it holds
   // both components across the limb (a line that does not slip round the limb either). Turning about
   // the line moves its nodes along the limb, which stays free, so the part is still simply supported;
@@ -366,13 +391,7 @@ void applyRotatedThreePoint(const HexLevel& level, const LoadCaseSpec& spec, con
   const uint8_t transverse = uint8_t(kHoldAll & ~(1 << axial));
   const RegionReport r1 = applier.apply(support_1, "support_1", transverse, Vec3::Zero(), heldName(transverse));
   applier.apply(support_2, "support_2", transverse, Vec3::Zero(), heldName(transverse));
-  uint32_t best = kNone;
-  double best_d2 = std::numeric_limits<double>::infinity();
-  for (const ExposedFace* f : support_1)
-    for (uint32_t n : f->nodes) {
-      const double d2 = (nodePosition(level, n) - r1.centroid_mm).squaredNorm();
-      if (d2 < best_d2 || (d2 == best_d2 && n < best)) best_d2 = d2, best = n;
-    }
+  const uint32_t best = nearestPatchNode(level, support_1, r1.centroid_mm);
   applier.out.fixed_mask[best] = uint8_t(applier.out.fixed_mask[best] | (1 << axial));
   t.pin_node_mm[0] = nodePosition(level, best);
   t.pin_held[0] = kAxisName[axial];
@@ -405,10 +424,8 @@ void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std:
     t.axis = mesh::principalAxisOfPoints(centres).direction;
   }
   if (std::abs(t.axis[side_axis]) > 0.5)
-    throw InputError(where + ".side = " + tp.side + ": the load must act across the limb axis, which is (" +
-                     formatNumber(std::round(t.axis.x() * 1000) / 1000) + ", " +
-                     formatNumber(std::round(t.axis.y() * 1000) / 1000) + ", " +
-                     formatNumber(std::round(t.axis.z() * 1000) / 1000) + ") here; choose a side across it");
+    throw InputError(where + ".side = " + tp.side + ": the load must act across the limb axis, which is " +
+                     roundedVector(t.axis) + " here; choose a side across it");
   // A rotated rig: the side's direction turned about the limb axis (across it first, so that the
   // angle is measured around the limb).
   Vec3 d = Vec3::Zero();
@@ -463,7 +480,7 @@ void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std:
   // A support's contact is a line across the part (a roller), at least one voxel row wide: a wide
   // support held along the rig restrains the part's turning there, and a beam on 10 mm patches
   // deflects about half of a simply supported one (tests/cli/fea_cli_test.cpp).
-  const double support_half_width = 0.5 * std::max(tp.support_width_mm, level.element_size_mm) * (1 + 1e-9);
+  const double support_half_width = supportHalfWidth(tp, level.element_size_mm);
   auto patch = [&](double centre_s, int facing, double half_width) {
     std::vector<const ExposedFace*> out;
     for (std::size_t i = 0; i < faces.size(); ++i) {
@@ -507,16 +524,7 @@ void applyThreePoint(const HexLevel& level, const LoadCaseSpec& spec, const std:
   const std::vector<const ExposedFace*>* patches[2] = {&support_1, &support_2};
   const Vec3 centres[2] = {r1.centroid_mm, r2.centroid_mm};
   for (int k = 0; k < 2; ++k) {
-    uint32_t best = kNone;
-    double best_d2 = std::numeric_limits<double>::infinity();
-    for (const ExposedFace* f : *patches[k])
-      for (uint32_t n : f->nodes) {
-        const double d2 = (nodePosition(level, n) - centres[k]).squaredNorm();
-        if (d2 < best_d2 || (d2 == best_d2 && n < best)) {
-          best_d2 = d2;
-          best = n;
-        }
-      }
+    const uint32_t best = nearestPatchNode(level, *patches[k], centres[k]);
     applier.out.fixed_mask[best] = uint8_t(applier.out.fixed_mask[best] | pin_bits[k]);
     t.pin_node_mm[k] = nodePosition(level, best);
     t.pin_held[k] = heldName(pin_bits[k]).substr(heldName(pin_bits[k]).find(' ') + 1);
