@@ -9,6 +9,7 @@
 #include <deque>
 #include <random>
 
+#include "core/checks.h"
 #include "core/error.h"
 #include "core/random.h"
 #include "mesh/closest_point.h"
@@ -24,14 +25,10 @@ CvtMethod parseCvtMethod(std::string_view text, std::string_view what) {
 }
 
 void validate(const CvtOptions& o, std::string_view path) {
-  const std::string p(path);
-  if (o.sites < 1) throw InputError(p + ".sites = " + std::to_string(o.sites) + " (must be >= 1)");
-  if (o.max_iterations < 0)
-    throw InputError(p + ".max_iterations = " + std::to_string(o.max_iterations) + " (must be >= 0)");
-  if (!(o.relative_energy_tolerance >= 0 && std::isfinite(o.relative_energy_tolerance)))
-    throw InputError(p + ".relative_energy_tolerance = " + std::to_string(o.relative_energy_tolerance) +
-                     " (must be finite and >= 0)");
-  if (o.lbfgs_memory < 1) throw InputError(p + ".lbfgs_memory = " + std::to_string(o.lbfgs_memory) + " (must be >= 1)");
+  check::atLeast(o.sites, 1, path, "sites");
+  check::atLeast(o.max_iterations, 0, path, "max_iterations");
+  check::nonNegative(o.relative_energy_tolerance, path, "relative_energy_tolerance");
+  check::atLeast(o.lbfgs_memory, 1, path, "lbfgs_memory");
 }
 
 std::vector<Eigen::Vector3d> sampleSites(const mesh::TriangleMesh& surface, std::span<const double> density, int n,

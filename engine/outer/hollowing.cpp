@@ -10,6 +10,7 @@
 #include <numbers>
 #include <unordered_map>
 
+#include "core/checks.h"
 #include "core/error.h"
 #include "mesh/cgal_bridge.h"
 #include "mesh/closest_point.h"
@@ -19,16 +20,11 @@
 namespace castforge::outer {
 
 void validate(const HollowingOptions& o, std::string_view path) {
-  const std::string p(path);
-  auto positive = [&](double v, const char* field) {
-    if (!(v > 0 && std::isfinite(v))) throw InputError(p + "." + field + " = " + std::to_string(v) + " (must be finite and > 0)");
-  };
-  positive(o.border_mm, "border_mm");
-  positive(o.min_hole_mm, "min_hole_mm");
-  positive(o.sample_spacing_mm, "sample_spacing_mm");
-  positive(o.border_piece_mm, "border_piece_mm");
-  if (!(o.keep_out_mm >= 0 && std::isfinite(o.keep_out_mm)))
-    throw InputError(p + ".keep_out_mm = " + std::to_string(o.keep_out_mm) + " (must be finite and >= 0)");
+  check::positive(o.border_mm, path, "border_mm");
+  check::positive(o.min_hole_mm, path, "min_hole_mm");
+  check::positive(o.sample_spacing_mm, path, "sample_spacing_mm");
+  check::positive(o.border_piece_mm, path, "border_piece_mm");
+  check::nonNegative(o.keep_out_mm, path, "keep_out_mm");
 }
 
 std::vector<Eigen::Vector2d> closedCubicBSpline(const std::vector<Eigen::Vector2d>& control, double spacing_mm,

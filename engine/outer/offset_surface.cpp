@@ -9,6 +9,7 @@
 #include <limits>
 #include <string>
 
+#include "core/checks.h"
 #include "core/error.h"
 #include "mesh/cgal_bridge.h"
 #include "mesh/closest_point.h"
@@ -18,11 +19,8 @@
 namespace castforge::outer {
 
 void validate(const OffsetSurfaceOptions& o, std::string_view path) {
-  const std::string p(path);
-  if (!(o.offset_mm > 0 && std::isfinite(o.offset_mm)))
-    throw InputError(p + ".offset_mm = " + std::to_string(o.offset_mm) + " (must be finite and > 0)");
-  if (o.remesh_iterations < 1)
-    throw InputError(p + ".remesh_iterations = " + std::to_string(o.remesh_iterations) + " (must be >= 1)");
+  check::positive(o.offset_mm, path, "offset_mm");
+  check::atLeast(o.remesh_iterations, 1, path, "remesh_iterations");
 }
 
 OffsetSurface offsetSurface(const mesh::TriangleMesh& region, const OffsetSurfaceOptions& o) {

@@ -51,6 +51,26 @@ void validate(const SplitOptions& o, std::string_view path) {
   check::positive(o.slot_seam_distance_mm, path, "slot_seam_distance_mm");
   check::nonNegative(o.slot_search_mm, path, "slot_search_mm");
   check::nonNegative(o.slot_rim_mm, path, "slot_rim_mm");
+  check::positive(o.tie_hole_diameter_mm, path, "tie_hole_diameter_mm");
+  check::positive(o.tie_spacing_mm, path, "tie_spacing_mm");
+  check::positive(o.tie_edge_distance_mm, path, "tie_edge_distance_mm");
+  check::nonNegative(o.tie_border_mm, path, "tie_border_mm");
+  check::nonNegative(o.tie_end_margin_mm, path, "tie_end_margin_mm");
+  if (o.fixing == SplitFixing::CableTies) {
+    if (o.tie_edge_distance_mm <= o.tie_hole_diameter_mm / 2 + o.tie_border_mm)
+      throw InputError(where(path, "tie_edge_distance_mm") + " = " + formatNumber(o.tie_edge_distance_mm) +
+                       " mm must exceed tie_hole_diameter_mm / 2 + tie_border_mm = " +
+                       formatNumber(o.tie_hole_diameter_mm / 2 + o.tie_border_mm) + " mm (the hole would open the cut edge)");
+    if (o.voxel_size_mm > o.tie_hole_diameter_mm / 4)
+      throw InputError(where(path, "voxel_size_mm") + " = " + formatNumber(o.voxel_size_mm) +
+                       " mm is too coarse for tie_hole_diameter_mm = " + formatNumber(o.tie_hole_diameter_mm) +
+                       " mm (at most a quarter of it)");
+    if (o.tie_spacing_mm <= o.tie_hole_diameter_mm + 2 * o.tie_border_mm)
+      throw InputError(where(path, "tie_spacing_mm") + " = " + formatNumber(o.tie_spacing_mm) +
+                       " mm must exceed the hole with its border on both sides (" +
+                       formatNumber(o.tie_hole_diameter_mm + 2 * o.tie_border_mm) + " mm)");
+    return;  // the pins' and slots' constraints do not apply
+  }
   const double r = o.pin_diameter_mm / 2;
   if (o.fit_clearance_mm >= r)
     throw InputError(where(path, "fit_clearance_mm") + " = " + formatNumber(o.fit_clearance_mm) +
@@ -671,7 +691,9 @@ SplitResult splitImpl(const mesh::TriangleMesh& solid, const SolidLevelSet* leve
   // densified.
   std::optional<SolidField> phi_holder;
   if (from_level_set) {
-    const double slab = std::max(L + c, options.slot_seam_distance_mm + options.slot_height_mm / 2 + options.slot_rim_mm) + 2 * h;
+    const double slab = std::max({L + c, options.slot_seam_distance_mm + options.slot_height_mm / 2 + options.slot_rim_mm,
+                                  options.tieReachMm()}) +
+                        2 * h;
     phi_holder.emplace(placementField(solid, *q_grid, n, o, slab, h, ex, in, *transform), h, ex, in);
   } else {
     phi_holder.emplace(q_grid, h, ex, in);
@@ -688,128 +710,192 @@ SplitResult splitImpl(const mesh::TriangleMesh& solid, const SolidLevelSet* leve
   tools_a.side = 1;
   tools_b.side = -1;
 
-  const FixingPlan plan = fixingPlan(t_min, t_max, options);
-  // Strap slots, first, so pins can keep clear of them: at each end, next to each seam, on each half.
-  const double search_step = std::max(h, 0.5);
-  const char* half_names = "AB";
-  std::vector<Box> slots;
-  for (int end = 0; end < 2; ++end) {
-    const double t_nominal = plan.slot_t[std::size_t(end)];
-    const double inward = end == 0 ? 1.0 : -1.0;
-    for (int seam = 0; seam < 2; ++seam)
-      for (int half = 0; half < 2; ++half) {
-        const double side = half == 0 ? 1.0 : -1.0;
-        bool placed = false;
-        for (double shift = 0; shift <= options.slot_search_mm + 1e-9 && !placed; shift += search_step) {
-          const double t = t_nominal + inward * shift;
-          if (t <= t_min || t >= t_max) break;
-          // Along a line parallel to the seam ray, offset by the slot's distance from the plane: the
-          // wall it meets lies exactly that far from the cut.
-          const Vec3 origin = axisPoint(t) + side * options.slot_seam_distance_mm * n;
-          const auto hit = wallAlong(phi, origin, seamDir(seam), ray_range, step);
-          if (!hit || hit->depth > -h) continue;
-          const Vec3 radial = (hit->point - o) - (hit->point - o).dot(d) * d;
-          if (radial.norm() < 1e-9) continue;
-          const Vec3 through = radial.normalized();
-          const Vec3 around = through.cross(d).normalized();
-          const double hw = options.slot_width_mm / 2, hh = options.slot_height_mm / 2;
-          // Solid wall under the slot's rim: at each of the 3 x 3 rim points, somewhere through the wall.
-          // The wall need not be parallel to the axis and to `around` (a tapering leg, a section off
-          // the axis): each point looks for the wall along `through`, and the box reaches as far.
-          bool solid_rim = true;
-          double drift = 0;
-          for (int a = -1; a <= 1 && solid_rim; ++a)
-            for (int b = -1; b <= 1 && solid_rim; ++b) {
-              const Vec3 p = hit->point + a * (hw + options.slot_rim_mm) * d + b * (hh + options.slot_rim_mm) * around;
-              double deepest = std::numeric_limits<double>::infinity(), at = 0;
-              for (double s = -hit->thickness; s <= hit->thickness + 1e-9; s += h / 2) {
-                const double value = phi(p + s * through);
-                if (value < deepest || (value == deepest && std::abs(s) < std::abs(at))) deepest = value, at = s;
-              }
-              if (deepest > -h) solid_rim = false;
-              drift = std::max(drift, std::abs(at));
-            }
-          if (!solid_rim) continue;
-          Eigen::Matrix3d axes;
-          axes.col(0) = d;
-          axes.col(1) = around;
-          axes.col(2) = through;
-          slots.emplace_back(hit->point, axes, Vec3(hw, hh, hit->thickness / 2 + drift + 1.0 + 2 * h));
-          result.strap_slots.push_back({hit->point, through, half_names[half], seam, end});
-          placed = true;
+  if (options.fixing == SplitFixing::CableTies) {
+    // Cable-tie perforations: pairs of holes, one on each half at tie_edge_distance from the plane,
+    // at the same place along each seam, every tie_spacing, where the wall holds both with their border.
+    const double tr = options.tie_hole_diameter_mm / 2;
+    const double lo_t = t_min + options.tie_end_margin_mm, hi_t = t_max - options.tie_end_margin_mm;
+    const int count = hi_t >= lo_t ? int(std::floor((hi_t - lo_t) / options.tie_spacing_mm)) + 1 : 0;
+    const double first = 0.5 * (lo_t + hi_t) - 0.5 * (count - 1) * options.tie_spacing_mm;
+    const double search_step = std::max(h, 0.5);
+    struct Candidate {
+      Vec3 centre, through;
+      double half_length;
+    };
+    auto holeAt = [&](double t, int seam, double side) -> std::optional<Candidate> {
+      const Vec3 origin = axisPoint(t) + side * options.tie_edge_distance_mm * n;
+      const auto hit = wallAlong(phi, origin, seamDir(seam), ray_range, step);
+      if (!hit || hit->depth > -h) return std::nullopt;
+      const Vec3 radial = (hit->point - o) - (hit->point - o).dot(d) * d;
+      if (radial.norm() < 1e-9) return std::nullopt;
+      const Vec3 through = radial.normalized();
+      const Vec3 around = through.cross(d).normalized();
+      // Solid wall on a ring of the hole's radius + border (12 points), somewhere through the wall.
+      double drift = 0;
+      for (int k = 0; k < 12; ++k) {
+        const double angle = 2 * std::numbers::pi * k / 12;
+        const Vec3 p = hit->point + (tr + options.tie_border_mm) * (std::cos(angle) * d + std::sin(angle) * around);
+        double deepest = std::numeric_limits<double>::infinity(), at = 0;
+        for (double s = -hit->thickness; s <= hit->thickness + 1e-9; s += h / 2) {
+          const double value = phi(p + s * through);
+          if (value < deepest) deepest = value, at = s;
         }
-        if (!placed)
-          result.warnings.push_back("no strap slot at end " + std::to_string(end) + " of seam " +
-                                    std::to_string(seam) + " on half " + half_names[half] +
-                                    ": no solid wall with a " + formatNumber(options.slot_rim_mm) +
-                                    " mm rim within " + formatNumber(options.slot_search_mm) + " mm of the nominal place");
+        if (deepest > -h) return std::nullopt;
+        drift = std::max(drift, std::abs(at));
       }
-  }
-  result.slots = int(slots.size());
-  tools_a.slots = tools_b.slots = slots;
-  reportProgress(options.progress, kStage, 0.35);
-
-  // Pins along each seam, evenly spaced between the slot zones, each moved along the seam (up to a
-  // third of the spacing) to the nearest place where the wall holds its socket.
-  const double keep_out = options.slot_end_margin_mm + options.slot_width_mm;
-  const double lo_t = t_min + keep_out, hi_t = t_max - keep_out;
-  const double overlap = 2 * h;  // the pin starts inside half A so the union fuses
-  {
-    const int count = int(plan.pin_t.size());
+      return Candidate{hit->point, through, hit->thickness / 2 + drift + 1.0 + 2 * h};
+    };
     for (int seam = 0; seam < 2; ++seam)
       for (int k = 0; k < count; ++k) {
-        const double t_nominal = plan.pin_t[std::size_t(k)];
-        const double max_shift = options.pin_spacing_mm / 3;
+        const double t_nominal = first + k * options.tie_spacing_mm;
+        const double max_shift = options.tie_spacing_mm / 3;
         for (int s = 0; s <= 2 * int(std::floor(max_shift / search_step)); ++s) {
-          const double shift = (s % 2 == 1 ? 1 : -1) * ((s + 1) / 2) * search_step;
-          const double t = t_nominal + shift;
-          if (t < lo_t || t > hi_t) continue;
-          const auto hit = wallAlong(phi, axisPoint(t), seamDir(seam), ray_range, step);
-          if (!hit || hit->depth > -pin_depth) continue;
-          // The pin axis crosses the plane on the seam ray near the deepest wall point. The pin is
-          // straight while the wall curves away from it, so the crossing point moves along the ray
-          // (by up to 1 mm) to where the worst point of the whole axis lies deepest in the wall.
-          const Vec3 deepest = hit->point - n.dot(hit->point - o) * n;
-          Vec3 centre = deepest;
-          double best_excess = std::numeric_limits<double>::infinity();
-          // Across the whole wall (at least 1 mm each way): a thickened wall at a tilted seam (a boss,
-          // FixingSite::min_thickness_mm) holds the pin off its middle.
-          const double reach = std::max(1.0, 0.5 * hit->thickness);
-          for (double offset = -reach; offset <= reach + 1e-9; offset += h / 4) {
-            const Vec3 candidate = deepest + offset * seamDir(seam);
-            double excess = -std::numeric_limits<double>::infinity();  // > 0: too shallow somewhere
-            for (double along = -(L + c); along <= overlap + 1e-9; along += step)
-              excess = std::max(excess, phi(candidate + along * n) - (along <= 0 ? -pin_depth : -r));
-            if (excess < best_excess) {
-              best_excess = excess;
-              centre = candidate;
-            }
-          }
-          if (best_excess > 0) continue;
-          const Cylinder pin(centre + overlap * n, centre - L * n, r);
-          const Cylinder socket(centre + (overlap + ex) * n, centre - (L + c) * n, r + c);
-          bool clear = true;
-          for (const Box& slot : slots)
-            if (boxesOverlap(socket.lo, socket.hi, slot.lo, slot.hi, options.slot_rim_mm)) clear = false;
-          for (const Vec3& other : result.pin_centres)
-            if ((other - centre).norm() < 2 * (r + c) + options.pin_wall_margin_mm + 1.0) clear = false;
+          const double t = t_nominal + (s % 2 == 1 ? 1 : -1) * ((s + 1) / 2) * search_step;
+          if (t < lo_t - 1e-9 || t > hi_t + 1e-9) continue;
+          const auto a = holeAt(t, seam, 1.0), b = holeAt(t, seam, -1.0);
+          if (!a || !b) continue;
+          bool clear = true;  // a shifted pair keeps its border from the previous one
+          for (const CableTieHole& other : result.tie_holes)
+            if (other.seam == seam && std::abs(other.axial_mm - t) < 2 * (tr + options.tie_border_mm)) clear = false;
           if (!clear) continue;
-          tools_a.add.push_back(pin);
-          tools_b.remove.push_back(socket);
-          result.pin_centres.push_back(centre);
-          result.pin_seams.push_back(seam);
-          ++result.pins_per_seam[std::size_t(seam)];
+          tools_a.remove.emplace_back(a->centre - a->half_length * a->through, a->centre + a->half_length * a->through, tr);
+          tools_b.remove.emplace_back(b->centre - b->half_length * b->through, b->centre + b->half_length * b->through, tr);
+          result.tie_holes.push_back({a->centre, a->through, 'A', seam, t});
+          result.tie_holes.push_back({b->centre, b->through, 'B', seam, t});
+          ++result.tie_pairs_per_seam[std::size_t(seam)];
           break;
         }
       }
+    for (int seam = 0; seam < 2; ++seam)
+      if (result.tie_pairs_per_seam[std::size_t(seam)] < 2)
+        result.warnings.push_back("seam " + std::to_string(seam) + " got " +
+                                  std::to_string(result.tie_pairs_per_seam[std::size_t(seam)]) +
+                                  " cable-tie hole pairs (2 or more hold a seam): the wall along it is not solid " +
+                                  formatNumber(tr + options.tie_border_mm) + " mm around the holes' places");
+  } else {
+  const FixingPlan plan = fixingPlan(t_min, t_max, options);
+    // Strap slots, first, so pins can keep clear of them: at each end, next to each seam, on each half.
+    const double search_step = std::max(h, 0.5);
+    const char* half_names = "AB";
+    std::vector<Box> slots;
+    for (int end = 0; end < 2; ++end) {
+      const double t_nominal = plan.slot_t[std::size_t(end)];
+      const double inward = end == 0 ? 1.0 : -1.0;
+      for (int seam = 0; seam < 2; ++seam)
+        for (int half = 0; half < 2; ++half) {
+          const double side = half == 0 ? 1.0 : -1.0;
+          bool placed = false;
+          for (double shift = 0; shift <= options.slot_search_mm + 1e-9 && !placed; shift += search_step) {
+            const double t = t_nominal + inward * shift;
+            if (t <= t_min || t >= t_max) break;
+            // Along a line parallel to the seam ray, offset by the slot's distance from the plane: the
+            // wall it meets lies exactly that far from the cut.
+            const Vec3 origin = axisPoint(t) + side * options.slot_seam_distance_mm * n;
+            const auto hit = wallAlong(phi, origin, seamDir(seam), ray_range, step);
+            if (!hit || hit->depth > -h) continue;
+            const Vec3 radial = (hit->point - o) - (hit->point - o).dot(d) * d;
+            if (radial.norm() < 1e-9) continue;
+            const Vec3 through = radial.normalized();
+            const Vec3 around = through.cross(d).normalized();
+            const double hw = options.slot_width_mm / 2, hh = options.slot_height_mm / 2;
+            // Solid wall under the slot's rim: at each of the 3 x 3 rim points, somewhere through the wall.
+            // The wall need not be parallel to the axis and to `around` (a tapering leg, a section off
+            // the axis): each point looks for the wall along `through`, and the box reaches as far.
+            bool solid_rim = true;
+            double drift = 0;
+            for (int a = -1; a <= 1 && solid_rim; ++a)
+              for (int b = -1; b <= 1 && solid_rim; ++b) {
+                const Vec3 p = hit->point + a * (hw + options.slot_rim_mm) * d + b * (hh + options.slot_rim_mm) * around;
+                double deepest = std::numeric_limits<double>::infinity(), at = 0;
+                for (double s = -hit->thickness; s <= hit->thickness + 1e-9; s += h / 2) {
+                  const double value = phi(p + s * through);
+                  if (value < deepest || (value == deepest && std::abs(s) < std::abs(at))) deepest = value, at = s;
+                }
+                if (deepest > -h) solid_rim = false;
+                drift = std::max(drift, std::abs(at));
+              }
+            if (!solid_rim) continue;
+            Eigen::Matrix3d axes;
+            axes.col(0) = d;
+            axes.col(1) = around;
+            axes.col(2) = through;
+            slots.emplace_back(hit->point, axes, Vec3(hw, hh, hit->thickness / 2 + drift + 1.0 + 2 * h));
+            result.strap_slots.push_back({hit->point, through, half_names[half], seam, end});
+            placed = true;
+          }
+          if (!placed)
+            result.warnings.push_back("no strap slot at end " + std::to_string(end) + " of seam " +
+                                      std::to_string(seam) + " on half " + half_names[half] +
+                                      ": no solid wall with a " + formatNumber(options.slot_rim_mm) +
+                                      " mm rim within " + formatNumber(options.slot_search_mm) + " mm of the nominal place");
+        }
+    }
+    result.slots = int(slots.size());
+    tools_a.slots = tools_b.slots = slots;
+    reportProgress(options.progress, kStage, 0.35);
+
+    // Pins along each seam, evenly spaced between the slot zones, each moved along the seam (up to a
+    // third of the spacing) to the nearest place where the wall holds its socket.
+    const double keep_out = options.slot_end_margin_mm + options.slot_width_mm;
+    const double lo_t = t_min + keep_out, hi_t = t_max - keep_out;
+    const double overlap = 2 * h;  // the pin starts inside half A so the union fuses
+    {
+      const int count = int(plan.pin_t.size());
+      for (int seam = 0; seam < 2; ++seam)
+        for (int k = 0; k < count; ++k) {
+          const double t_nominal = plan.pin_t[std::size_t(k)];
+          const double max_shift = options.pin_spacing_mm / 3;
+          for (int s = 0; s <= 2 * int(std::floor(max_shift / search_step)); ++s) {
+            const double shift = (s % 2 == 1 ? 1 : -1) * ((s + 1) / 2) * search_step;
+            const double t = t_nominal + shift;
+            if (t < lo_t || t > hi_t) continue;
+            const auto hit = wallAlong(phi, axisPoint(t), seamDir(seam), ray_range, step);
+            if (!hit || hit->depth > -pin_depth) continue;
+            // The pin axis crosses the plane on the seam ray near the deepest wall point. The pin is
+            // straight while the wall curves away from it, so the crossing point moves along the ray
+            // (by up to 1 mm) to where the worst point of the whole axis lies deepest in the wall.
+            const Vec3 deepest = hit->point - n.dot(hit->point - o) * n;
+            Vec3 centre = deepest;
+            double best_excess = std::numeric_limits<double>::infinity();
+            // Across the whole wall (at least 1 mm each way): a thickened wall at a tilted seam (a boss,
+            // FixingSite::min_thickness_mm) holds the pin off its middle.
+            const double reach = std::max(1.0, 0.5 * hit->thickness);
+            for (double offset = -reach; offset <= reach + 1e-9; offset += h / 4) {
+              const Vec3 candidate = deepest + offset * seamDir(seam);
+              double excess = -std::numeric_limits<double>::infinity();  // > 0: too shallow somewhere
+              for (double along = -(L + c); along <= overlap + 1e-9; along += step)
+                excess = std::max(excess, phi(candidate + along * n) - (along <= 0 ? -pin_depth : -r));
+              if (excess < best_excess) {
+                best_excess = excess;
+                centre = candidate;
+              }
+            }
+            if (best_excess > 0) continue;
+            const Cylinder pin(centre + overlap * n, centre - L * n, r);
+            const Cylinder socket(centre + (overlap + ex) * n, centre - (L + c) * n, r + c);
+            bool clear = true;
+            for (const Box& slot : slots)
+              if (boxesOverlap(socket.lo, socket.hi, slot.lo, slot.hi, options.slot_rim_mm)) clear = false;
+            for (const Vec3& other : result.pin_centres)
+              if ((other - centre).norm() < 2 * (r + c) + options.pin_wall_margin_mm + 1.0) clear = false;
+            if (!clear) continue;
+            tools_a.add.push_back(pin);
+            tools_b.remove.push_back(socket);
+            result.pin_centres.push_back(centre);
+            result.pin_seams.push_back(seam);
+            ++result.pins_per_seam[std::size_t(seam)];
+            break;
+          }
+        }
+    }
+    result.pins = int(result.pin_centres.size());
+    for (int seam = 0; seam < 2; ++seam)
+      if (result.pins_per_seam[std::size_t(seam)] == 0)
+        result.warnings.push_back("seam " + std::to_string(seam) + " got no pin: " +
+                                  (hi_t < lo_t ? std::string("the solid is too short for pins between the slot zones")
+                                               : "no place along it where the wall is solid " +
+                                                     formatNumber(pin_depth) + " mm deep around the pin axis"));
   }
-  result.pins = int(result.pin_centres.size());
-  for (int seam = 0; seam < 2; ++seam)
-    if (result.pins_per_seam[std::size_t(seam)] == 0)
-      result.warnings.push_back("seam " + std::to_string(seam) + " got no pin: " +
-                                (hi_t < lo_t ? std::string("the solid is too short for pins between the slot zones")
-                                             : "no place along it where the wall is solid " +
-                                                   formatNumber(pin_depth) + " mm deep around the pin axis"));
   reportProgress(options.progress, kStage, 0.45);
 
   phi_holder.reset();

@@ -34,7 +34,17 @@ namespace castforge::solid {
 using LimbAxis = mesh::LimbAxis;
 using mesh::limbAxis;
 
+/// How the two halves are held together.
+enum class SplitFixing {
+  /// Paper 1: interlocking pins on the seams and strap slots near both ends.
+  PinsAndStraps,
+  /// The consistently-fitting paper's outer layer: a row of perforations along both side edges of each
+  /// half, matched across the seam, for nylon cable ties.
+  CableTies,
+};
+
 struct SplitOptions {
+  SplitFixing fixing = SplitFixing::PinsAndStraps;
   /// Rotation of the cutting plane about the limb axis, right-handed about axis.direction. At 0 the
   /// plane's normal n is world +y made perpendicular to the axis (world +x if the axis is within 1 deg
   /// of y): the plane contains the axis and is perpendicular to the 3-point load of the FEA preset
@@ -69,8 +79,21 @@ struct SplitOptions {
   /// the cut: no piece of the web is cut loose by the split, and pins and slots find wall anywhere
   /// along it. The paper splits first and treats the seam as a boundary; this is that rim.
   double seam_rim_mm = 8;
+  // SplitFixing::CableTies: round holes through the wall, along the local radial direction.
+  double tie_hole_diameter_mm = 4.0;  ///< a nylon tie of up to 3.6 mm width passes
+  double tie_spacing_mm = 25;         ///< between neighbouring holes along a seam
+  /// Hole centre to the cutting plane, mm: more than radius + tie_border_mm (the hole stays on its half).
+  double tie_edge_distance_mm = 5;
+  /// Solid wall kept around each hole, mm: the hole is placed only where the wall is solid (signed
+  /// distance <= -voxel size) this far around its rim; a pair moves along the seam by up to a third of
+  /// the spacing to find such wall on both halves.
+  double tie_border_mm = 1.5;
+  double tie_end_margin_mm = 10;      ///< first and last hole centres this far from the ends
   /// Called as stage "split" with the completed fraction; returning false throws castforge::Cancelled.
   Progress progress = nullptr;
+
+  /// How far from the seam the cable-tie holes and their borders reach, mm: what the pattern keeps solid.
+  double tieReachMm() const { return tie_edge_distance_mm + tie_hole_diameter_mm / 2 + tie_border_mm; }
 };
 
 /// A strap slot: a box through the wall.
@@ -80,6 +103,15 @@ struct StrapSlot {
   char half = 'A';  ///< the half it is cut into: 'A' or 'B'
   int seam = 0;     ///< next to seam 0 or 1
   int end = 0;      ///< near end 0 (low axial coordinate) or 1
+};
+
+/// A cable-tie hole: a cylinder through the wall of one half.
+struct CableTieHole {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();   ///< on the wall's mid-surface, mm
+  Eigen::Vector3d through = Eigen::Vector3d::Zero();  ///< unit, the hole's axis (outward)
+  char half = 'A';
+  int seam = 0;
+  double axial_mm = 0;  ///< along the limb axis from axis.point; the other half's hole of the pair has the same
 };
 
 /// Throws InputError "<path>.<field> = <value> ..." for non-finite or non-positive sizes, a fit
@@ -159,6 +191,9 @@ struct SplitResult {
   std::vector<Eigen::Vector3d> pin_centres;
   std::vector<int> pin_seams;     ///< the seam (0 or 1) of each pin
   std::vector<StrapSlot> strap_slots;
+  /// SplitFixing::CableTies: the holes of both halves, in pairs (A then B) matched across the seam.
+  std::vector<CableTieHole> tie_holes;
+  std::array<int, 2> tie_pairs_per_seam = {0, 0};
   Eigen::Vector3d plane_normal = Eigen::Vector3d::UnitY();  ///< unit; the plane contains the axis
   /// Seam 0 lies along axis.direction x plane_normal from the axis, seam 1 opposite.
   Eigen::Vector3d seam_direction = Eigen::Vector3d::UnitX();

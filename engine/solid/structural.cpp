@@ -105,6 +105,7 @@ void validate(const StructuralOptions& o, std::string_view path) {
   if (o.sigma_bar_mpa) check::positive(*o.sigma_bar_mpa, path, "sigma_bar_mpa");
   check::atLeast(o.max_iterations, 1, path, "max_iterations");
   check::nonNegative(o.risk_radius_mm, path, "risk_radius_mm");
+  check::positive(o.gaussian_sigma_mm, path, "gaussian_sigma_mm");
   validate(o.solid, check::fieldPath(path, "solid"));
   validate(o.analysis, check::fieldPath(path, "analysis"));
 }
@@ -499,8 +500,30 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
                            std::to_string(h.risky_vertices) + " risky band vertices";
       break;
     }
-    // Eq. 8: t = t_prev + delta_t on R, t_min on dM \ R, harmonic elsewhere.
     clock = Timer();
+    if (options.update == ThicknessUpdate::Gaussian) {
+      // Eq. 4's loop: each risky point raises its surroundings by delta_t exp(-d^2 / (2 sigma^2)).
+      std::vector<Eigen::Vector3d> seeds;
+      for (std::size_t v = 0; v < V; ++v)
+        if (risky[v]) {
+          seeds.push_back(band.positions[v]);
+          ever_risky[v] = 1;
+        }
+      const double sigma = options.gaussian_sigma_mm, reach = 3 * sigma;
+      const NearestVertex near_seed(seeds, reach);  // one ring of cells of 3 sigma holds every seed within 3 sigma
+      tbb::parallel_for(std::size_t(0), V, [&](std::size_t v) {
+        const uint32_t nearest_seed = near_seed.find(band.positions[v], 1);
+        if (nearest_seed == fea::kNone) return;
+        const double d2 = (seeds[nearest_seed] - band.positions[v]).squaredNorm();
+        if (d2 > reach * reach) return;
+        t[v] = std::min(t[v] + options.delta_t_mm * std::exp(-d2 / (2 * sigma * sigma)), options.t_max_mm);
+      });
+      t = withFixings(std::move(t));
+      h.harmonic_ms = clock.milliseconds();
+      result.history.push_back(h);
+      continue;
+    }
+    // Eq. 8: t = t_prev + delta_t on R, t_min on dM \ R, harmonic elsewhere.
     std::vector<uint8_t> constrained(V, 0);
     std::vector<double> values(V, options.t_min_mm);
     for (std::size_t v = 0; v < V; ++v) {
@@ -520,6 +543,7 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
     h.harmonic_ms = clock.milliseconds();
     result.history.push_back(h);
   }
+  result.ever_risky = std::move(ever_risky);
   if (options.analysis.assembly) {
     CastAnalysisOptions one_piece = options.analysis;
     one_piece.assembly.reset();
@@ -583,6 +607,78 @@ UniformThicknessCast uniformThicknessAtWeight(CastSolidBuilder& builder, double 
   u.analysis = analyzeCast(std::move(u.solid.analysis_grid), options.analysis);
   u.analysis.voxelize_ms += sampling_ms;
   return u;
+}
+
+UniformThicknessCast uniformThicknessAtPeak(CastSolidBuilder& builder, double target_peak_mpa,
+                                            const StructuralOptions& options, double peak_at_t_min) {
+  validate(options, "StructuralOptions");
+  check::positive(target_peak_mpa, "uniformThicknessAtPeak", "target_peak_mpa");
+  const mesh::TriangleMesh& band = builder.band();
+  CastSolidOptions solid_options = options.solid;
+  solid_options.verify_mesh = false;
+  solid_options.check_self_intersections = false;
+  solid_options.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
+  solid_options.analysis_max_dimension = options.analysis.max_dimension;
+  solid_options.keep_level_set = false;
+  UniformThicknessCast best;
+  bool have_best = false;
+  auto run = [&](double t) {
+    UniformThicknessCast u;
+    u.thickness_mm = t;
+    u.solid = builder.build(std::vector<double>(band.vertexCount(), t), solid_options);
+    u.solid_builds = 1;
+    const double sampling_ms = u.solid.sampling_ms;
+    u.analysis = analyzeCast(std::move(u.solid.analysis_grid), options.analysis);
+    u.analysis.voxelize_ms += sampling_ms;
+    return u;
+  };
+  int builds = 0;
+  // Bracket [lo, hi]: peak(lo) > target >= peak(hi).
+  double lo = options.t_min_mm, peak_lo = peak_at_t_min;
+  if (!(peak_lo > 0)) {
+    UniformThicknessCast u = run(lo);
+    ++builds;
+    peak_lo = u.analysis.peak_von_mises_mpa;
+    if (peak_lo <= target_peak_mpa) {
+      u.solid_builds = builds;
+      verifyCastSolid(u.solid, false);
+      return u;
+    }
+  } else if (peak_lo <= target_peak_mpa) {
+    UniformThicknessCast u = run(lo);  // the caller knew the peak, not the solid
+    u.solid_builds = 1;
+    verifyCastSolid(u.solid, false);
+    return u;
+  }
+  double hi = options.t_max_mm, peak_hi = 0;
+  double t = std::clamp(lo * std::sqrt(peak_lo / target_peak_mpa), lo, hi);  // peak ~ 1 / t^2
+  for (int k = 0; k < 7; ++k) {
+    UniformThicknessCast u = run(t);
+    ++builds;
+    const double peak = u.analysis.peak_von_mises_mpa;
+    if (peak <= target_peak_mpa) {
+      hi = t, peak_hi = peak;
+      if (!have_best || t < best.thickness_mm) best = std::move(u), have_best = true;
+      if (peak >= 0.98 * target_peak_mpa) break;
+    } else {
+      lo = t, peak_lo = peak;
+      if (t >= options.t_max_mm - 1e-9) {
+        if (!have_best) best = std::move(u), have_best = true;
+        break;
+      }
+    }
+    if (hi - lo <= 0.05) break;
+    // Secant on log(peak) vs log(t) when both ends are known, else the 1 / t^2 step from lo.
+    double next = peak_hi > 0 ? std::exp(std::log(lo) + (std::log(target_peak_mpa) - std::log(peak_lo)) *
+                                                         (std::log(hi) - std::log(lo)) / (std::log(peak_hi) - std::log(peak_lo)))
+                              : lo * std::sqrt(peak_lo / target_peak_mpa) * 1.02;
+    if (!(next > lo && next < hi) || !std::isfinite(next)) next = 0.5 * (lo + hi);
+    t = std::clamp(next, lo + 0.01, hi - 0.01 > lo ? hi - 0.01 : hi);
+  }
+  if (!have_best) best = run(options.t_max_mm), ++builds;
+  best.solid_builds = builds;
+  verifyCastSolid(best.solid, false);
+  return best;
 }
 
 }  // namespace castforge::solid

@@ -122,6 +122,16 @@ CastAnalysis analyzeCast(const mesh::TriangleMesh& solid, const CastAnalysisOpti
 /// options.voxel_size_mm); voxelize_ms is then the load case and the support check only.
 CastAnalysis analyzeCast(fea::VoxelGrid grid, const CastAnalysisOptions& options = {});
 
+/// How the risky set R raises the thickness between iterations.
+enum class ThicknessUpdate {
+  /// Paper 1, Eq. 8: the harmonic field with t + delta_t on R (accumulated), t_min on the cut ends.
+  Harmonic,
+  /// The consistently-fitting paper, Eq. 4: t += delta_t * max over u in R of
+  /// exp(-|x - x_u|^2 / (2 sigma^2)) (a Gaussian spread of each risky point's rise, cut at 3 sigma),
+  /// clamped to t_max: thickness rises where the stress exceeded the criterion and its surroundings.
+  Gaussian,
+};
+
 struct StructuralOptions {
   double t_min_mm = 4.0;        ///< starting and smallest thickness (the paper: 4 mm)
   double t_max_mm = 6.0;        ///< largest thickness (the paper: 6 mm)
@@ -135,6 +145,8 @@ struct StructuralOptions {
   /// FEA can see needs R to be a patch; 5 mm is half the width of the rig's contact patches.
   double risk_radius_mm = 5.0;
   int max_iterations = 10;      ///< FEA runs at most (each: build Q, voxelize, solve)
+  ThicknessUpdate update = ThicknessUpdate::Harmonic;
+  double gaussian_sigma_mm = 5.0;  ///< ThicknessUpdate::Gaussian: the kernel's width sigma, mm
   /// Verify the returned solid (verifyCastSolid, with the self-intersection test when
   /// solid.check_self_intersections); false leaves that to the caller (castforge design runs it
   /// beside the uniform-thickness comparison). The solids in between are never inspected.
@@ -151,7 +163,7 @@ struct StructuralOptions {
 };
 
 /// Throws InputError "<path>.<field> = <value> ..." for a non-positive thickness, step, yield, safety
-/// factor or sigma_bar, t_min above t_max, max_iterations below 1 or a negative risk radius, and
+/// factor, sigma_bar or Gaussian width, t_min above t_max, max_iterations below 1 or a negative risk radius, and
 /// what validate(solid) / validate(analysis) throw (as <path>.solid.* / <path>.analysis.*).
 void validate(const StructuralOptions& options, std::string_view path);
 
@@ -176,6 +188,8 @@ struct StructuralResult {
   std::optional<CastAnalysis> one_piece;
   std::vector<double> surface_von_mises_mpa;  ///< #V of the band: max von Mises of the voxels whose closest band vertex it is (0 where none)
   std::vector<StructuralIteration> history;
+  /// #V of the band: 1 where the vertex was in R in some iteration (the thickness rose from there).
+  std::vector<uint8_t> ever_risky;
   double sigma_bar_mpa = 0;
   bool risky_set_empty = false;      ///< true: every voxel outside the contact zone is below sigma_bar
   /// "risky set empty", "t_max reached: ... still above sigma_bar", or "max_iterations reached".
@@ -218,5 +232,14 @@ UniformThicknessCast uniformThicknessAtWeight(const mesh::TriangleMesh& band, do
                                               const StructuralOptions& options = {}, double initial_thickness_mm = 0);
 UniformThicknessCast uniformThicknessAtWeight(CastSolidBuilder& builder, double target_weight_g,
                                               const StructuralOptions& options = {}, double initial_thickness_mm = 0);
+
+/// The other comparison (the consistently-fitting paper's Eq. 4: the lightest cast under the stress
+/// bound): the uniform thickness whose peak stress (outside the contact zone) is at most
+/// `target_peak_mpa`, to within 2 % or 0.05 mm of thickness, searched in [t_min, t_max] by secant steps
+/// on log(peak) against log(t) (a shell's bending stress goes as 1 / t^2), bracketed, at most 7 FEA
+/// runs. `peak_at_t_min` (> 0) is the peak already known at t_min (the loop's first iteration), which
+/// saves a run. At t_max with a peak still above the target, that is returned (analysis says so).
+UniformThicknessCast uniformThicknessAtPeak(CastSolidBuilder& builder, double target_peak_mpa,
+                                            const StructuralOptions& options = {}, double peak_at_t_min = 0);
 
 }  // namespace castforge::solid
