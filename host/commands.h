@@ -19,6 +19,8 @@ void addThermalCommand(CLI::App& app);
 void addPatternCommand(CLI::App& app);
 void addFeaCommand(CLI::App& app);
 void addDesignCommand(CLI::App& app);
+/// `castforge outer-layer`: the second paper's rigid outer layer (design_command.cpp, with design's input flags).
+void addOuterLayerCommand(CLI::App& app);
 /// `castforge view` (a one-line error when the build has no viewer).
 void addViewCommand(CLI::App& app);
 

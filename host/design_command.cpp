@@ -17,6 +17,8 @@
 #include "design/design.h"
 #include "design/design_folder.h"
 #include "design/design_job.h"
+#include "design/outer_layer_job.h"
+#include "gpu/backend.h"
 #include "fea/load_case.h"
 #include "fea/material.h"
 #include "mesh/mesh_io.h"
@@ -33,7 +35,8 @@ using Clock = std::chrono::steady_clock;
 /// (and per quarter) otherwise.
 class ProgressPrinter {
  public:
-  ProgressPrinter() : terminal_(isatty(STDERR_FILENO) != 0), start_(Clock::now()) {}
+  explicit ProgressPrinter(std::string command = "design")
+      : command_(std::move(command)), terminal_(isatty(STDERR_FILENO) != 0), start_(Clock::now()) {}
   ~ProgressPrinter() { finishLine(); }
   Progress callback() {
     return [this](std::string_view stage, double fraction) {
@@ -44,7 +47,7 @@ class ProgressPrinter {
   void report(std::string_view stage, double fraction) {
     const int percent = int(std::clamp(fraction, 0.0, 1.0) * 100);
     char line[160];
-    std::snprintf(line, sizeof line, "castforge design: %-28.*s %3d%%  %6.1f s", int(stage.size()), stage.data(), percent,
+    std::snprintf(line, sizeof line, "castforge %s: %-28.*s %3d%%  %6.1f s", command_.c_str(), int(stage.size()), stage.data(), percent,
                   std::chrono::duration<double>(Clock::now() - start_).count());
     if (terminal_) {
       std::fprintf(stderr, "\r%s", line);
@@ -62,6 +65,7 @@ class ProgressPrinter {
   }
 
  private:
+  std::string command_;
   bool terminal_, open_ = false;
   Clock::time_point start_;
   std::string last_stage_;
@@ -121,6 +125,13 @@ struct Flags {
   std::optional<double> r, lambda, t_min, t_max, delta_t, sigma_bar, safety_factor, load_n, split_angle, solid_voxel, fea_voxel;
   std::optional<uint64_t> seed;
   std::optional<int> structural_iterations, load_directions;
+  std::optional<std::string> cast;
+  // castforge outer-layer (and design --cast two-layer)
+  std::optional<int> sites, cvt_iterations;
+  std::optional<std::string> cvt, backend;
+  std::optional<std::size_t> faces;
+  std::optional<double> offset, tie_spacing, tie_diameter;
+  bool no_uniform = false;
 };
 
 design::Region regionFlag(const std::string& text) {
@@ -134,23 +145,24 @@ design::Region regionFlag(const std::string& text) {
   return planes;
 }
 
-design::DesignJob jobFrom(const Flags& f) {
-  design::DesignJob job = f.job_file.empty() ? design::DesignJob{} : design::readDesignJob(f.job_file);
+/// The input flags (--sample, --triangles, --mesh, --body-part, --units, --capture, --thermal,
+/// --region) applied to an input (a job file's, or the default sample).
+void applyInputFlags(const Flags& f, design::Input& input) {
   auto set = [](auto& field, const auto& flag) {
     if (flag) field = *flag;
   };
-  if (f.sample) job.input = design::SampleInput{.part = sample::parseBodyPart(*f.sample)};
+  if (f.sample) input = design::SampleInput{.part = sample::parseBodyPart(*f.sample)};
   if (f.mesh) {
     design::ScanInput scan;
-    if (const auto* from_file = std::get_if<design::ScanInput>(&job.input)) scan = *from_file;
+    if (const auto* from_file = std::get_if<design::ScanInput>(&input)) scan = *from_file;
     scan.mesh = *f.mesh;
-    job.input = scan;
+    input = scan;
   }
-  if (auto* s = std::get_if<design::SampleInput>(&job.input)) {
+  if (auto* s = std::get_if<design::SampleInput>(&input)) {
     set(s->triangles, f.triangles);
     if (f.body_part || f.capture || f.thermal || f.region || f.units)
       throw InputError("--body-part, --units, --capture, --thermal and --region are for --mesh; a sample brings its own");
-  } else if (auto* scan = std::get_if<design::ScanInput>(&job.input)) {
+  } else if (auto* scan = std::get_if<design::ScanInput>(&input)) {
     if (f.triangles) throw InputError("--triangles is for --sample");
     if (f.body_part) scan->part = sample::parseBodyPart(*f.body_part);
     if (f.units) {
@@ -166,6 +178,14 @@ design::DesignJob jobFrom(const Flags& f) {
     if (f.thermal && *f.thermal == "capture" && !scan->capture) throw InputError("--thermal capture needs --capture capture.json");
     if (f.region) scan->region = regionFlag(*f.region);
   }
+}
+
+design::DesignJob jobFrom(const Flags& f) {
+  design::DesignJob job = f.job_file.empty() ? design::DesignJob{} : design::readDesignJob(f.job_file);
+  auto set = [](auto& field, const auto& flag) {
+    if (flag) field = *flag;
+  };
+  applyInputFlags(f, job.input);
   if (f.output) job.output = *f.output;
   set(job.pattern.initial_cells, f.cells);
   set(job.pattern.band_width_mm, f.r);
@@ -194,7 +214,156 @@ design::DesignJob jobFrom(const Flags& f) {
   return job;
 }
 
+/// The outer-layer job of the flags (castforge outer-layer, design --cast two-layer).
+design::OuterLayerJob outerJobFrom(const Flags& f) {
+  design::OuterLayerJob job;
+  applyInputFlags(f, job.input);
+  auto set = [](auto& field, const auto& flag) {
+    if (flag) field = *flag;
+  };
+  if (f.material) job.material = fea::materialPreset(fea::parseMaterialPreset(*f.material, "--material"));
+  job.outer = outer::outerLayerOptions(job.material);
+  auto& o = job.outer;
+  if (f.output) job.output = *f.output;
+  set(o.cvt.sites, f.sites);
+  set(o.cvt.max_iterations, f.cvt_iterations);
+  if (f.cvt) o.cvt.method = outer::parseCvtMethod(*f.cvt, "--cvt");
+  if (f.backend) o.cvt.backend = gpu::parseBackend(*f.backend, "--backend");
+  set(o.cvt.seed, f.seed);
+  set(o.hollowing.border_mm, f.r);
+  set(o.surface.offset_mm, f.offset);
+  set(o.surface.target_faces, f.faces);
+  set(o.thickness.t_max_mm, f.t_max);
+  set(o.thickness.t_min_mm, f.t_min);
+  set(o.thickness.delta_t_mm, f.delta_t);
+  if (f.sigma_bar) o.thickness.sigma_bar_mpa = *f.sigma_bar;
+  set(o.thickness.safety_factor, f.safety_factor);
+  set(o.thickness.max_iterations, f.structural_iterations);
+  set(o.thickness.solid.voxel_size_mm, f.solid_voxel);
+  set(o.thickness.analysis.voxel_size_mm, f.fea_voxel);
+  set(o.thickness.analysis.three_point.load_n, f.load_n);
+  set(o.thickness.analysis.three_point.side, f.side);
+  if (f.load_case) {
+    if (f.load_n || f.side) throw InputError("--load-n and --side set the 3-point preset, which --load-case replaces");
+    o.thickness.analysis.load_case = fea::readLoadCase(*f.load_case);
+  }
+  if (f.load_directions) throw InputError("--load-directions is for castforge design (the outer layer takes one rig or a load case)");
+  set(o.split.angle_deg, f.split_angle);
+  set(o.split.tie_spacing_mm, f.tie_spacing);
+  set(o.split.tie_hole_diameter_mm, f.tie_diameter);
+  o.compare_uniform = !f.no_uniform;
+  if (f.cells || f.lambda || f.fea_model)
+    throw InputError("--cells, --lambda and --fea-model are paper 1's pattern and assembly options; the outer layer takes --sites, --r");
+  return job;
+}
+
+std::string outerSummary(const design::OuterLayerDesign& d, const fs::path& out) {
+  std::ostringstream s;
+  const auto& l = d.layer;
+  const auto& t = l.thickness;
+  s << "wrote " << out.string() << ": ";
+  const auto files = design::outerLayerFolderFiles();
+  for (std::size_t i = 0; i < files.size(); ++i) s << (i ? ", " : "") << files[i];
+  s << "\n";
+  char line[512];
+  std::snprintf(line, sizeof line, "  surface   %zu sites, %d CVT iterations (%s), %zu holes, %zu cells left solid; S_o %zu faces; %.1f s\n",
+                l.cvt.sites.size(), l.cvt.iterations, l.cvt.stop_reason.c_str(), l.hollowed.holes, l.hollowed.solid_cells,
+                l.offset.surface.faceCount(), d.timings.outer_surface_s);
+  s << line;
+  s << "                      thickness mm   weight g  peak MPa  stiffness N/mm\n";
+  const auto [lo, hi] = std::minmax_element(t.thickness_mm.begin(), t.thickness_mm.end());
+  std::snprintf(line, sizeof line, "  optimized           %5.2f..%5.2f %10.1f %9.2f %15.0f   (%zu FEA runs: %s; chi %.0f MPa)\n", *lo, *hi,
+                t.solid.weight_g, t.analysis.peak_von_mises_mpa, t.analysis.stiffness_n_per_mm, t.history.size(),
+                t.stop_reason.c_str(), t.sigma_bar_mpa);
+  s << line;
+  if (l.uniform) {
+    std::snprintf(line, sizeof line, "  uniform, same peak  %12.2f %10.1f %9.2f %15.0f\n", l.uniform->thickness_mm, l.uniform->solid.weight_g,
+                  l.uniform->analysis.peak_von_mises_mpa, l.uniform->analysis.stiffness_n_per_mm);
+    s << line;
+  }
+  if (const auto* scan = std::get_if<design::ScanInput>(&d.job.input); scan && scan->synthetic_thermal)
+    s << "  temperatures        synthetic (--thermal synthetic): not measured on this patient\n";
+  std::snprintf(line, sizeof line, "  pieces    %d + %d cable-tie hole pairs along the two seams; %.1f s in all\n",
+                l.pieces.tie_pairs_per_seam[0], l.pieces.tie_pairs_per_seam[1], d.timings.total_s);
+  s << line;
+  return s.str();
+}
+
+void runOuterLayerCommand(const Flags& f, const std::string& command, const std::string& note) {
+  design::OuterLayerJob job = outerJobFrom(f);
+  design::validate(job);
+  if (job.output.empty()) throw InputError("-o OUT: the output folder is required");
+  OutputFolder folder(job.output);
+  design::OuterLayerDesign d;
+  {
+    ProgressPrinter printer(command);
+    d = design::runOuterLayer(job, printer.callback());
+  }
+  if (!note.empty()) d.warnings.push_back(note);
+  for (const auto& line : d.prepared.scan_preparation) std::cerr << "castforge " << command << ": scan: " << line << "\n";
+  if (!d.prepared.region_report.empty()) std::cerr << "castforge " << command << ": " << d.prepared.region_report << "\n";
+  design::writeOuterLayerFolder(d, folder);
+  for (const auto& w : d.warnings) std::cerr << "castforge: warning: " << w << "\n";
+  std::cout << outerSummary(d, job.output);
+}
+
+void addInputOptions(CLI::App* cmd, Flags& f) {
+  cmd->add_option("--sample", f.sample, "A generated sample with its synthetic capture: forearm, lower-leg, neck or wrist");
+  cmd->add_option("--triangles", f.triangles, "--sample: triangles of the sample (default 120000)")->check(kNotNegative);
+  cmd->add_option("--body-part", f.body_part, "--mesh: forearm, lower-leg, neck or wrist (alpha of Eq. 2)");
+  cmd->add_option("--units", f.units, "input.units: the scan's unit, auto (default: mm unless only cm, m or in make it a limb), mm, cm, m or in");
+  cmd->add_option("--capture", f.capture, "--mesh: capture.json of the thermal images (docs/capture-format.md)");
+  cmd->add_option("--thermal", f.thermal, "--mesh: 'synthetic' to invent a plausible capture (for trying the tool; every output says so); a scan needs this or --capture");
+  cmd->add_option("--region", f.region,
+                  "--mesh: auto (trim to the tube along the limb axis, cutting input.region_margin_fraction of the "
+                  "length off each end; an end's plane moves inward where it does not cut the limb in one place, e.g. "
+                  "across the fingers), none, or cutting planes 'px,py,pz,nx,ny,nz;px,py,pz,nx,ny,nz' (mm, the side the "
+                  "normal points to is kept)");
+  cmd->add_option("-o,--out,--output", f.output, "Output folder (created if missing)");
+}
+
+void addOuterOptions(CLI::App* cmd, Flags& f) {
+  cmd->add_option("--sites", f.sites, "outer.cvt.sites: CVT sites (default 150; the paper: 100-200)");
+  cmd->add_option("--cvt", f.cvt, "outer.cvt.method: lloyd (default, the paper's) or lbfgs (quasi-Newton on Eq. 3)");
+  cmd->add_option("--cvt-iterations", f.cvt_iterations, "outer.cvt.max_iterations (default 100)");
+  cmd->add_option("--backend", f.backend, "the restricted Voronoi kernel: auto (default), gpu or cpu");
+  cmd->add_option("--faces", f.faces, "outer.surface.target_faces: remesh S_o to about this many triangles (default: keep the region's)")
+      ->check(kNotNegative);
+  cmd->add_option("--offset", f.offset, "outer.surface.offset_mm: the inner layer's thickness (default 1)");
+  cmd->add_option("--tie-spacing", f.tie_spacing, "outer.split.tie_spacing_mm: cable-tie holes along a seam (default 25)");
+  cmd->add_option("--tie-diameter", f.tie_diameter, "outer.split.tie_hole_diameter_mm (default 4)");
+  cmd->add_flag("--no-uniform", f.no_uniform, "skip the uniform layer of the same peak stress (the weight comparison; several FEA runs)");
+}
+
 }  // namespace
+
+void addOuterLayerCommand(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "outer-layer",
+      "Design the rigid outer layer of a two-layer cast (consistently-fitting paper, section 4): S_o (the region 1 mm out), "
+      "density rho = ((4 - C) / 6)^2, restricted CVT, B-spline holes, thickness from the FEA (Eq. 4: 2 mm, raised where "
+      "von Mises > chi, up to 7 mm), two pieces perforated for cable ties. Writes OUT/outer_a.stl, outer_b.stl, outer.3mf, "
+      "outer_surface.ply, outer_region.ply, cells.csv, metrics.json (docs/outer-layer.md)");
+  auto f = std::make_shared<Flags>();
+  cmd->add_option("MESH", f->mesh, "A scan (STL, OBJ, PLY, OFF); or --sample PART");
+  addInputOptions(cmd, *f);
+  addOuterOptions(cmd, *f);
+  cmd->add_option("--seed", f->seed, "outer.cvt.seed: the initial sites (default 1)")->check(kNotNegative);
+  cmd->add_option("-r,--r", f->r, "outer.hollowing.border_mm: the solid border around each hole (default 3)");
+  cmd->add_option("--material", f->material, "pla (default), pp, petg or pa12: E, nu, density and the yield chi");
+  cmd->add_option("--t-min", f->t_min, "outer.thickness.t_min_mm: the starting thickness (default 2)");
+  cmd->add_option("--t-max", f->t_max, "outer.thickness.t_max_mm (default 7)");
+  cmd->add_option("--delta-t", f->delta_t, "outer.thickness.delta_t_mm: the rise per iteration (default 1)");
+  cmd->add_option("--sigma-bar", f->sigma_bar, "the stress criterion, MPa (default chi = the material's yield)");
+  cmd->add_option("--structural-iterations", f->structural_iterations, "outer.thickness.max_iterations (default 8)");
+  cmd->add_option("--solid-voxel", f->solid_voxel, "outer.thickness.solid.voxel_size_mm (default 0.5)");
+  cmd->add_option("--fea-voxel", f->fea_voxel, "outer.thickness.analysis.voxel_size_mm (default t_min / 3)");
+  cmd->add_option("--load-n", f->load_n, "3-point bending load, N (default 200)");
+  cmd->add_option("--side", f->side, "loaded side, +x -x +y -y +z -z (default +y)");
+  cmd->add_option("--load-case", f->load_case, "supports and loads (castforge fea's load-case JSON, docs/fea.md) instead of the preset");
+  cmd->add_option("--split-angle", f->split_angle, "the seams' plane about the limb axis (default 0)");
+  cmd->callback([f] { runOuterLayerCommand(*f, "outer-layer", ""); });
+}
 
 void addDesignCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand(
@@ -244,7 +413,22 @@ void addDesignCommand(CLI::App& app) {
   cmd->add_option("--fea-model", f->fea_model,
                   "fea.model: assembly (default: the two halves joined only at the pins, as printed) or one-piece");
   cmd->add_option("--split-angle", f->split_angle, "split.angle_deg: cutting plane about the limb axis (default 0)");
+  cmd->add_option("--cast", f->cast,
+                  "thermal-comfort (default: paper 1's two-piece cast) or two-layer (the consistently-fitting paper: "
+                  "today its rigid outer layer, as castforge outer-layer; the flexible inner layer is not built yet)");
+  addOuterOptions(cmd, *f);
   cmd->callback([f] {
+    if (f->cast && *f->cast != "thermal-comfort" && *f->cast != "two-layer")
+      throw InputError("--cast " + *f->cast + ": must be thermal-comfort or two-layer");
+    if (f->cast && *f->cast == "two-layer") {
+      if (!f->job_file.empty()) throw InputError("--cast two-layer takes flags, not a job file (" + f->job_file + ")");
+      runOuterLayerCommand(*f, "design", "two-layer: the flexible inner layer (CF section 5) is not built yet; this "
+                                         "folder holds the rigid outer layer only");
+      return;
+    }
+    if (f->sites || f->cvt || f->cvt_iterations || f->backend || f->faces || f->offset || f->tie_spacing || f->tie_diameter || f->no_uniform)
+      throw InputError("--sites, --cvt, --cvt-iterations, --backend, --faces, --offset, --tie-spacing, --tie-diameter and "
+                       "--no-uniform are for --cast two-layer");
     const design::DesignJob job = jobFrom(*f);
     design::validate(job);
     const fs::path out = job.output;

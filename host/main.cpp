@@ -42,6 +42,7 @@ int main(int argc, char** argv) {
   castforge::cli::addPatternCommand(app);
   castforge::cli::addFeaCommand(app);
   castforge::cli::addDesignCommand(app);
+  castforge::cli::addOuterLayerCommand(app);
   castforge::cli::addViewCommand(app);
   castforge::installInterruptHandlers();  // Ctrl-C cancels through the pipeline (core/output_folder.h)
   try {

@@ -40,13 +40,13 @@ std::vector<double> toDouble(const std::vector<uint8_t>& v) { return {v.begin(),
 
 /// The cast region of the job's input, with the report of how it was cut and, for a scan, how it was
 /// read and prepared.
-mesh::TriangleMesh castRegion(const DesignJob& job, DesignResult& result, const Progress& progress) {
+mesh::TriangleMesh castRegion(const Input& input, PreparedRegion& result, const Progress& progress) {
   std::string& report = result.region_report;
-  if (const auto* s = std::get_if<SampleInput>(&job.input)) {
+  if (const auto* s = std::get_if<SampleInput>(&input)) {
     reportProgress(progress, "sample", 0);
     return sample::generateSample(s->part, {.target_triangles = s->triangles, .seed = s->seed});
   }
-  const auto& scan_input = std::get<ScanInput>(job.input);
+  const auto& scan_input = std::get<ScanInput>(input);
   reportProgress(progress, "read scan", 0);
   const std::string name = scan_input.mesh.string();
   mesh::LimbUnits units;
@@ -126,39 +126,29 @@ solid::StructuralOptions structuralOptions(const DesignJob& job, const Progress&
   return so;
 }
 
-DesignResult runDesign(const DesignJob& job, const Progress& progress) {
-  const Timer total;
-  validate(job);
-  DesignResult r;
-  r.job = job;
+PreparedRegion prepareRegion(const Input& input, uint64_t thermal_seed, const Progress& progress,
+                             const std::function<void(const mesh::TriangleMesh&)>& check_region) {
+  PreparedRegion r;
   Timer lap;
-
-  // 1. Scan and cast region, thermal fields, C and rho.
-  r.region = castRegion(job, r, progress);
+  r.region = castRegion(input, r, progress);
   r.region_openings = mesh::inspectMesh(r.region, {.self_intersections = false}).boundary_loops.size() - 2;
   if (r.region_openings > 0)
     r.region_report += std::string(r.region_report.empty() ? "region: " : "; ") + std::to_string(r.region_openings) +
                        (r.region_openings == 1 ? " opening" : " openings") + " besides the two ends, kept open with a rim";
-  try {
-    // What depends on the region's size, before the thermal and pattern work starts (job file names).
-    pattern::validateFit(job.pattern, r.region, "pattern", {.cells = "cells", .band_width = "r_mm"});
-  } catch (const InputError& e) {
-    throw InputError(job.source + ": " + e.what());
-  }
-  checkResources(job, mesh::totalArea(r.region));
-  const BodyPart part = bodyPart(job);
+  if (check_region) check_region(r.region);
+  const BodyPart part = bodyPart(input);
   const std::string part_name(sample::bodyPartName(part));
   thermal::Capture capture;
-  const auto* scan_input = std::get_if<ScanInput>(&job.input);
+  const auto* scan_input = std::get_if<ScanInput>(&input);
   if (scan_input && scan_input->capture) capture = thermal::loadCapture(*scan_input->capture, r.region);
   if (scan_input && scan_input->synthetic_thermal)
     r.warnings.push_back("thermal: the temperatures are synthetic (input.thermal = synthetic): the pattern follows "
                          "invented skin temperatures, not this patient's");
-  r.timings.input_s = lap.lap();
+  r.input_s = lap.lap();
   if (!scan_input || !scan_input->capture) {
     reportProgress(progress, "synthetic capture", 0);
-    const thermal::ThermalFields truth = thermal::syntheticThermalFields(r.region, {.part = part, .seed = job.thermal_seed});
-    capture = thermal::renderSyntheticCapture(r.region, truth, {.seed = job.thermal_seed, .body_part = part_name, .progress = progress});
+    const thermal::ThermalFields truth = thermal::syntheticThermalFields(r.region, {.part = part, .seed = thermal_seed});
+    capture = thermal::renderSyntheticCapture(r.region, truth, {.seed = thermal_seed, .body_part = part_name, .progress = progress});
   }
   reportProgress(progress, "thermal mapping", 0);
   thermal::MappingOptions mapping;
@@ -177,7 +167,37 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   r.region.vertex_properties[keys::kThreshold] = mapped.tau.celsius;
   r.region.vertex_properties[keys::kSensitivity] = sensitivity.C;
   r.region.vertex_properties[keys::kDensity] = sensitivity.rho;
-  r.timings.thermal_s = lap.lap();
+  r.thermal_s = lap.lap();
+  return r;
+}
+
+DesignResult runDesign(const DesignJob& job, const Progress& progress) {
+  const Timer total;
+  validate(job);
+  DesignResult r;
+  r.job = job;
+  Timer lap;
+
+  // 1. Scan and cast region, thermal fields, C and rho.
+  PreparedRegion prepared = prepareRegion(job.input, job.thermal_seed, progress, [&](const mesh::TriangleMesh& region) {
+    try {
+      // What depends on the region's size, before the thermal and pattern work starts (job file names).
+      pattern::validateFit(job.pattern, region, "pattern", {.cells = "cells", .band_width = "r_mm"});
+    } catch (const InputError& e) {
+      throw InputError(job.source + ": " + e.what());
+    }
+    checkResources(job, mesh::totalArea(region));
+  });
+  r.region = std::move(prepared.region);
+  r.region_report = std::move(prepared.region_report);
+  r.region_openings = prepared.region_openings;
+  r.scan_units = std::move(prepared.scan_units);
+  r.scan_preparation = std::move(prepared.scan_preparation);
+  r.thermal = std::move(prepared.thermal);
+  r.warnings = std::move(prepared.warnings);
+  r.timings.input_s = prepared.input_s;
+  r.timings.thermal_s = prepared.thermal_s;
+  lap = Timer();
 
   // 2. Pattern and the uniformly-sparse baseline.
   pattern::PatternOptions po = job.pattern;
@@ -186,7 +206,8 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
   const std::vector<double> uniform_rho(r.region.vertexCount(), 1.0);
   // One preparation (band neighbourhoods, geodesic solver, colouring) for the optimized pattern and
   // every trial of the baseline's search.
-  pattern::PatternOptimizer optimizer(r.region, sensitivity.C, uniform_rho, po.band_width_mm, po.backend);
+  const std::vector<double>& sensitivity = r.region.vertex_properties.at(keys::kSensitivity);  // C
+  pattern::PatternOptimizer optimizer(r.region, sensitivity, uniform_rho, po.band_width_mm, po.backend);
   r.optimized = optimizer.run(po);
   pattern::GeodesicVoronoiOptions geodesic;
   pattern::GeodesicVoronoiSolver solver(r.region, geodesic);
@@ -207,7 +228,7 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
 
   reportProgress(progress, "uniform pattern", 0);
   try {
-    r.baseline = pattern::uniformBaselineAnyWidth(optimizer, sensitivity.C, uniform_rho, po, r.optimized.energies.covered_area);
+    r.baseline = pattern::uniformBaselineAnyWidth(optimizer, sensitivity, uniform_rho, po, r.optimized.energies.covered_area);
     if (r.baseline->band_width_mm != po.band_width_mm)
       r.warnings.push_back("uniform pattern: no cell count reaches A(P) at r = " + formatNumber(po.band_width_mm) +
                            " mm on this region; the baseline uses r = " + formatNumber(r.baseline->band_width_mm) +

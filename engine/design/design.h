@@ -15,6 +15,7 @@
 
 #include <nlohmann/json_fwd.hpp>
 
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -52,6 +53,24 @@ struct ThermalSummary {
   std::string backend, device;     ///< of the mapping kernels
   double coverage_T = 0, coverage_tau = 0;  ///< fraction of vertices seen by a camera
 };
+
+/// Step 1 of every cast design (runDesign, runOuterLayer): the input cut to its cast region, the
+/// thermal capture (loaded, or synthetic for a sample or --thermal synthetic) mapped onto it, and C and
+/// rho per vertex of the region (keys T, tau, C, rho).
+struct PreparedRegion {
+  mesh::TriangleMesh region;
+  std::string region_report;
+  std::size_t region_openings = 0;
+  std::string scan_units;
+  std::vector<std::string> scan_preparation;
+  ThermalSummary thermal;
+  std::vector<std::string> warnings;
+  double input_s = 0, thermal_s = 0;
+};
+/// `check_region` runs once the region is known, before the thermal work (a job's size checks).
+/// Throws what reading, preparing, cutting and mapping throw; Cancelled from the progress callback.
+PreparedRegion prepareRegion(const Input& input, uint64_t thermal_seed, const Progress& progress,
+                             const std::function<void(const mesh::TriangleMesh&)>& check_region = {});
 
 struct DesignResult {
   DesignJob job;                              ///< as run (validated)
@@ -121,6 +140,11 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress = {});
 /// "uniform_thickness", "structural", "pattern", "halves", "timings_s", "warnings", ...}
 /// (docs/design-job.md). `outputs` lists the files as written into `folder`.
 nlohmann::json designMetrics(const DesignResult& result, const std::filesystem::path& folder);
+
+/// metrics.json's "input" object: the input, its cast region and the thermal stage (every design kind).
+nlohmann::json inputMetrics(const Input& input, const mesh::TriangleMesh& region, const std::string& region_report,
+                            std::size_t region_openings, const std::string& scan_units,
+                            const std::vector<std::string>& scan_preparation, const ThermalSummary& thermal);
 
 /// The pattern figures of metrics.json ("pattern" of a design; the top level of a pattern folder).
 nlohmann::json patternMetrics(const pattern::PatternResult& result, const pattern::CellBand& band, double lambda);

@@ -27,9 +27,10 @@ bool parseAnalysisModel(const std::string& model, const std::string& field) {
   throw InputError(field + " = \"" + model + "\" must be \"assembly\" (the two halves joined at the pins) or \"one-piece\"");
 }
 
-BodyPart bodyPart(const DesignJob& job) {
-  return std::visit([](const auto& in) { return in.part; }, job.input);
+BodyPart bodyPart(const Input& input) {
+  return std::visit([](const auto& in) { return in.part; }, input);
 }
+BodyPart bodyPart(const DesignJob& job) { return bodyPart(job.input); }
 
 namespace {
 

@@ -109,6 +109,7 @@ struct DesignJob {
 bool parseAnalysisModel(const std::string& model, const std::string& field);
 
 /// The body part of either input.
+BodyPart bodyPart(const Input& input);
 BodyPart bodyPart(const DesignJob& job);
 
 /// Every check that needs no mesh, before any work; throws InputError "<source>: <path> = <value> ...".

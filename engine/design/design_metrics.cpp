@@ -53,8 +53,8 @@ std::string lowerCase(std::string s) {
   return s;
 }
 
-json regionName(const DesignJob& job) {
-  const auto* scan = std::get_if<ScanInput>(&job.input);
+json regionName(const Input& input) {
+  const auto* scan = std::get_if<ScanInput>(&input);
   if (!scan) return "sample";
   if (std::holds_alternative<AutoRegion>(scan->region)) return "auto";
   if (std::holds_alternative<WholeScan>(scan->region)) return "none";
@@ -63,6 +63,27 @@ json regionName(const DesignJob& job) {
 }
 
 }  // namespace
+
+json inputMetrics(const Input& input, const mesh::TriangleMesh& region, const std::string& region_report,
+                  std::size_t region_openings, const std::string& scan_units, const std::vector<std::string>& scan_preparation,
+                  const ThermalSummary& thermal) {
+  const auto* sample_input = std::get_if<SampleInput>(&input);
+  const auto* scan_input = std::get_if<ScanInput>(&input);
+  return {{"sample", sample_input ? json(std::string(sample::bodyPartName(sample_input->part))) : json(nullptr)},
+          {"mesh", scan_input ? json(scan_input->mesh.string()) : json(nullptr)},
+          {"body_part", std::string(sample::bodyPartName(bodyPart(input)))},
+          {"alpha", thermal.alpha},
+          {"region", region_report.empty() ? regionName(input) : json(region_report)},
+          {"units", scan_units.empty() ? json(nullptr) : json(scan_units)},
+          {"scan_preparation", scan_preparation},
+          {"openings", region_openings},
+          {"vertices", region.vertexCount()},
+          {"triangles", region.faceCount()},
+          {"thermal", scan_input && scan_input->capture ? "capture" : "synthetic"},
+          {"thermal_backend", thermal.backend},
+          {"coverage_T", thermal.coverage_T},
+          {"coverage_tau", thermal.coverage_tau}};
+}
 
 json patternMetrics(const pattern::PatternResult& r, const pattern::CellBand& band, double lambda) {
   const auto& e = r.energies;
@@ -110,27 +131,12 @@ json patternMetrics(const pattern::PatternResult& r, const pattern::CellBand& ba
 
 json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
   const DesignJob& job = r.job;
-  const auto* sample_input = std::get_if<SampleInput>(&job.input);
-  const auto* scan_input = std::get_if<ScanInput>(&job.input);
   const solid::StructuralResult& structural = r.structural;
   const solid::StructuralOptions& so = job.structural;
   json metrics;
   metrics["format"] = kFolderFormat;
   metrics["kind"] = "design";
-  metrics["input"] = {{"sample", sample_input ? json(std::string(sample::bodyPartName(sample_input->part))) : json(nullptr)},
-                      {"mesh", scan_input ? json(scan_input->mesh.string()) : json(nullptr)},
-                      {"body_part", std::string(sample::bodyPartName(bodyPart(job)))},
-                      {"alpha", r.thermal.alpha},
-                      {"region", r.region_report.empty() ? regionName(job) : json(r.region_report)},
-                      {"units", r.scan_units.empty() ? json(nullptr) : json(r.scan_units)},
-                      {"scan_preparation", r.scan_preparation},
-                      {"openings", r.region_openings},
-                      {"vertices", r.region.vertexCount()},
-                      {"triangles", r.region.faceCount()},
-                      {"thermal", scan_input && scan_input->capture ? "capture" : "synthetic"},
-                      {"thermal_backend", r.thermal.backend},
-                      {"coverage_T", r.thermal.coverage_T},
-                      {"coverage_tau", r.thermal.coverage_tau}};
+  metrics["input"] = inputMetrics(job.input, r.region, r.region_report, r.region_openings, r.scan_units, r.scan_preparation, r.thermal);
   metrics["options"] = {{"cells", job.pattern.initial_cells}, {"r_mm", job.pattern.band_width_mm}, {"lambda", job.pattern.lambda},
                         {"seed", job.pattern.seed}, {"t_min_mm", so.t_min_mm}, {"t_max_mm", so.t_max_mm},
                         {"delta_t_mm", so.delta_t_mm}, {"sigma_bar_mpa", structuralOptions(job).sigmaBar()},

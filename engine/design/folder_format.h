@@ -23,6 +23,13 @@ inline constexpr const char* kGenerators = "generators.csv";  ///< one row per c
 inline constexpr const char* kStressVdb = "stress.vdb";       ///< von Mises and displacement per voxel
 inline constexpr const char* kMetrics = "metrics.json";       ///< every figure of the run, written last
 inline constexpr const char* kFeaSurface = "surface.ply";     ///< castforge fea: the analysed solid's surface with its stress
+// The outer-layer folder (castforge outer-layer, docs/outer-layer.md).
+inline constexpr const char* kOuterA = "outer_a.stl";             ///< outer layer, piece A (loaded front)
+inline constexpr const char* kOuterB = "outer_b.stl";             ///< piece B
+inline constexpr const char* kOuter3mf = "outer.3mf";             ///< both pieces
+inline constexpr const char* kOuterSurface = "outer_surface.ply"; ///< S_h with rho, cell, thickness_mm, von_mises_mpa
+inline constexpr const char* kOuterRegion = "outer_region.ply";   ///< S_o with T, tau, C, rho and each face's CVT cell
+inline constexpr const char* kOuterCells = "cells.csv";           ///< one row per CVT site
 }  // namespace files
 
 namespace keys {

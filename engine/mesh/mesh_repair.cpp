@@ -8,6 +8,7 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
+#include <iterator>
 #include <numeric>
 #include <sstream>
 #include <unordered_map>
@@ -390,6 +391,54 @@ std::size_t removeUnusedVertices(TriangleMesh& mesh) {
   for (auto& t : mesh.triangles)
     for (auto& v : t) v = remap[v];
   return V - next;
+}
+
+std::size_t collapseShortEdges(TriangleMesh& mesh, double min_edge_mm) {
+  std::size_t collapsed = 0;
+  for (int pass = 0; pass < 10; ++pass) {
+    const MeshTopology topo = buildTopology(mesh);
+    const std::size_t V = mesh.vertexCount();
+    std::vector<char> boundary(V, 0);
+    for (std::size_t k = 0; k < topo.boundary_edges.size(); ++k) boundary[topo.boundary_edges[k]] = 1;
+    std::vector<uint32_t> target(V);
+    for (std::size_t v = 0; v < V; ++v) target[v] = uint32_t(v);
+    std::vector<char> touched(V, 0);
+    std::size_t this_pass = 0;
+    for (std::size_t e = 0; e < topo.edgeCount(); ++e) {
+      uint32_t a = topo.edges[2 * e], b = topo.edges[2 * e + 1];
+      if ((mesh.positions[a] - mesh.positions[b]).norm() >= min_edge_mm) continue;
+      if (touched[a] || touched[b]) continue;  // one collapse per neighbourhood and pass
+      const uint32_t faces = topo.edge_face_offsets[e + 1] - topo.edge_face_offsets[e];
+      if (faces > 2) continue;
+      const bool boundary_edge = faces == 1;
+      if (boundary[a] && boundary[b] && !boundary_edge) continue;
+      if (boundary[b] && !boundary[a]) std::swap(a, b);  // keep a, remove b
+      // Link condition: the common neighbours of a and b are exactly the edge's opposite vertices.
+      std::vector<uint32_t> na(topo.vertex_neighbors.begin() + topo.vertex_vertex_offsets[a],
+                               topo.vertex_neighbors.begin() + topo.vertex_vertex_offsets[a + 1]);
+      std::vector<uint32_t> nb(topo.vertex_neighbors.begin() + topo.vertex_vertex_offsets[b],
+                               topo.vertex_neighbors.begin() + topo.vertex_vertex_offsets[b + 1]);
+      std::vector<uint32_t> common;
+      std::set_intersection(na.begin(), na.end(), nb.begin(), nb.end(), std::back_inserter(common));
+      if (common.size() != faces) continue;
+      target[b] = a;
+      touched[a] = touched[b] = 1;
+      for (uint32_t n : na) touched[n] = 1;
+      for (uint32_t n : nb) touched[n] = 1;
+      ++this_pass;
+    }
+    if (this_pass == 0) break;
+    collapsed += this_pass;
+    std::vector<char> keep(mesh.faceCount(), 1);
+    for (std::size_t f = 0; f < mesh.faceCount(); ++f) {
+      auto& t = mesh.triangles[f];
+      for (auto& v : t) v = target[v];
+      if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) keep[f] = 0;
+    }
+    keepFaces(mesh, keep);
+    removeUnusedVertices(mesh);
+  }
+  return collapsed;
 }
 
 namespace {

@@ -123,6 +123,13 @@ void requireValidMesh(const TriangleMesh& mesh, const std::string& context);
 void keepFaces(TriangleMesh& mesh, const std::vector<char>& keep);
 /// Drops vertices no face uses, compacting indices and vertex properties; returns how many.
 std::size_t removeUnusedVertices(TriangleMesh& mesh);
+/// Collapses every edge shorter than `min_edge_mm` whose collapse keeps the mesh manifold (the link
+/// condition: the two ends share exactly the vertices opposite the edge) and its boundary where it is
+/// (a boundary vertex is kept over an interior one; an interior edge between two boundary vertices is
+/// left), until none is left; the faces that become degenerate are removed, then unused vertices.
+/// The kept vertex keeps its position and properties. Returns the edges collapsed. For the micro-
+/// triangles a plane cut leaves where it passes within microns of a vertex, which fold under an offset.
+std::size_t collapseShortEdges(TriangleMesh& mesh, double min_edge_mm);
 /// Keeps the vertex-connected component of largest area (ties: the one with the lowest face index),
 /// then drops unused vertices. Returns the number of components removed.
 std::size_t keepLargestComponent(TriangleMesh& mesh);

@@ -285,10 +285,6 @@ HollowedSurface hollowCells(const mesh::TriangleMesh& surface, std::span<const d
       std::vector<Eigen::Vector3d> near;
       for (const auto& x : line) {
         const double dist = (x - s).norm();
-        if (dist < o.keep_out_mm) {
-          cell.solid_reason = "site within keep_out_mm of a seam";
-          return;
-        }
         if (dist < reach + o.keep_out_mm && (x - s).dot(normal) > -reach) {
           near.push_back(x);
         } else if (near.size() >= 1) {

@@ -40,8 +40,9 @@ struct HollowingOptions {
   double sample_spacing_mm = 0.5;
   /// Border pieces: the cell's border is cut into chords of at most this length, each a half-plane.
   double border_piece_mm = 4.0;
-  /// Curves (e.g. the seams where the layer is split) that holes keep `keep_out_mm` away from; a cell
-  /// whose site lies within keep_out_mm of one stays solid.
+  /// Curves (e.g. the seams where the layer is split) that holes keep `keep_out_mm` away from: each
+  /// piece of such a curve near a cell is one more half-plane, keep_out_mm on the site's side of it (a
+  /// cell across a seam keeps a hole on its site's side where one fits).
   std::vector<std::vector<Eigen::Vector3d>> keep_out_lines;
   double keep_out_mm = 0;
 };

@@ -6,11 +6,13 @@
 //   OffsetSurface s = offsetSurface(region, {.offset_mm = 1.0});
 //   s.surface;   // S_o: same ends and openings as the region, 1 mm outside it
 //
-// Each vertex moves along its area-weighted normal until its distance to the region is the offset:
-// it lands on the region's offset level set {x : d(x, S) = h} on the outer side (where the surface
-// is concave the plain normal step lands closer than h, and the vertex goes on). The result is then
-// checked for self-intersections (CGAL); remeshing (CGAL isotropic remeshing, boundary kept) follows
-// when a target edge or face count is given, and the fields are interpolated from the closest point.
+// Each vertex moves along its normal (area-weighted, averaged twice over its ring) until its distance
+// to the region is the offset: it lands on the region's offset level set {x : d(x, S) = h} on the
+// outer side (where the surface is concave the plain step lands closer than h, and the vertex goes
+// on). Faces that still cross (CGAL's self-intersection test: a ragged cut end, a sharp fold) get
+// their vertices' directions averaged again, two rings around, until none does (at most 8 rounds;
+// an error after that). Remeshing (CGAL isotropic remeshing, boundary kept) follows when a face count
+// is given, and the fields are interpolated from the closest point.
 
 #include <cstddef>
 #include <string_view>
@@ -35,7 +37,9 @@ struct OffsetSurface {
   mesh::TriangleMesh surface;         ///< S_o with the region's vertex properties (interpolated)
   double min_distance_mm = 0, max_distance_mm = 0;  ///< of S_o's vertices to the region
   std::size_t corrected_vertices = 0; ///< vertices the normal step left closer than the offset
-  std::size_t self_intersecting_pairs = 0;  ///< of S_o (before remeshing; 0 expected)
+  std::size_t self_intersecting_pairs = 0;  ///< of S_o at the first placement (before the repair rounds)
+  int repair_rounds = 0;              ///< rounds of direction smoothing that removed them
+  std::size_t collapsed_edges = 0;    ///< region edges below 1 % of the offset, collapsed first (mesh::collapseShortEdges)
   bool remeshed = false;
   double ms = 0;
 };

@@ -466,3 +466,49 @@ TEST(RealMeshes, InspectsASubdividedSkinOfThreeHundredThousandFaces) {
 
 }  // namespace
 }  // namespace castforge::mesh
+
+// A micro-triangle (a vertex 2 microns from its neighbour, as a plane cut leaves) is collapsed; the
+// mesh stays manifold with its boundary where it was.
+TEST(CollapseShortEdges, removes_a_micro_edge_and_keeps_the_boundary) {
+  using namespace castforge::mesh;
+  TriangleMesh m;
+  const int n = 6;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) m.positions.emplace_back(i, j, 0.0);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const uint32_t a = j * (n + 1) + i, b = a + 1, c = a + n + 1, d = c + 1;
+      m.triangles.push_back({a, b, d});
+      m.triangles.push_back({a, d, c});
+    }
+  // Split edge (a, b) by a vertex 2 microns from a: the faces on the edge become two each.
+  auto splitNear = [&](uint32_t a, uint32_t b) {
+    const uint32_t mid = uint32_t(m.positions.size());
+    m.positions.push_back(m.positions[a] + 0.002 * (m.positions[b] - m.positions[a]).normalized());
+    const std::size_t F = m.faceCount();
+    for (std::size_t f = 0; f < F; ++f)
+      for (int k = 0; k < 3; ++k) {
+        auto& t = m.triangles[f];
+        const uint32_t p = t[k], q = t[(k + 1) % 3], r = t[(k + 2) % 3];
+        if ((p == a && q == b) || (p == b && q == a)) {
+          t = {p, mid, r};
+          m.triangles.push_back({mid, q, r});
+          break;
+        }
+      }
+  };
+  splitNear(3 * (n + 1) + 3, 3 * (n + 1) + 4);  // interior edge: two faces become four
+  splitNear(0, 1);                              // boundary edge: one face becomes two
+  const std::size_t faces = m.faceCount();
+  const std::size_t collapsed = collapseShortEdges(m, 0.01);
+  EXPECT_EQ(collapsed, 2u);
+  EXPECT_EQ(m.faceCount(), faces - 3);  // back to the grid: 2 + 1 faces fewer
+  EXPECT_EQ(m.vertexCount(), std::size_t((n + 1) * (n + 1)));
+  const MeshReport r = inspectMesh(m, {.self_intersections = true});
+  EXPECT_TRUE(r.manifold);
+  EXPECT_EQ(r.boundary_loops.size(), 1u);
+  EXPECT_EQ(r.degenerate_faces, 0u);
+  EXPECT_TRUE(r.self_intersecting_pairs.empty());
+  EXPECT_EQ(collapseShortEdges(m, 0.01), 0u);
+}
+

@@ -7,7 +7,11 @@
 #include <cmath>
 #include <cstdio>
 
+#include "mesh/limb_region.h"
+#include "mesh/mesh_io.h"
 #include "mesh/mesh_repair.h"
+#include "mesh/scan_preparation.h"
+#include "support/test_support.h"
 #include "outer_test_meshes.h"
 #include "sample/body_part.h"
 
@@ -52,6 +56,27 @@ TEST(OffsetSurface, of_every_sample_cast_region_is_one_mm_out_and_does_not_inter
                 s.surface.faceCount(), faces, s.ms);
     EXPECT_NEAR(double(s.surface.faceCount()), double(faces), 0.05 * faces);
     EXPECT_EQ(mesh::inspectMesh(s.surface, {.self_intersections = false}).boundary_loops.size(), 2u);
+  }
+}
+
+// The real scans, prepared and cut as castforge outer-layer does: their cut ends carry micro-triangles
+// (a plane passing microns from a vertex) that fold under the offset until collapsed, and slivers
+// whose tilted normals need the averaged directions.
+TEST(OffsetSurface, of_the_real_scans_cast_regions_does_not_intersect_itself) {
+  CASTFORGE_SKIP_WITHOUT_SHARED_DATA();
+  for (const char* name : {"lower-leg-ampscan.stl", "lower-leg-openlimb-mean-skin.stl"}) {
+    mesh::TriangleMesh scan = mesh::readMesh(CASTFORGE_SHARED_MESH(name));
+    mesh::prepareScan(scan, {}, name);
+    const mesh::LimbRegion region = mesh::limbRegion(scan, 0.08);
+    const OffsetSurface s = offsetSurface(region.mesh, {});
+    std::printf("  %s: %zu faces; %zu micro-edges collapsed, %zu crossing face pairs at first, %d repair rounds; S_o "
+                "%.4f..%.4f mm from the region\n",
+                name, region.mesh.faceCount(), s.collapsed_edges, s.self_intersecting_pairs, s.repair_rounds,
+                s.min_distance_mm, s.max_distance_mm);
+    EXPECT_GT(s.min_distance_mm, 0.999) << name;
+    EXPECT_LT(s.max_distance_mm, 1.05) << name;
+    EXPECT_EQ(mesh::inspectMesh(s.surface, {.self_intersections = true}).self_intersecting_pairs.size(), 0u) << name;
+    EXPECT_EQ(mesh::inspectMesh(s.surface, {.self_intersections = false}).boundary_loops.size(), 2u) << name;
   }
 }
 

@@ -457,3 +457,57 @@ TEST(SeamLines, follow_the_wall_where_the_plane_cuts_it_from_end_to_end) {
   }
 }
 }  // namespace castforge::solid
+
+namespace castforge::solid {
+namespace {
+// The outer layer's fixing: pairs of cable-tie holes, matched across each seam, through a plain tube.
+TEST(SplitCableTies, holes_come_in_matched_pairs_along_both_seams_and_remove_their_volume) {
+  const TriangleMesh tube = cellTube(kRin, kRout, 0, 120, kTheta, 120);
+  const LimbAxis axis = limbAxis(tube);
+  SplitOptions o = testOptions();
+  o.fixing = SplitFixing::CableTies;
+  const SplitResult s = splitCast(tube, axis, o);
+  expectPrintable(s.half_a, "half A");
+  expectPrintable(s.half_b, "half B");
+  EXPECT_EQ(s.components_a, 1u);
+  EXPECT_EQ(s.components_b, 1u);
+  EXPECT_EQ(s.pins, 0);
+  EXPECT_EQ(s.slots, 0);
+  // 120 mm, 10 mm margins: 100 mm at 25 mm spacing = 5 pairs on each seam.
+  EXPECT_EQ(s.tie_pairs_per_seam[0], 5);
+  EXPECT_EQ(s.tie_pairs_per_seam[1], 5);
+  ASSERT_EQ(s.tie_holes.size(), 20u);
+  for (std::size_t k = 0; k < s.tie_holes.size(); k += 2) {
+    const CableTieHole &a = s.tie_holes[k], &b = s.tie_holes[k + 1];
+    EXPECT_EQ(a.half, 'A');
+    EXPECT_EQ(b.half, 'B');
+    EXPECT_EQ(a.seam, b.seam);
+    EXPECT_DOUBLE_EQ(a.axial_mm, b.axial_mm);
+    // Each centre lies tie_edge_distance from the plane, on its own half, in the wall.
+    EXPECT_NEAR(s.plane_normal.dot(a.centre - axis.point), o.tie_edge_distance_mm, 1e-6);
+    EXPECT_NEAR(s.plane_normal.dot(b.centre - axis.point), -o.tie_edge_distance_mm, 1e-6);
+    const double radius = ((a.centre - axis.point) - (a.centre - axis.point).dot(axis.direction) * axis.direction).norm();
+    EXPECT_GT(radius, kRin);
+    EXPECT_LT(radius, kRout);
+    // Nothing of half A inside its hole's cylinder (a 0.5 mm voxel's rounding aside).
+    for (const auto& p : s.half_a.positions) {
+      const Vec3 d = p - a.centre;
+      const double along = d.dot(a.through);
+      if (std::abs(along) > 0.5 * (kRout - kRin) - 0.5) continue;
+      EXPECT_GT((d - along * a.through).norm(), o.tie_hole_diameter_mm / 2 - 0.3);
+    }
+  }
+  // The holes take their volume: pi r^2 x wall per hole.
+  const double tube_volume = mesh::testing::signedVolume(tube);
+  const double r = o.tie_hole_diameter_mm / 2;
+  const double holes = double(s.tie_holes.size()) * kPi * r * r * (kRout - kRin);
+  std::printf("cable ties: %zu holes, A + B %.1f mm^3 against %.1f expected\n", s.tie_holes.size(), s.volume_a + s.volume_b,
+              tube_volume - holes);
+  EXPECT_NEAR(s.volume_a + s.volume_b, tube_volume - holes, 0.003 * tube_volume);
+  // Refused: a hole that would open the cut edge.
+  o.tie_edge_distance_mm = 3;
+  EXPECT_THROW(validate(o, "split"), InputError);
+}
+
+}  // namespace
+}  // namespace castforge::solid
