@@ -24,3 +24,6 @@ if(CASTFORGE_BUILD_VIEWER)
   target_link_libraries(castforge_bench_viewer PRIVATE castforge_viewer castforge_thermal castforge_gpu Vulkan::Vulkan)
   target_compile_definitions(castforge_bench_viewer PRIVATE VULKAN_HPP_NO_SPACESHIP_OPERATOR)
 endif()
+# The outer layer (issue 17): surface and thickness optimization against CF Table 1.
+add_executable(castforge_bench_outer_layer outer_layer_bench.cpp)
+target_link_libraries(castforge_bench_outer_layer PRIVATE castforge_outer castforge_thermal castforge_sample benchmark::benchmark)

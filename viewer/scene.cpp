@@ -284,17 +284,19 @@ void updateFieldRange(Field& field) {
   }
 }
 
-void setPatternField(Scene& scene, const std::string& field_name, const std::vector<uint32_t>& face_cell,
-                     const std::vector<uint8_t>& face_band, const std::vector<Eigen::Vector3d>* generators) {
-  CASTFORGE_ASSERT(scene.pattern.has_value(), "setPatternField without a scan");
-  const std::size_t scan = scene.pattern->scan_layer;
-  CASTFORGE_ASSERT(face_cell.size() == scene.layers[scan].mesh.faceCount(), "setPatternField: one cell per face");
+namespace {
+
+/// A categorical field of one cell id per face of layer `scan` (band faces drawn dark), with the
+/// cells' sites as a point layer when given; replaces a field of the same name.
+void setCellField(Scene& scene, std::size_t scan, const std::string& field_name, const std::string& title,
+                  const std::string& description, const std::vector<uint32_t>& face_cell, const std::vector<uint8_t>& face_band,
+                  const std::vector<Eigen::Vector3d>* generators) {
+  CASTFORGE_ASSERT(face_cell.size() == scene.layers[scan].mesh.faceCount(), "setCellField: one cell per face");
   Field f;
   f.name = field_name;
-  f.title = field_name == "pattern" ? "Hollowed Voronoi cells" : "uniform pattern cells";
+  f.title = title;
   f.map = ColourMap::Categorical;
-  f.description = field_name == "pattern" ? "the optimized tessellation: one colour per cell, the band P (the cast's material) dark"
-                                          : "the uniformly-sparse baseline (lambda = 0, same A(P)): cells, the band dark";
+  f.description = description;
   FieldPart cells;
   cells.layer = scan;
   cells.per_face = true;
@@ -329,6 +331,18 @@ void setPatternField(Scene& scene, const std::string& field_name, const std::vec
       return;
     }
   scene.fields.push_back(std::move(f));
+}
+
+}  // namespace
+
+void setPatternField(Scene& scene, const std::string& field_name, const std::vector<uint32_t>& face_cell,
+                     const std::vector<uint8_t>& face_band, const std::vector<Eigen::Vector3d>* generators) {
+  CASTFORGE_ASSERT(scene.pattern.has_value(), "setPatternField without a scan");
+  setCellField(scene, scene.pattern->scan_layer, field_name,
+               field_name == "pattern" ? "Hollowed Voronoi cells" : "uniform pattern cells",
+               field_name == "pattern" ? "the optimized tessellation: one colour per cell, the band P (the cast's material) dark"
+                                       : "the uniformly-sparse baseline (lambda = 0, same A(P)): cells, the band dark",
+               face_cell, face_band, generators);
 }
 
 void setCompareField(Scene& scene) {
@@ -435,8 +449,10 @@ Scene loadScene(const fs::path& path) {
     layer.mesh = std::move(*m);
     return layer;
   };
+  const bool outer = folder.kind == design::DesignFolder::Kind::OuterLayer;
+  // An outer-layer folder: the scan layer is S_o (the region 1 mm out), the band layer S_h.
   std::optional<Layer> scan = layerOf(folder.surface, "scan");
-  std::optional<Layer> band = layerOf(folder.band, "band");
+  std::optional<Layer> band = layerOf(folder.band, outer ? "outer layer" : "band");
   std::optional<Layer> uniform = layerOf(folder.uniform_band, "uniform band");
   std::optional<Layer> solid = layerOf(folder.solid, "solid");
   const nlohmann::json& metrics = folder.metrics;
@@ -458,7 +474,7 @@ Scene loadScene(const fs::path& path) {
     }
     if (C) scene.fields.push_back(scalarField("C", "C, thermal-comfort sensitivity", "", ColourMap::Inferno, s, toValues(*C), "Eq. 2: high = keep uncovered"));
     if (rho) scene.fields.push_back(scalarField("rho", "rho, cell density", "", ColourMap::Viridis, s, toValues(*rho), "Eq. 2's density of the second paper's CVT"));
-    if (C) {
+    if (C && !outer) {  // the pattern panel re-runs paper 1's pattern stage
       PatternSetup setup;
       setup.scan_layer = s;
       setup.C = *C;
@@ -482,6 +498,12 @@ Scene loadScene(const fs::path& path) {
     }
     const auto* cell = faceProperty(l, design::keys::kCell);
     const auto* face_band = faceProperty(l, design::keys::kBandFlag);
+    if (outer && cell) {
+      std::vector<Eigen::Vector3d> sites = std::move(folder.generators);
+      setCellField(scene, s, "cells", "restricted CVT cells",
+                   "the outer layer's restricted Voronoi cells on S_o (the consistently-fitting paper, Eq. 3), sites as points",
+                   std::vector<uint32_t>(cell->begin(), cell->end()), std::vector<uint8_t>(cell->size(), 0), &sites);
+    }
     if (cell && face_band && scene.pattern) {
       const std::vector<uint32_t> cells(cell->begin(), cell->end());
       const std::vector<uint8_t> flags(face_band->begin(), face_band->end());
@@ -502,9 +524,18 @@ Scene loadScene(const fs::path& path) {
     if (const auto* d = vertexProperty(l, design::keys::kBandDistance))
       scene.fields.push_back(scalarField("band", "band P, distance to the cell boundary", "mm", ColourMap::Viridis, b, toValues(*d), "the band surface P: the cast's material before thickening"));
     if (const auto* t = vertexProperty(l, design::keys::kThickness))
-      scene.fields.push_back(scalarField("thickness", "thickness t", "mm", ColourMap::Viridis, b, toValues(*t), "the structural loop's thickness (Eq. 8) on P"));
+      scene.fields.push_back(scalarField("thickness", "thickness t", "mm", ColourMap::Viridis, b, toValues(*t),
+                                         outer ? "the outer layer's thickness T (Eq. 4's loop) on the hollowed surface S_h"
+                                               : "the structural loop's thickness (Eq. 8) on P"));
     if (const auto* vm = vertexProperty(l, design::keys::kVonMises))
-      scene.fields.push_back(scalarField("band-stress", "von Mises stress on P", "MPa", ColourMap::Inferno, b, toValues(*vm), "the final FEA's stress sampled onto the band vertices"));
+      scene.fields.push_back(scalarField("band-stress", outer ? "von Mises stress on S_h" : "von Mises stress on P", "MPa",
+                                         ColourMap::Inferno, b, toValues(*vm),
+                                         outer ? "the final FEA's stress on the outer layer, sampled onto S_h's vertices"
+                                               : "the final FEA's stress sampled onto the band vertices"));
+    if (outer)
+      if (const auto* rho = vertexProperty(l, design::keys::kDensity))
+        scene.fields.push_back(scalarField("outer-rho", "rho on S_h", "", ColourMap::Viridis, b, toValues(*rho),
+                                           "the CVT density on the hollowed outer layer: low rho, large cells and holes"));
   }
   if (uniform) {
     const std::size_t u = addLayer(scene, std::move(*uniform));

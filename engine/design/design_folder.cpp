@@ -128,8 +128,16 @@ DesignFolder readDesignFolder(const fs::path& folder) {
     f.kind = DesignFolder::Kind::Pattern;
     f.surface = readIfPresent(folder / files::kPattern);
     f.band = readIfPresent(folder / files::kBand);
+  } else if (kind == "outer-layer") {
+    f.kind = DesignFolder::Kind::OuterLayer;
+    f.surface = readIfPresent(folder / files::kOuterRegion);
+    f.band = readIfPresent(folder / files::kOuterSurface);
+    if (!f.surface && !f.band)
+      throw InputError(folder.string() + ": an outer-layer folder without " + files::kOuterRegion + " or " + files::kOuterSurface);
+    if (fs::is_regular_file(folder / files::kOuterCells)) f.generators = readGeneratorsCsv(folder / files::kOuterCells);
+    return f;
   } else {
-    throw InputError(metrics_path.string() + ": kind = " + kind + " is neither design nor pattern");
+    throw InputError(metrics_path.string() + ": kind = " + kind + " is not design, pattern or outer-layer");
   }
   f.uniform_band = readIfPresent(folder / files::kUniformBand);
   f.solid = readIfPresent(folder / files::kSolid);

@@ -36,7 +36,10 @@ std::vector<std::string> designFolderFiles(const DesignResult& result);
 
 /// A design or pattern folder as read back.
 struct DesignFolder {
-  enum class Kind { Design, Pattern };
+  /// Design: castforge design; Pattern: castforge pattern; OuterLayer: castforge outer-layer (surface =
+  /// S_o with the thermal fields and each face's CVT cell, band = S_h with thickness and stress,
+  /// generators = the CVT sites of cells.csv).
+  enum class Kind { Design, Pattern, OuterLayer };
   Kind kind = Kind::Design;
   std::optional<mesh::TriangleMesh> surface;       ///< the cast region with thermal fields and tessellations
   std::optional<mesh::TriangleMesh> band;          ///< the band surface P (with thickness and stress in a design)
@@ -46,7 +49,7 @@ struct DesignFolder {
   std::vector<Eigen::Vector3d> generators;         ///< generators.csv's points, mm (empty when absent)
 };
 
-/// Reads a folder written by writeDesignFolder or by `castforge pattern` (also folders of older
+/// Reads a folder written by writeDesignFolder, `castforge pattern` or `castforge outer-layer` (also folders of older
 /// versions, told apart by which files exist). Throws InputError when none of its meshes is there or
 /// a file is malformed (naming the file).
 DesignFolder readDesignFolder(const std::filesystem::path& folder);

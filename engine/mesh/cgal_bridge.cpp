@@ -239,6 +239,27 @@ std::vector<bool> cgalFillHoles(std::vector<Eigen::Vector3d>& positions, std::ve
   return faired;
 }
 
+namespace {
+/// Isotropic remeshing of `patch` with the edges `is_constrained` says constrained: never flipped nor
+/// moved off their line; with `protect`, never split or collapsed either (CGAL then requires them no
+/// longer than 4/3 of the target). Then the mesh written back.
+template <class FaceRange, class IsConstrained>
+void remeshPatch(SurfaceMesh& sm, const FaceRange& patch, IsConstrained is_constrained, double target_edge_mm, int iterations,
+                 bool protect, std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles) {
+  namespace PMP = CGAL::Polygon_mesh_processing;
+  auto constrained = sm.add_property_map<SurfaceMesh::Edge_index, bool>("e:castforge_constrained", false).first;
+  for (auto e : sm.edges())
+    if (is_constrained(e)) constrained[e] = true;
+  PMP::isotropic_remeshing(patch, target_edge_mm, sm,
+                           CGAL::parameters::number_of_iterations(iterations)
+                               .edge_is_constrained_map(constrained)
+                               .protect_constraints(protect)
+                               .relax_constraints(false));
+  sm.remove_property_map(constrained);
+  fromSurfaceMesh(sm, positions, triangles);
+}
+}  // namespace
+
 void cgalIsotropicRemesh(std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles,
                          double target_edge_mm, int iterations) {
   namespace PMP = CGAL::Polygon_mesh_processing;
@@ -248,16 +269,26 @@ void cgalIsotropicRemesh(std::vector<Eigen::Vector3d>& positions, std::vector<st
                           border.push_back(sm.edge(h));
                         }));
   PMP::split_long_edges(border, target_edge_mm, sm);
-  auto constrained = sm.add_property_map<SurfaceMesh::Edge_index, bool>("e:castforge_constrained", false).first;
-  for (auto e : sm.edges())
-    if (sm.is_border(e)) constrained[e] = true;
-  PMP::isotropic_remeshing(faces(sm), target_edge_mm, sm,
-                           CGAL::parameters::number_of_iterations(iterations)
-                               .edge_is_constrained_map(constrained)
-                               .protect_constraints(true)
-                               .relax_constraints(false));
-  sm.remove_property_map(constrained);
-  fromSurfaceMesh(sm, positions, triangles);
+  remeshPatch(sm, faces(sm), [&](SurfaceMesh::Edge_index e) { return sm.is_border(e); }, target_edge_mm, iterations, true,
+              positions, triangles);
+}
+
+void cgalIsotropicRemeshFaces(std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles,
+                              const std::vector<char>& selected, double target_edge_mm, int iterations) {
+  SurfaceMesh sm = toSurfaceMesh(positions, triangles);
+  auto is_selected = [&](SurfaceMesh::Face_index f) { return f != SurfaceMesh::null_face() && selected[std::size_t(f)] != 0; };
+  std::vector<SurfaceMesh::Face_index> patch;
+  for (auto f : sm.faces())
+    if (is_selected(f)) patch.push_back(f);
+  if (patch.empty()) return;
+  // The selection's outline is constrained too, so nothing outside it moves.
+  remeshPatch(
+      sm, patch,
+      [&](SurfaceMesh::Edge_index e) {
+        const auto h = sm.halfedge(e);
+        return sm.is_border(e) || is_selected(sm.face(h)) != is_selected(sm.face(sm.opposite(h)));
+      },
+      target_edge_mm, iterations, false, positions, triangles);
 }
 
 std::vector<uint32_t> cgalNearestPoints(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& queries) {

@@ -59,6 +59,14 @@ std::vector<bool> cgalFillHoles(std::vector<Eigen::Vector3d>& positions, std::ve
 void cgalIsotropicRemesh(std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles,
                          double target_edge_mm, int iterations);
 
+/// CGAL's isotropic remeshing of the faces with selected[f] != 0 only, to edges of about
+/// `target_edge_mm`: the selection's outline and the mesh's border edges are constrained (split or
+/// collapsed along their own line, never flipped or moved off it), so the rest of the mesh keeps its
+/// geometry (an outline edge split splits the outside face beside it in the same plane) and every
+/// border stays on the polyline it was. Replaces the mesh (vertex and face order change).
+void cgalIsotropicRemeshFaces(std::vector<Eigen::Vector3d>& positions, std::vector<std::array<uint32_t, 3>>& triangles,
+                              const std::vector<char>& selected, double target_edge_mm, int iterations);
+
 /// For each query, the index of the nearest of `points` (CGAL's kd-tree, built once; the same inputs give the
 /// same answers).
 std::vector<uint32_t> cgalNearestPoints(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& queries);

@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <bit>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -420,6 +421,9 @@ HollowedSurface hollowCells(const mesh::TriangleMesh& surface, std::span<const d
   h.vertex_properties["rho"] = rho;
   h.vertex_properties["cell"] = cell_of;
   h.face_properties["cell"] = face_cell;
+  std::vector<double> on_cut(h.vertexCount(), 0.0);
+  for (std::size_t v = V; v < on_cut.size(); ++v) on_cut[v] = 1;
+  h.vertex_properties["on_cut"] = std::move(on_cut);
   // Drop the degenerate triangles where a crossing fell on a corner (t = 0 or 1), then unused vertices.
   std::vector<char> keep(h.faceCount(), 1);
   for (std::size_t face = 0; face < h.faceCount(); ++face) {
@@ -429,6 +433,101 @@ HollowedSurface hollowCells(const mesh::TriangleMesh& surface, std::span<const d
   }
   mesh::keepFaces(h, keep);
   mesh::removeUnusedVertices(h);
+  if (o.remesh_near_curves && out.cut_vertices > 0) {
+    // The faces touching a cut vertex, remeshed at S_o's median edge (one round: the slivers are what
+    // it is for); the rims (borders) and the selection's outline stay on their lines, so the holes and
+    // the rest stay exact.
+    std::vector<double> edges;
+    for (const auto& t : surface.triangles)
+      for (int k = 0; k < 3; ++k) edges.push_back((surface.positions[t[k]] - surface.positions[t[(k + 1) % 3]]).norm());
+    std::nth_element(edges.begin(), edges.begin() + std::ptrdiff_t(edges.size() / 2), edges.end());
+    const double target = edges[edges.size() / 2];
+    // Where the curve passes near a vertex it crosses two edges close together: the rim's short edge
+    // (and the slivers on it) collapse first. A rim vertex is kept over an interior one, so the rim
+    // stays a chain of chords of the sampled curve, inside its convex polygon.
+    mesh::collapseShortEdges(h, 0.2 * target);
+    const std::vector<double>& cut = h.vertex_properties.at("on_cut");
+    std::vector<char> selected(h.faceCount(), 0);
+    for (std::size_t f = 0; f < h.faceCount(); ++f)
+      for (uint32_t v : h.triangles[f])
+        if (cut[v] > 0) selected[f] = 1;
+    out.remeshed_faces = std::size_t(std::count(selected.begin(), selected.end(), 1));
+    const mesh::TriangleMesh before = h;
+    mesh::detail::cgalIsotropicRemeshFaces(h.positions, h.triangles, selected, target, 1);
+    // The fields: vertices and faces outside the remeshed patch are the old ones (found by their exact
+    // coordinates); the patch's new ones take them from the closest point of the old patch: rho linear
+    // over its triangle, cell that of its nearest corner; a face's cell that of the triangle under its centroid.
+    const std::vector<double>& rho_before = before.vertex_properties.at("rho");
+    const std::vector<double>& cell_before = before.vertex_properties.at("cell");
+    const std::vector<double>& face_cell_before = before.face_properties.at("cell");
+    struct PointHash {
+      std::size_t operator()(const Eigen::Vector3d& p) const {
+        const auto bits = [](double x) { return std::bit_cast<uint64_t>(x); };
+        return std::size_t((bits(p.x()) * 0x9E3779B97F4A7C15ull) ^ (bits(p.y()) * 0xC2B2AE3D27D4EB4Full) ^ bits(p.z()));
+      }
+    };
+    std::unordered_map<Eigen::Vector3d, uint32_t, PointHash> old_vertex;
+    old_vertex.reserve(before.vertexCount());
+    for (std::size_t v = 0; v < before.vertexCount(); ++v) old_vertex.emplace(before.positions[v], uint32_t(v));
+    std::unordered_map<uint64_t, uint32_t> old_face;  // sorted corner triple -> face (outside the patch)
+    auto tripleKey = [](std::array<uint32_t, 3> t) {
+      std::sort(t.begin(), t.end());
+      return (uint64_t(t[0]) * 0x100000001B3ull ^ uint64_t(t[1])) * 0x100000001B3ull ^ uint64_t(t[2]);
+    };
+    mesh::TriangleMesh patch;
+    patch.positions = before.positions;
+    std::vector<uint32_t> patch_face;
+    for (std::size_t f = 0; f < before.faceCount(); ++f) {
+      if (selected[f]) {
+        patch.triangles.push_back(before.triangles[f]);
+        patch_face.push_back(uint32_t(f));
+      } else {
+        old_face.emplace(tripleKey(before.triangles[f]), uint32_t(f));
+      }
+    }
+    const mesh::ClosestPoint on_patch(patch);
+    std::vector<uint32_t> old_index(h.vertexCount(), mesh::kInvalid);
+    std::vector<double> new_rho(h.vertexCount()), new_cell(h.vertexCount()), new_face_cell(h.faceCount());
+    tbb::parallel_for(std::size_t(0), h.vertexCount(), [&](std::size_t v) {
+      if (const auto it = old_vertex.find(h.positions[v]); it != old_vertex.end()) {
+        old_index[v] = it->second;
+        new_rho[v] = rho_before[it->second];
+        new_cell[v] = cell_before[it->second];
+        return;
+      }
+      const auto hit = on_patch.closest(h.positions[v]);
+      const auto& t = patch.triangles[hit.face];
+      const Eigen::Vector3d b =
+          mesh::closestBarycentric(hit.point, before.positions[t[0]], before.positions[t[1]], before.positions[t[2]]);
+      new_rho[v] = b[0] * rho_before[t[0]] + b[1] * rho_before[t[1]] + b[2] * rho_before[t[2]];
+      int corner = 0;
+      for (int k = 1; k < 3; ++k)
+        if (b[k] > b[corner]) corner = k;
+      new_cell[v] = cell_before[t[corner]];
+    });
+    tbb::parallel_for(std::size_t(0), h.faceCount(), [&](std::size_t f) {
+      const auto& t = h.triangles[f];
+      if (old_index[t[0]] != mesh::kInvalid && old_index[t[1]] != mesh::kInvalid && old_index[t[2]] != mesh::kInvalid)
+        if (const auto it = old_face.find(tripleKey({old_index[t[0]], old_index[t[1]], old_index[t[2]]})); it != old_face.end()) {
+          new_face_cell[f] = face_cell_before[it->second];
+          return;
+        }
+      const Eigen::Vector3d g = (h.positions[t[0]] + h.positions[t[1]] + h.positions[t[2]]) / 3.0;
+      new_face_cell[f] = face_cell_before[patch_face[on_patch.closest(g).face]];
+    });
+    h.vertex_properties.clear();
+    h.face_properties.clear();
+    h.vertex_properties["rho"] = std::move(new_rho);
+    h.vertex_properties["cell"] = std::move(new_cell);
+    h.face_properties["cell"] = std::move(new_face_cell);
+  }
+  h.vertex_properties.erase("on_cut");
+  out.min_angle_deg = 180;
+  for (const auto& t : h.triangles)
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d a = h.positions[t[(k + 1) % 3]] - h.positions[t[k]], b = h.positions[t[(k + 2) % 3]] - h.positions[t[k]];
+      out.min_angle_deg = std::min(out.min_angle_deg, std::atan2(a.cross(b).norm(), a.dot(b)) * 180 / std::numbers::pi);
+    }
 
   // Measured: each hole's cut vertices against its cell's border.
   double min_distance = std::numeric_limits<double>::infinity();

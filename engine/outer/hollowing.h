@@ -17,7 +17,8 @@
 // Convex control polygons give a B-spline whose derivative never vanishes: G1 (indeed C2).
 // The cut: each vertex of the cell gets its signed distance to the curve in the tangent plane; an
 // edge from inside to outside is split where its projection crosses the sampled curve (exactly, so
-// the cut's new vertices lie on the curve), and the inside is removed. Method: docs/outer-layer.md.
+// the cut's new vertices lie on the curve), and the inside is removed; the faces next to the cut are
+// then remeshed (CGAL isotropic remeshing, the rims kept exactly). Method: docs/outer-layer.md.
 
 #include <Eigen/Core>
 #include <cstddef>
@@ -45,6 +46,9 @@ struct HollowingOptions {
   /// cell across a seam keeps a hole on its site's side where one fits).
   std::vector<std::vector<Eigen::Vector3d>> keep_out_lines;
   double keep_out_mm = 0;
+  /// Remesh the faces next to the cut (CGAL isotropic remeshing at S_o's median edge, the holes' rims
+  /// and the rest of the surface kept exactly): the cut leaves slivers where the curve passes near a vertex.
+  bool remesh_near_curves = true;
 };
 
 /// Throws InputError "<path>.<field> = <value> ..." for a non-positive or non-finite size.
@@ -79,6 +83,8 @@ struct HollowedSurface {
   std::size_t holes = 0, solid_cells = 0;
   /// The cut's new vertices on the curves (their projections lie on the sampled curves exactly).
   std::size_t cut_vertices = 0;
+  std::size_t remeshed_faces = 0;     ///< faces next to the cut that were remeshed (0 without remesh_near_curves)
+  double min_angle_deg = 0;           ///< the smallest angle of S_h's triangles
   double min_border_distance_mm = 0;  ///< over all holes
   double ms = 0;
 };

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <numbers>
@@ -87,9 +88,34 @@ TEST(HollowCells, holes_keep_r_from_their_cell_border_are_smooth_and_leave_a_man
   EXPECT_EQ(report.degenerate_faces, 0u);
   std::printf("  tube, 150 sites, r 3 mm: %zu holes, %zu solid; nearest cut vertex to a cell border %.3f mm; largest "
               "turn between curve samples %.2f deg, %zu sharp; curve lifted onto the surface by at most %.3f mm; S_h "
-              "%zu faces, %zu boundary loops, %zu cut vertices (%.0f ms)\n",
+              "%zu faces, %zu boundary loops, %zu cut vertices, %zu faces remeshed, smallest angle %.1f deg (%.0f ms)\n",
               h.holes, h.solid_cells, h.min_border_distance_mm, worst_turn, sharp, worst_lift, h.surface.faceCount(),
-              report.boundary_loops.size(), h.cut_vertices, h.ms);
+              report.boundary_loops.size(), h.cut_vertices, h.remeshed_faces, h.min_angle_deg, h.ms);
+  // The rims' vertices still lie r or more from their cells' borders after the remeshing.
+  {
+    double nearest = 1e300;
+    for (const auto& loop : report.boundary_loops) {
+      for (uint32_t v : loop.vertices) {
+        const auto& p = h.surface.positions[v];
+        if (p.z() < 1e-9 || p.z() > 200 - 1e-9) continue;  // the tube's ends
+        const uint32_t cell = uint32_t(h.surface.vertex_properties.at("cell")[v]);
+        for (const auto& border : h.cells[cell].border)
+          for (std::size_t k = 0; k < border.size(); ++k) {
+            const Eigen::Vector3d a = border[k], b = border[(k + 1) % border.size()];
+            const double t = std::clamp((p - a).dot(b - a) / std::max((b - a).squaredNorm(), 1e-300), 0.0, 1.0);
+            nearest = std::min(nearest, (a + t * (b - a) - p).norm());
+          }
+      }
+    }
+    std::printf("  after remeshing: nearest rim vertex %.3f mm from its cell's border\n", nearest);
+    EXPECT_GE(nearest, o.border_mm - 1e-6);
+  }
+  // Without the remeshing near the curves the cut leaves slivers.
+  HollowingOptions plain = o;
+  plain.remesh_near_curves = false;
+  const HollowedSurface raw = hollowCells(t.tube, t.rho, t.diagram, t.cvt.sites, plain);
+  std::printf("  without remeshing near the curves: smallest angle %.2f deg, %zu faces\n", raw.min_angle_deg, raw.surface.faceCount());
+  EXPECT_GT(h.min_angle_deg, raw.min_angle_deg);
   // Extruded by 2 mm: a closed, manifold solid.
   const std::vector<double> thickness(h.surface.vertexCount(), 2.0);
   const solid::CastSolidResult q = solid::buildCastSolid(h.surface, thickness, {.voxel_size_mm = 0.4});

@@ -59,6 +59,36 @@ TEST(Scene, a_mesh_file_gives_one_field_per_property_with_units) {
   }
 }
 
+// An outer-layer folder (castforge outer-layer): S_o with the thermal fields and each face's CVT cell,
+// S_h with thickness and stress, the sites in cells.csv.
+TEST(Scene, an_outer_layer_folder_shows_cells_rho_thickness_and_stress) {
+  const fs::path dir = test::scratchDir("viewer_scene_outer");
+  mesh::TriangleMesh s_o = mesh::readMesh(writeStrip(dir));
+  for (const auto& p : s_o.positions) {
+    s_o.vertex_properties["rho"].push_back(0.2 + p.z() / 400);
+    s_o.vertex_properties["C"].push_back(1.0);
+  }
+  mesh::TriangleMesh s_h = s_o;
+  s_h.vertex_properties["thickness_mm"] = s_o.vertex_properties["thickness_mm"];
+  s_h.vertex_properties["von_mises_mpa"].assign(s_h.vertexCount(), 12.5);
+  s_o.vertex_properties.erase("thickness_mm");
+  mesh::writeMesh(dir / "outer_region.ply", s_o);
+  mesh::writeMesh(dir / "outer_surface.ply", s_h);
+  fs::remove(dir / "strip.ply");
+  std::ofstream(dir / "cells.csv") << "cell,x_mm,y_mm,z_mm,area_mm2\n0,-25,0,100,1\n1,-15,0,100,1\n";
+  std::ofstream(dir / "metrics.json") << R"({"format": 1, "kind": "outer-layer"})";
+  const Scene s = loadScene(dir);
+  const Field& cells = s.field("cells");
+  EXPECT_EQ(cells.map, ColourMap::Categorical);
+  ASSERT_EQ(cells.parts.size(), 2u);  // the cells and the sites
+  EXPECT_EQ(s.layers[cells.parts[1].layer].mesh.vertexCount(), 2u);
+  EXPECT_NEAR(s.field("rho").max, 0.7, 1e-6);
+  EXPECT_NEAR(s.field("thickness").max, 5.0, 1e-6);
+  EXPECT_NEAR(s.field("band-stress").max, 12.5, 1e-6);
+  EXPECT_NEAR(s.field("outer-rho").min, 0.2, 1e-6);
+  EXPECT_FALSE(s.pattern.has_value());  // no pattern re-run panel: that is paper 1's stage
+}
+
 TEST(Scene, refuses_a_folder_without_castforge_outputs) {
   const fs::path dir = test::scratchDir("viewer_scene_empty");
   std::ofstream(dir / "metrics.json") << "{}";
