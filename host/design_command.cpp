@@ -324,8 +324,8 @@ void addInputOptions(CLI::App* cmd, Flags& f) {
 
 void addOuterOptions(CLI::App* cmd, Flags& f) {
   cmd->add_option("--sites", f.sites, "outer.cvt.sites: CVT sites (default 150; the paper: 100-200)");
-  cmd->add_option("--cvt", f.cvt, "outer.cvt.method: lloyd (default, the paper's) or lbfgs (quasi-Newton on Eq. 3)");
-  cmd->add_option("--cvt-iterations", f.cvt_iterations, "outer.cvt.max_iterations (default 100)");
+  cmd->add_option("--cvt", f.cvt, "outer.cvt.method: lbfgs (default: quasi-Newton on Eq. 3) or lloyd (the paper's)");
+  cmd->add_option("--cvt-iterations", f.cvt_iterations, "outer.cvt.max_iterations (default 50)");
   cmd->add_option("--backend", f.backend, "the restricted Voronoi kernel: auto (default), gpu or cpu");
   cmd->add_option("--faces", f.faces, "outer.surface.target_faces: remesh S_o to about this many triangles (default: keep the region's)")
       ->check(kNotNegative);

@@ -9,8 +9,6 @@
 #include <CGAL/Polygon_mesh_processing/orient_polygon_soup.h>
 #include <CGAL/Polygon_mesh_processing/remesh.h>
 #include <CGAL/Polygon_mesh_processing/triangulate_hole.h>
-#include <CGAL/Fuzzy_sphere.h>
-#include <CGAL/Kd_tree.h>
 #include <CGAL/Orthogonal_k_neighbor_search.h>
 #include <CGAL/Search_traits_3.h>
 #include <CGAL/Search_traits_adapter.h>
@@ -311,38 +309,6 @@ std::vector<uint32_t> cgalNearestPoints(const std::vector<Eigen::Vector3d>& poin
     nearest[q] = uint32_t(search.begin()->first);
   });
   return nearest;
-}
-
-void cgalPointsWithin(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& queries,
-                      const std::vector<double>& radii, std::vector<uint32_t>& offsets, std::vector<uint32_t>& indices) {
-  if (radii.size() != queries.size()) throw std::runtime_error("points within: one radius per query");
-  offsets.assign(queries.size() + 1, 0);
-  indices.clear();
-  if (points.empty() || queries.empty()) return;
-  std::vector<Kernel::Point_3> cgal_points;
-  cgal_points.reserve(points.size());
-  for (const auto& p : points) cgal_points.emplace_back(p.x(), p.y(), p.z());
-  using PointMap = CGAL::Pointer_property_map<Kernel::Point_3>::type;
-  using Traits = CGAL::Search_traits_adapter<std::size_t, PointMap, CGAL::Search_traits_3<Kernel>>;
-  using Tree = CGAL::Kd_tree<Traits>;
-  using Sphere = CGAL::Fuzzy_sphere<Traits>;
-  PointMap point_map = CGAL::make_property_map(cgal_points);
-  Tree tree(boost::counting_iterator<std::size_t>(0), boost::counting_iterator<std::size_t>(points.size()),
-            Tree::Splitter(), Traits(point_map));
-  tree.build();
-  std::vector<std::vector<uint32_t>> found(queries.size());
-  tbb::parallel_for(std::size_t(0), queries.size(), [&](std::size_t q) {
-    const Kernel::Point_3 centre(queries[q].x(), queries[q].y(), queries[q].z());
-    std::vector<std::size_t> hits;
-    tree.search(std::back_inserter(hits), Sphere(centre, radii[q], 0.0, Traits(point_map)));
-    auto& out = found[q];
-    out.reserve(hits.size());
-    for (std::size_t h : hits) out.push_back(uint32_t(h));
-    std::sort(out.begin(), out.end());
-  });
-  for (std::size_t q = 0; q < queries.size(); ++q) offsets[q + 1] = offsets[q] + uint32_t(found[q].size());
-  indices.resize(offsets.back());
-  for (std::size_t q = 0; q < queries.size(); ++q) std::copy(found[q].begin(), found[q].end(), indices.begin() + offsets[q]);
 }
 
 }  // namespace castforge::mesh::detail

@@ -71,9 +71,5 @@ void cgalIsotropicRemeshFaces(std::vector<Eigen::Vector3d>& positions, std::vect
 /// same answers).
 std::vector<uint32_t> cgalNearestPoints(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& queries);
 
-/// For each query q, the indices (ascending) of the `points` within radii[q] of it (CGAL's kd-tree with a
-/// fuzzy-sphere query of zero fuzziness, built once), as CSR: offsets (#queries + 1) and indices.
-void cgalPointsWithin(const std::vector<Eigen::Vector3d>& points, const std::vector<Eigen::Vector3d>& queries,
-                      const std::vector<double>& radii, std::vector<uint32_t>& offsets, std::vector<uint32_t>& indices);
 
 }  // namespace castforge::mesh::detail

@@ -65,8 +65,13 @@ void project(const mesh::ClosestPoint& onto, std::vector<Eigen::Vector3d>& sites
   tbb::parallel_for(std::size_t(0), sites.size(), [&](std::size_t i) { sites[i] = onto.closest(sites[i]).point; });
 }
 
-bool converged(double before, double after, double tolerance) {
-  return before - after <= tolerance * std::abs(before);
+/// The mean decrease of E over the last kConvergenceWindow iterations below tolerance x E: one step
+/// can stall (L-BFGS's backtracking, Lloyd's slow phases) while the run as a whole still descends.
+constexpr std::size_t kConvergenceWindow = 5;
+bool converged(const std::vector<double>& history, double tolerance) {
+  if (history.size() <= kConvergenceWindow) return false;
+  const double before = history[history.size() - 1 - kConvergenceWindow], after = history.back();
+  return before - after <= tolerance * double(kConvergenceWindow) * std::abs(after);
 }
 
 }  // namespace
@@ -88,11 +93,10 @@ CvtResult restrictedCvt(RestrictedVoronoi& rvd, std::vector<Eigen::Vector3d> sit
       project(onto, moved);
       CellIntegrals next = rvd.integrate(moved);
       ++r.iterations;
-      const double before = cells.total_energy;
       sites = std::move(moved);
       cells = std::move(next);
       r.energy_history.push_back(cells.total_energy);
-      if (converged(before, cells.total_energy, o.relative_energy_tolerance)) {
+      if (converged(r.energy_history, o.relative_energy_tolerance)) {
         r.stop_reason = "converged";
         break;
       }
@@ -172,13 +176,12 @@ CvtResult restrictedCvt(RestrictedVoronoi& rvd, std::vector<Eigen::Vector3d> sit
         memory.emplace_back(s, y);
         if (int(memory.size()) > o.lbfgs_memory) memory.pop_front();
       }
-      const double before = cells.total_energy;
       x = x_new;
       g = g_new;
       sites = std::move(trial);
       cells = std::move(trial_cells);
       r.energy_history.push_back(cells.total_energy);
-      if (converged(before, cells.total_energy, o.relative_energy_tolerance)) {
+      if (converged(r.energy_history, o.relative_energy_tolerance)) {
         r.stop_reason = "converged";
         break;
       }

@@ -34,10 +34,12 @@ CvtMethod parseCvtMethod(std::string_view text, std::string_view what = "--cvt")
 
 struct CvtOptions {
   int sites = 150;                      ///< the paper: 100-200 (more sites, denser pattern, more material)
-  CvtMethod method = CvtMethod::Lloyd;
-  int max_iterations = 100;             ///< Lloyd steps or L-BFGS iterations
-  /// Stop when an iteration lowers E by less than this fraction of E.
-  double relative_energy_tolerance = 1e-6;
+  /// L-BFGS by default: on the forearm sample (28.6k facets, 150 sites) it reaches in 20 iterations
+  /// the energy Lloyd's method (the paper's, CvtMethod::Lloyd) has after 100, and 1.3 % below it after 50.
+  CvtMethod method = CvtMethod::Lbfgs;
+  int max_iterations = 50;              ///< Lloyd steps or L-BFGS iterations
+  /// Stop when the last 5 iterations lowered E by less than this fraction of E per iteration on average.
+  double relative_energy_tolerance = 1e-4;
   int lbfgs_memory = 7;                 ///< L-BFGS: correction pairs kept
   uint64_t seed = 1;                    ///< initial sites: sampled with probability ~ rho^(1/2) x area
   gpu::Backend backend = gpu::Backend::Auto;  ///< of the clipping kernel (outer/restricted_voronoi.h)

@@ -6,11 +6,11 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "core/error.h"
 #include "gpu/context.h"
-#include "mesh/cgal_bridge.h"
 #include "mesh/mesh_repair.h"
 #include "mesh/mesh_topology.h"
 #include "outer/detail/restricted_voronoi_backend.h"
@@ -173,21 +173,86 @@ struct RestrictedVoronoi::Impl {
   std::vector<uint8_t> boundary_edge;
   std::vector<Eigen::Vector3d> centroid;  // #F
   std::vector<double> reach;              // #F: 2 x the farthest corner from the centroid
+  double area = 0;                        // of the surface, mm^2
   gpu::Backend backend = gpu::Backend::Cpu;
   std::unique_ptr<detail::RvdVulkan> vulkan;
 
+  /// The candidates of every triangle from a uniform grid over the sites (cells about the mean
+  /// Voronoi cell's width, at most ~2M of them): the nearest site to the centroid by a growing ring
+  /// search, then every site within d(g) + 2r. Blocks of faces in parallel, joined in face order.
   Candidates candidates(std::span<const Eigen::Vector3d> sites) const {
-    const std::vector<Eigen::Vector3d> points(sites.begin(), sites.end());
-    const std::vector<uint32_t> nearest = mesh::detail::cgalNearestPoints(points, centroid);
-    std::vector<double> radius(centroid.size());
-    for (std::size_t f = 0; f < centroid.size(); ++f) {
-      const double d = (points[nearest[f]] - centroid[f]).norm();
-      // The bound plus a margin for rounding: an extra candidate only costs a clip that removes nothing.
-      radius[f] = (d + reach[f]) * (1 + 1e-9) + 1e-9;
+    const std::size_t n = sites.size(), F = centroid.size();
+    Eigen::Vector3d lo = sites[0], hi = sites[0];
+    for (const auto& p : sites) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+    for (const auto& g : centroid) lo = lo.cwiseMin(g), hi = hi.cwiseMax(g);
+    const Eigen::Vector3d extent = (hi - lo).cwiseMax(Eigen::Vector3d::Constant(1e-9));
+    double cell = std::max(std::sqrt(area / double(n)), 1e-9 * extent.maxCoeff());
+    auto dims = [&](double h) { return (extent / h).array().floor().cast<long long>() + 1; };
+    while (dims(cell).prod() > (1ll << 21)) cell *= 1.25;
+    const Eigen::Array<long long, 3, 1> d = dims(cell);
+    auto cellOf = [&](const Eigen::Vector3d& p) {
+      Eigen::Array<long long, 3, 1> c = ((p - lo) / cell).array().floor().cast<long long>();
+      return c.max(0).min(d - 1).eval();
+    };
+    auto flat = [&](long long x, long long y, long long z) { return std::size_t((z * d.y() + y) * d.x() + x); };
+    std::vector<uint32_t> start(std::size_t(d.prod()) + 1, 0), bucket(n);
+    for (std::size_t i = 0; i < n; ++i) {
+      const auto c = cellOf(sites[i]);
+      ++start[flat(c.x(), c.y(), c.z()) + 1];
     }
-    Candidates c;
-    mesh::detail::cgalPointsWithin(points, centroid, radius, c.offsets, c.sites);
-    return c;
+    for (std::size_t k = 1; k < start.size(); ++k) start[k] += start[k - 1];
+    {
+      std::vector<uint32_t> fill(start.begin(), start.end() - 1);
+      for (std::size_t i = 0; i < n; ++i) {  // ascending site order within each cell
+        const auto c = cellOf(sites[i]);
+        bucket[fill[flat(c.x(), c.y(), c.z())]++] = uint32_t(i);
+      }
+    }
+    auto visitBox = [&](const Eigen::Array<long long, 3, 1>& a, const Eigen::Array<long long, 3, 1>& b, auto&& visit) {
+      for (long long z = std::max(a.z(), 0ll); z <= std::min(b.z(), d.z() - 1); ++z)
+        for (long long y = std::max(a.y(), 0ll); y <= std::min(b.y(), d.y() - 1); ++y)
+          for (long long x = std::max(a.x(), 0ll); x <= std::min(b.x(), d.x() - 1); ++x) {
+            const std::size_t k = flat(x, y, z);
+            for (uint32_t j = start[k]; j < start[k + 1]; ++j) visit(bucket[j]);
+          }
+    };
+    constexpr std::size_t kBlock = 1024;
+    const std::size_t blocks = (F + kBlock - 1) / kBlock;
+    std::vector<std::vector<uint32_t>> block_sites(blocks), block_counts(blocks);
+    tbb::parallel_for(std::size_t(0), blocks, [&](std::size_t b) {
+      std::vector<uint32_t>& out = block_sites[b];
+      std::vector<uint32_t>& counts = block_counts[b];
+      std::vector<uint32_t> found;
+      for (std::size_t f = b * kBlock; f < std::min(F, (b + 1) * kBlock); ++f) {
+        const Eigen::Vector3d& g = centroid[f];
+        const auto c = cellOf(g);
+        // Nearest site: rings of cells until the ring's inner distance exceeds the best found.
+        double best = std::numeric_limits<double>::infinity();
+        for (long long ring = 0;; ++ring) {
+          const Eigen::Array<long long, 3, 1> r = Eigen::Array<long long, 3, 1>::Constant(ring);
+          visitBox(c - r, c + r, [&](uint32_t i) { best = std::min(best, (sites[i] - g).squaredNorm()); });
+          if (std::isfinite(best) && double(ring) * cell >= std::sqrt(best)) break;
+          if (ring > d.maxCoeff()) break;
+        }
+        // The bound plus a margin for rounding: an extra candidate only costs a clip that removes nothing.
+        const double radius = (std::sqrt(best) + reach[f]) * (1 + 1e-9) + 1e-9;
+        found.clear();
+        const Eigen::Vector3d rv = Eigen::Vector3d::Constant(radius);
+        visitBox(cellOf(g - rv), cellOf(g + rv), [&](uint32_t i) {
+          if ((sites[i] - g).squaredNorm() <= radius * radius) found.push_back(i);
+        });
+        std::sort(found.begin(), found.end());
+        out.insert(out.end(), found.begin(), found.end());
+        counts.push_back(uint32_t(found.size()));
+      }
+    });
+    Candidates result;
+    result.offsets.assign(F + 1, 0);
+    for (std::size_t b = 0, f = 0; b < blocks; ++b)
+      for (uint32_t count : block_counts[b]) result.offsets[f + 1] = result.offsets[f] + count, ++f;
+    result.sites.reserve(result.offsets.back());
+    for (const auto& block : block_sites) result.sites.insert(result.sites.end(), block.begin(), block.end());
+    return result;
   }
 
   void checkSites(std::span<const Eigen::Vector3d> sites) const {
@@ -231,6 +296,7 @@ RestrictedVoronoi::RestrictedVoronoi(const mesh::TriangleMesh& surface, std::spa
     for (uint32_t v : t) r = std::max(r, (surface.positions[v] - g).norm());
     m.centroid[f] = g;
     m.reach[f] = 2 * r;
+    m.area += 0.5 * (surface.positions[t[1]] - surface.positions[t[0]]).cross(surface.positions[t[2]] - surface.positions[t[0]]).norm();
   }
   std::shared_ptr<gpu::Context> context;
   std::string why;

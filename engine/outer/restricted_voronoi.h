@@ -12,8 +12,8 @@
 // Distances are Euclidean in 3D (the paper's d(x, x_i)). Cell i is {x on S : |x - x_i| <= |x - x_j|
 // for all j}; ties go to both cells (a set of measure zero). Per triangle the candidates are the sites
 // within d(g) + 2 r of its centroid g (d(g): distance to the nearest site, r: the farthest corner from
-// g), a kd-tree query: for a point p of the triangle the nearest site lies within d(p) <= d(g) + r of
-// p, so any site owning part of the triangle is among them. The density rho is given per vertex and
+// g), found in a uniform grid over the sites: for a point p of the triangle the nearest site lies
+// within d(p) <= d(g) + r of p, so any site owning part of the triangle is among them. The density rho is given per vertex and
 // is linear over each triangle; mass, first moment and the CVT energy term of each piece are exact
 // polynomial integrals over the fan of the clipped polygon.
 //

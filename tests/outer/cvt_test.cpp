@@ -106,6 +106,7 @@ TEST(RestrictedCvt, lloyd_lowers_the_energy_every_step_and_lbfgs_gets_lower_in_f
   for (std::size_t v = 0; v < rho.size(); ++v) rho[v] = 0.3 + 0.7 * std::pow(std::sin(tube.positions[v].z() / 30), 2);
   CvtOptions o;
   o.backend = gpu::Backend::Cpu;
+  o.method = CvtMethod::Lloyd;
   o.max_iterations = 60;
   o.relative_energy_tolerance = 0;
   const CvtResult lloyd = restrictedCvt(tube, rho, o);
