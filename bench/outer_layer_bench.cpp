@@ -5,7 +5,8 @@
 //   - surface optimization: the restricted CVT (Lloyd, 100 iterations at most) and the B-spline holes,
 //     with the native RVD kernel and with the Vulkan one (lavapipe here), and their ratio;
 //   - thickness optimization: Eq. 4's loop under the 3-point preset (200 N), native FEA, and the same
-//     loop on the Vulkan FEA for the forearm.
+//     loop on the Vulkan FEA for the forearm; and the forearm at 400 N, where 2 mm is over-stressed and
+//     the loop has to iterate.
 // The targets (issue 17): surface < 1 s, thickness < 15 s on this 2-core machine, native.
 //
 //   build/bench/castforge_bench_outer_layer [--benchmark_repetitions=3]
@@ -95,9 +96,11 @@ void thickness(benchmark::State& state, gpu::Backend backend, const std::string&
   outer::OuterLayerOptions o = options();
   o.thickness.analysis.solver.backend = backend;
   o.thickness.solid.keep_level_set = false;  // the pieces are not cut here
+  if (state.range(1) > 0) o.thickness.analysis.three_point.load_n = double(state.range(1));
   for (auto _ : state) {
     solid::CastSolidBuilder builder(s.hollowed.surface, o.thickness.t_max_mm);
-    thickness_of[name + "/" + std::to_string(state.range(0))] = solid::enhanceStructure(builder, o.thickness);
+    thickness_of[name + "/" + std::to_string(state.range(0)) + "/" + std::to_string(state.range(1))] =
+        solid::enhanceStructure(builder, o.thickness);
   }
 }
 void thicknessNative(benchmark::State& state) { thickness(state, gpu::Backend::Cpu, "thicknessNative"); }
@@ -107,8 +110,9 @@ void thicknessVulkan(benchmark::State& state) { thickness(state, gpu::Backend::G
 
 BENCHMARK(surfaceNative)->Arg(0)->Arg(1)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1)->Repetitions(3);
 BENCHMARK(surfaceVulkan)->Arg(0)->Arg(1)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1)->Repetitions(1);
-BENCHMARK(thicknessNative)->Arg(0)->Arg(1)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1)->Repetitions(3);
-BENCHMARK(thicknessVulkan)->Arg(0)->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1)->Repetitions(1);
+// Args: scene (0 forearm, 1 lower leg), load N (0: the preset's 200).
+BENCHMARK(thicknessNative)->Args({0, 0})->Args({1, 0})->Args({0, 400})->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1)->Repetitions(3);
+BENCHMARK(thicknessVulkan)->Args({0, 0})->Unit(benchmark::kSecond)->UseRealTime()->Iterations(1)->Repetitions(1);
 
 int main(int argc, char** argv) {
   return castforge::bench::runBenchmarks(argc, argv, [](const std::map<std::string, double>& t) {
@@ -131,17 +135,21 @@ int main(int argc, char** argv) {
                     device.c_str(), t.at("surfaceVulkan" + arg), f.iterations, f.holes,
                     t.at("surfaceVulkan" + arg) / t.at("surfaceNative" + arg));
       }
-      for (const char* which : {"thicknessNative", "thicknessVulkan"}) {
-        const std::string key = which + arg;
-        if (!t.count(key)) continue;
-        const auto& r = thickness_of[key];
-        std::printf("    thickness optimization, %s:%s %6.2f s  (%zu FEA runs, %s; %.1f g, peak %.2f MPa; target < 15 s native)\n",
-                    std::string(which) == "thicknessNative" ? "native" : ("Vulkan FEA (" + device + ")").c_str(),
-                    std::string(which) == "thicknessNative" ? "         " : "", t.at(key), r.history.size(), r.stop_reason.c_str(),
-                    r.solid.weight_g, r.analysis.peak_von_mises_mpa);
-      }
-      if (t.count("thicknessVulkan" + arg) && t.count("thicknessNative" + arg))
-        std::printf("    thickness, Vulkan FEA / native:       %6.2f\n", t.at("thicknessVulkan" + arg) / t.at("thicknessNative" + arg));
+      for (const char* load : {"/0", "/400"})
+        for (const char* which : {"thicknessNative", "thicknessVulkan"}) {
+          const std::string key = which + arg + load;
+          if (!t.count(key)) continue;
+          const auto& r = thickness_of[key];
+          std::printf("    thickness optimization, %s, %s: %6.2f s  (%zu FEA runs, %s; %.1f g, peak %.2f MPa; target < 15 s native)\n",
+                      std::string(load) == "/0" ? "200 N" : "400 N",
+                      std::string(which) == "thicknessNative" ? "native" : ("Vulkan FEA (" + device + ")").c_str(), t.at(key),
+                      r.history.size(), r.stop_reason.c_str(), r.solid.weight_g, r.analysis.peak_von_mises_mpa);
+          for (const auto& h : r.history)
+            std::printf("      iteration %d: solid %.2f s, FEA %.2f s (%d PCG iterations), peak %.2f MPa\n", h.iteration,
+                        h.solid_ms / 1000, h.fea_ms / 1000, h.fea_iterations, h.peak_von_mises_mpa);
+        }
+      if (t.count("thicknessVulkan" + arg + "/0") && t.count("thicknessNative" + arg + "/0"))
+        std::printf("    thickness, Vulkan FEA / native:       %6.2f\n", t.at("thicknessVulkan" + arg + "/0") / t.at("thicknessNative" + arg + "/0"));
     }
   });
 }

@@ -26,6 +26,10 @@ OuterLayerOptions outerLayerOptions(const fea::Material& material) {
   t.solid.voxel_size_mm = 0.5;  // a 2 mm wall spans 4 voxels of the level set
   t.solid.density_g_per_cm3 = material.density_g_per_cm3;
   t.solid.keep_level_set = true;  // the split cuts the pieces from it
+  // The mesh checks (closed, manifold, self-intersections: ~3-4 s on the forearm's 1M triangles) are
+  // left to the split, which makes them on the two pieces that are printed.
+  t.verify_final_solid = false;
+  t.solid.check_self_intersections = false;
   t.analysis.material = material;
   // Three FEA voxels through the thinnest wall. The 2 mm forearm layer's peak under the preset,
   // measured: 13.3 MPa at 1 mm voxels, 16.2 at 2/3 mm, 17.6 at 0.5 mm, 18.5 at 0.4 mm (docs/outer-layer.md):
