@@ -554,6 +554,21 @@ StructuralResult enhanceStructure(CastSolidBuilder& builder, const StructuralOpt
   return result;
 }
 
+namespace {
+/// The solids of a uniform-thickness search: weighed and analysed from their level sets, not printed
+/// (the one returned gets the mesh checks without the costly self-intersection test).
+CastSolidOptions uniformSearchSolidOptions(const StructuralOptions& options) {
+  CastSolidOptions o = options.solid;
+  o.verify_mesh = false;
+  o.check_self_intersections = false;
+  o.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
+  o.analysis_max_dimension = options.analysis.max_dimension;
+  o.keep_level_set = false;
+  return o;
+}
+
+}  // namespace
+
 UniformThicknessCast uniformThicknessAtWeight(const mesh::TriangleMesh& band, double target_weight_g,
                                               const StructuralOptions& options, double initial_thickness_mm) {
   validate(options, "StructuralOptions");
@@ -567,14 +582,7 @@ UniformThicknessCast uniformThicknessAtWeight(CastSolidBuilder& builder, double 
   check::positive(target_weight_g, "uniformThicknessAtWeight", "target_weight_g");
   const mesh::TriangleMesh& band = builder.band();
   UniformThicknessCast u;
-  // The search's solids are weighed, not printed: the one returned gets the mesh checks without the
-  // costly self-intersection test.
-  CastSolidOptions solid_options = options.solid;
-  solid_options.verify_mesh = false;
-  solid_options.check_self_intersections = false;
-  solid_options.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
-  solid_options.analysis_max_dimension = options.analysis.max_dimension;
-  solid_options.keep_level_set = false;
+  const CastSolidOptions solid_options = uniformSearchSolidOptions(options);
   auto build = [&](double thickness) {
     ++u.solid_builds;
     return builder.build(std::vector<double>(band.vertexCount(), thickness), solid_options);
@@ -614,12 +622,7 @@ UniformThicknessCast uniformThicknessAtPeak(CastSolidBuilder& builder, double ta
   validate(options, "StructuralOptions");
   check::positive(target_peak_mpa, "uniformThicknessAtPeak", "target_peak_mpa");
   const mesh::TriangleMesh& band = builder.band();
-  CastSolidOptions solid_options = options.solid;
-  solid_options.verify_mesh = false;
-  solid_options.check_self_intersections = false;
-  solid_options.analysis_voxel_size_mm = options.analysis.voxel_size_mm;
-  solid_options.analysis_max_dimension = options.analysis.max_dimension;
-  solid_options.keep_level_set = false;
+  const CastSolidOptions solid_options = uniformSearchSolidOptions(options);
   UniformThicknessCast best;
   bool have_best = false;
   auto run = [&](double t) {
