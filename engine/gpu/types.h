@@ -17,6 +17,12 @@ struct alignas(8) Float2 {
 };
 static_assert(sizeof(Float2) == 8 && alignof(Float2) == 8, "Float2 must match GLSL vec2 (std430)");
 
+struct alignas(16) UInt4 {
+  uint32_t x = 0, y = 0, z = 0, w = 0;
+  friend bool operator==(const UInt4&, const UInt4&) = default;
+};
+static_assert(sizeof(UInt4) == 16 && alignof(UInt4) == 16, "UInt4 must match GLSL uvec4 (std430)");
+
 struct Double4 {
   double x = 0, y = 0, z = 0, w = 0;
 };
