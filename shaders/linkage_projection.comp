@@ -5,7 +5,7 @@
 //   0 equilateral: the nearest equilateral triangle in the points' plane with their orientation and
 //     any size (the first discrete Fourier component of the corners: alpha = 1/3 sum z_k w^-k, then
 //     z_k = alpha w^k, w = exp(2 pi i / 3));
-//   1 line: the best-fit line through the three points (power iteration on their scatter matrix);
+//   1 line: the best-fit line through the three points (the principal axis of their scatter matrix);
 //   2 edge: the two points at the rest length along their direction.
 // Twin of detail::projectShape in engine/inner/projective_solver.cpp (double there, float here,
 // positions relative to the host's origin).
@@ -66,19 +66,29 @@ void main() {
         }
       }
     } else {
-      // The scatter matrix's dominant eigenvector, from the longest offset.
+      // The scatter matrix's dominant eigenvector. The offsets sum to zero, so they span at most a
+      // plane: in its basis the 2 x 2 scatter's principal axis has the closed form
+      // theta = atan(2 b, a - c) / 2.
       vec3 u = d[0];
       if (dot(d[1], d[1]) > dot(u, u)) u = d[1];
       if (dot(d[2], d[2]) > dot(u, u)) u = d[2];
       if (dot(u, u) > 0.0) {
-        u = normalize(u);
-        for (int it = 0; it < 24; ++it) {
-          const vec3 v = d[0] * dot(d[0], u) + d[1] * dot(d[1], u) + d[2] * dot(d[2], u);
-          const float vl = length(v);
-          if (!(vl > 0.0)) break;
-          u = v / vl;
+        const vec3 e1 = normalize(u);
+        const vec3 n = cross(d[1] - d[0], d[2] - d[0]);
+        vec3 axis = e1;
+        if (length(n) > 0.0) {
+          const vec3 e2 = normalize(cross(n, e1));
+          float a = 0.0, b = 0.0, cc = 0.0;
+          for (int i = 0; i < 3; ++i) {
+            const float x = dot(d[i], e1), y = dot(d[i], e2);
+            a += x * x;
+            b += x * y;
+            cc += y * y;
+          }
+          const float theta = 0.5 * atan(2.0 * b, a - cc);
+          axis = cos(theta) * e1 + sin(theta) * e2;
         }
-        for (int i = 0; i < 3; ++i) p[i] = u * dot(d[i], u);
+        for (int i = 0; i < 3; ++i) p[i] = axis * dot(d[i], axis);
       }
     }
   }

@@ -197,9 +197,14 @@ Deployment deployOnNormal(const Linkage& L, const Deployment& swollen, const mes
     };
     Eigen::VectorXd v(3 * J);
     for (std::size_t j = 0; j < J; ++j) v.segment<3>(3 * j) = d.joints[j];
-    d.polish_iterations = detail::minimizeLbfgs(v, energy, options.polish_iterations, 1e-9, 10);
-    for (std::size_t j = 0; j < J; ++j) d.joints[j] = v.segment<3>(3 * j);
-    measure(d, L, onto, ends);
+    // In rounds of 100 iterations, until the edges are within half the tolerance.
+    while (d.polish_iterations < options.polish_iterations) {
+      const int ran = detail::minimizeLbfgs(v, energy, std::min(100, options.polish_iterations - d.polish_iterations), 1e-9, 10);
+      d.polish_iterations += std::max(ran, 1);
+      for (std::size_t j = 0; j < J; ++j) d.joints[j] = v.segment<3>(3 * j);
+      measure(d, L, onto, ends);
+      if (d.edge_error_max <= 0.5 * options.rigid_tolerance || ran < 100) break;
+    }
   }
   return d;
 }

@@ -226,19 +226,35 @@ Linkage buildLinkage(const SeamCut& cut, const Flattening& flattening, const Lin
   for (uint32_t f = 0; f < faces.size(); ++f)
     for (uint32_t v : faces[f]) vertex_faces[v].push_back(f);
   for (uint32_t v = 0; v < lattice_uv.size(); ++v) {
-    if (vertex_faces[v].size() != 6) continue;
+    const std::size_t nf = vertex_faces[v].size();
+    if (nf < 2 || nf > 6) continue;
     std::vector<uint32_t> ring;
     for (uint32_t f : vertex_faces[v])
       for (uint32_t w : faces[f])
         if (w != v && std::find(ring.begin(), ring.end(), w) == ring.end()) ring.push_back(w);
-    if (ring.size() != 6) continue;
-    std::sort(ring.begin(), ring.end(), [&](uint32_t p, uint32_t q) {
-      const Eigen::Vector2d dp = lattice_uv[p] - lattice_uv[v], dq = lattice_uv[q] - lattice_uv[v];
-      return std::atan2(dp.y(), dp.x()) < std::atan2(dq.y(), dq.x());
-    });
-    std::array<uint32_t, 6> opening;
-    for (int k = 0; k < 6; ++k) opening[k] = joint(v, ring[k]);
-    L.openings.push_back(opening);
+    const auto angleOf = [&](uint32_t p) {
+      const Eigen::Vector2d d = lattice_uv[p] - lattice_uv[v];
+      return std::atan2(d.y(), d.x());
+    };
+    std::sort(ring.begin(), ring.end(), [&](uint32_t p, uint32_t q) { return angleOf(p) < angleOf(q); });
+    if (nf == 6 && ring.size() == 6) {
+      std::array<uint32_t, 6> opening;
+      for (int k = 0; k < 6; ++k) opening[k] = joint(v, ring[k]);
+      L.openings.push_back(opening);
+      continue;
+    }
+    if (ring.size() != nf + 1) continue;
+    // Start after the missing faces: the largest angular gap lies between the last and the first.
+    std::size_t start = 0;
+    double widest = -1;
+    for (std::size_t k = 0; k < ring.size(); ++k) {
+      double gap = angleOf(ring[k]) - angleOf(ring[(k + ring.size() - 1) % ring.size()]);
+      if (gap <= 0) gap += 2 * std::numbers::pi;
+      if (gap > widest) widest = gap, start = k;
+    }
+    std::vector<uint32_t> partial;
+    for (std::size_t k = 0; k < ring.size(); ++k) partial.push_back(joint(v, ring[(start + k) % ring.size()]));
+    L.partial_openings.push_back(std::move(partial));
   }
 
   // Straight lines through joints shared by two triangles: with faces (v, w, x) and (w, v, y) on the

@@ -45,6 +45,10 @@ struct Linkage {
   /// Openings: six joints around an interior lattice vertex, counter-clockwise in the plane. Consecutive
   /// joints (k, k+1) are two corners of one rigid triangle (the opening's side).
   std::vector<std::array<uint32_t, 6>> openings;
+  /// Partial openings at the lattice's boundary vertices with 2 to 5 faces: their joints in
+  /// counter-clockwise order, the two ends free corners (one triangle each). The planar layout keeps
+  /// them from folding shut, where boundary triangles would otherwise swing into each other.
+  std::vector<std::vector<uint32_t>> partial_openings;
   /// At each joint shared by two triangles, the pairs of edges that are collinear when the linkage is
   /// fully expanded: (a, joint, b) with a and b of different triangles.
   std::vector<std::array<uint32_t, 3>> straight_lines;

@@ -26,6 +26,10 @@ void validate(const PlanarLayoutOptions& o, std::string_view path) {
 }
 
 namespace {
+// The edge objective's weight, per mm^2: Eq. 9's objective is scaled so that its curvature stays
+// comparable with the penalty's (mu up to 1e6 on constraints normalized by A_max); the minimizer is the
+// same, the L-BFGS solves converge on the edges instead of stalling on the constraints.
+constexpr double kEdgeWeight = 100;
 double cross2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
 Eigen::Vector2d at(const Eigen::VectorXd& x, uint32_t j) { return {x[2 * j], x[2 * j + 1]}; }
 }  // namespace
@@ -98,6 +102,20 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
       gaps.push_back({uint32_t(j), g[2], f[1]});
     }
   }
+  // Partial openings at the boundary keep at least a third of their fully open (lattice) area.
+  const std::size_t P = L.partial_openings.size();
+  const auto polygonArea = [&](const Eigen::VectorXd& v, const std::vector<uint32_t>& ring) {
+    double a = 0;
+    for (std::size_t k = 0; k < ring.size(); ++k) a += 0.5 * cross2(at(v, ring[k]), at(v, ring[(k + 1) % ring.size()]));
+    return a;
+  };
+  std::vector<double> partial_lower(P);
+  {
+    Eigen::VectorXd lattice(2 * J);
+    for (std::size_t j = 0; j < J; ++j) lattice[2 * j] = L.planar_joints[j].x(), lattice[2 * j + 1] = L.planar_joints[j].y();
+    for (std::size_t i = 0; i < P; ++i) partial_lower[i] = std::abs(polygonArea(lattice, L.partial_openings[i])) / 3;
+  }
+  std::vector<double> lambda_partial(P, 0.0);
   std::vector<double> lambda_area(H, 0.0), lambda_angle(gaps.size(), 0.0);
   double mu = 10;
   double theta_min = o.min_angle_deg * std::numbers::pi / 180;
@@ -122,6 +140,7 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
       worst = std::max(worst, (area(v, h) - upper[h]) / max_area[h]);
     }
     for (std::size_t i = 0; i < gaps.size(); ++i) worst = std::max(worst, theta_min - angle(v, i));
+    for (std::size_t i = 0; i < P; ++i) worst = std::max(worst, (partial_lower[i] - polygonArea(v, L.partial_openings[i])) / partial_lower[i]);
     return worst;
   };
   const auto lagrangian = [&](const Eigen::VectorXd& v, Eigen::VectorXd& grad) {
@@ -132,9 +151,9 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
         const uint32_t a = L.triangles[t][k], b = L.triangles[t][(k + 1) % 3];
         const Eigen::Vector2d d = at(v, b) - at(v, a);
         const double len = d.norm(), e = len - rest[3 * t + k];
-        value += e * e;
+        value += kEdgeWeight * e * e;
         if (len > 0) {
-          const Eigen::Vector2d g = 2 * e * d / len;
+          const Eigen::Vector2d g = 2 * kEdgeWeight * e * d / len;
           grad.segment<2>(2 * b) += g;
           grad.segment<2>(2 * a) -= g;
         }
@@ -149,6 +168,18 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
           const Eigen::Vector2d prev = at(v, o6[(k + 5) % 6]), next = at(v, o6[(k + 1) % 6]);
           grad.segment<2>(2 * o6[k]) += m / max_area[h] * 0.5 * Eigen::Vector2d(next.y() - prev.y(), prev.x() - next.x());
         }
+    }
+    for (std::size_t i = 0; i < P; ++i) {
+      const auto& ring = L.partial_openings[i];
+      const double g = (partial_lower[i] - polygonArea(v, ring)) / partial_lower[i];
+      const double m = std::max(0.0, lambda_partial[i] + mu * g);
+      value += (m * m - lambda_partial[i] * lambda_partial[i]) / (2 * mu);
+      if (m <= 0) continue;
+      const std::size_t n = ring.size();
+      for (std::size_t k = 0; k < n; ++k) {
+        const Eigen::Vector2d prev = at(v, ring[(k + n - 1) % n]), next = at(v, ring[(k + 1) % n]);
+        grad.segment<2>(2 * ring[k]) -= m / partial_lower[i] * 0.5 * Eigen::Vector2d(next.y() - prev.y(), prev.x() - next.x());
+      }
     }
     for (std::size_t i = 0; i < gaps.size(); ++i) {
       const double ga = theta_min - angle(v, i);
@@ -189,6 +220,8 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
         lambda_area[h] = std::max(0.0, lambda_area[h] + mu * (area(x, h) - upper[h]) / max_area[h]);
       }
       for (std::size_t i = 0; i < gaps.size(); ++i) lambda_angle[i] = std::max(0.0, lambda_angle[i] + mu * (theta_min - angle(x, i)));
+      for (std::size_t i = 0; i < P; ++i)
+        lambda_partial[i] = std::max(0.0, lambda_partial[i] + mu * (partial_lower[i] - polygonArea(x, L.partial_openings[i])) / partial_lower[i]);
       const double now = violation(x);
       if (now <= o.feasibility_tolerance && outer > 0 && edgeError(x) <= o.rigid_tolerance) {
         feasible = true;
