@@ -17,7 +17,9 @@
 #include "design/design.h"
 #include "design/design_folder.h"
 #include "design/design_job.h"
+#include "design/inner_layer_job.h"
 #include "design/outer_layer_job.h"
+#include "design/two_layer_job.h"
 #include "gpu/backend.h"
 #include "fea/load_case.h"
 #include "fea/material.h"
@@ -132,6 +134,11 @@ struct Flags {
   std::optional<std::size_t> faces;
   std::optional<double> offset, tie_spacing, tie_diameter;
   bool no_uniform = false;
+  // castforge inner-layer (and design --cast two-layer)
+  std::optional<std::string> normal, normal_units;
+  bool predict_normal = false, normal_same_side = false;
+  std::optional<double> edge_mm, swelling, swelling_at, tension_margin;
+  std::optional<int> seam;
 };
 
 design::Region regionFlag(const std::string& text) {
@@ -289,6 +296,113 @@ std::string outerSummary(const design::OuterLayerDesign& d, const fs::path& out)
   return s.str();
 }
 
+/// The inner-layer job of the flags (castforge inner-layer, design --cast two-layer).
+design::InnerLayerJob innerJobFrom(const Flags& f) {
+  design::InnerLayerJob job;
+  applyInputFlags(f, job.input);
+  auto set = [](auto& field, const auto& flag) {
+    if (flag) field = *flag;
+  };
+  if (f.output) job.output = *f.output;
+  if (f.normal && f.predict_normal) throw InputError("--normal " + *f.normal + " and --predict-normal: give one of them");
+  if (!f.normal && !f.predict_normal)
+    throw InputError("the inner layer needs the normal shape: --normal SCAN (the healthy limb) or --predict-normal");
+  if (f.normal) job.normal.scan = fs::path(*f.normal);
+  if ((f.normal_units || f.normal_same_side) && !f.normal) throw InputError("--normal-units and --normal-same-side are for --normal SCAN");
+  if ((f.swelling || f.swelling_at) && !f.predict_normal) throw InputError("--swelling and --swelling-at shape --predict-normal");
+  set(job.normal.units, f.normal_units);
+  job.normal.registration.mirror = !f.normal_same_side;
+  set(job.normal.profile.peak_fraction, f.swelling);
+  set(job.normal.profile.peak_position, f.swelling_at);
+  set(job.inner.linkage.edge_mm, f.edge_mm);
+  set(job.inner.seam.seam, f.seam);
+  set(job.inner.seam.angle_deg, f.split_angle);
+  set(job.inner.planar.min_expansion_ratio, f.tension_margin);
+  if (f.backend) job.inner.backend = gpu::parseBackend(*f.backend, "--backend");
+  return job;
+}
+
+std::string innerSummary(const design::InnerLayerDesign& d) {
+  std::ostringstream s;
+  const auto& l = d.layer;
+  char line[512];
+  if (d.registration) {
+    std::snprintf(line, sizeof line, "  normal    %s, %sregistered on the cast ends: %.2f mm RMS, %.2f mm max over %zu points\n",
+                  d.job.normal.scan->string().c_str(), d.registration->mirrored ? "mirrored, " : "", d.registration->anchor_rms_mm,
+                  d.registration->anchor_max_mm, d.registration->anchors);
+  } else {
+    std::snprintf(line, sizeof line, "  normal    predicted: %.0f %% less circumference at %.2f of the length, fading to both ends\n",
+                  100 * d.job.normal.profile.peak_fraction, d.job.normal.profile.peak_position);
+  }
+  s << line;
+  std::snprintf(line, sizeof line,
+                "  linkage   %d x %d lattice (edges %.1f..%.1f mm on the limb), %zu triangles, %zu openings; BFF angle distortion %.2f deg mean\n",
+                l.linkage.columns, l.linkage.rows, l.linkage.min_edge_mm, l.linkage.max_edge_mm, l.linkage.triangles.size(),
+                l.linkage.openings.size(), l.flattening.angle_distortion_mean_deg);
+  s << line;
+  std::snprintf(line, sizeof line, "  tension   expansion ratio on the swollen limb %.3f..%.3f, on the normal one %.3f..%.3f: %s\n",
+                l.expansion_swollen_range.min, l.expansion_swollen_range.max, l.expansion_normal_range.min, l.expansion_normal_range.max,
+                l.in_tension ? "every opening in tension on both" : "NOT in tension everywhere");
+  s << line;
+  std::snprintf(line, sizeof line,
+                "  accuracy  triangle edges within %.3f %% of L3D(S); %zu overlaps in the sheet; %.3f / %.3f mm mean distance to S / S_n\n",
+                100 * l.edge_length_error_max, l.planar.overlaps, l.on_swollen.distance_mean_mm, l.on_normal.distance_mean_mm);
+  s << line;
+  std::snprintf(line, sizeof line, "  sheet     %zu part(s), %zu outlines, %zu stitch holes, %.0f x %.0f mm, %.1f mm thick; %.1f s\n", l.sheet.parts,
+                l.sheet.outlines.size(), l.sheet.stitch_holes, l.sheet.max.x() - l.sheet.min.x(), l.sheet.max.y() - l.sheet.min.y(),
+                d.job.inner.sheet.thickness_mm, l.timings.total_s);
+  s << line;
+  return s.str();
+}
+
+void runInnerLayerCommand(const Flags& f) {
+  design::InnerLayerJob job = innerJobFrom(f);
+  design::validate(job);
+  if (job.output.empty()) throw InputError("-o OUT: the output folder is required");
+  OutputFolder folder(job.output);
+  design::InnerLayerDesign d;
+  {
+    ProgressPrinter printer("inner-layer");
+    d = design::runInnerLayer(job, printer.callback());
+  }
+  for (const auto& line : d.prepared.scan_preparation) std::cerr << "castforge inner-layer: scan: " << line << "\n";
+  if (!d.prepared.region_report.empty()) std::cerr << "castforge inner-layer: " << d.prepared.region_report << "\n";
+  design::writeInnerLayerFolder(d, folder);
+  for (const auto& w : d.warnings) std::cerr << "castforge: warning: " << w << "\n";
+  std::ostringstream s;
+  s << "wrote " << job.output.string() << ": ";
+  const auto files = design::innerLayerFolderFiles();
+  for (std::size_t i = 0; i < files.size(); ++i) s << (i ? ", " : "") << files[i];
+  s << "\n" << innerSummary(d);
+  std::cout << s.str();
+}
+
+void runTwoLayerCommand(const Flags& f) {
+  const design::OuterLayerJob outer_job = outerJobFrom(f);
+  const design::InnerLayerJob inner_job = innerJobFrom(f);
+  design::validate(outer_job);
+  design::validate(inner_job);
+  if (outer_job.output.empty()) throw InputError("-o OUT: the output folder is required");
+  OutputFolder folder(outer_job.output);
+  design::TwoLayerDesign d;
+  {
+    ProgressPrinter printer("design");
+    d = design::runTwoLayer(outer_job, inner_job, printer.callback());
+  }
+  for (const auto& line : d.outer.prepared.scan_preparation) std::cerr << "castforge design: scan: " << line << "\n";
+  if (!d.outer.prepared.region_report.empty()) std::cerr << "castforge design: " << d.outer.prepared.region_report << "\n";
+  design::writeTwoLayerFolder(d, folder);
+  for (const auto& w : d.warnings) std::cerr << "castforge: warning: " << w << "\n";
+  std::string outer = outerSummary(d.outer, outer_job.output);
+  outer = outer.substr(outer.find('\n') + 1);  // the file list once, below
+  std::ostringstream s;
+  s << "wrote " << outer_job.output.string() << ": ";
+  const auto files = design::twoLayerFolderFiles();
+  for (std::size_t i = 0; i < files.size(); ++i) s << (i ? ", " : "") << files[i];
+  s << "\n" << "outer layer\n" << outer << "inner layer\n" << innerSummary(d.inner);
+  std::cout << s.str();
+}
+
 void runOuterLayerCommand(const Flags& f, const std::string& command, const std::string& note) {
   design::OuterLayerJob job = outerJobFrom(f);
   design::validate(job);
@@ -335,7 +449,36 @@ void addOuterOptions(CLI::App* cmd, Flags& f) {
   cmd->add_flag("--no-uniform", f.no_uniform, "skip the uniform layer of the same peak stress (the weight comparison; several FEA runs)");
 }
 
+void addInnerOptions(CLI::App* cmd, Flags& f) {
+  cmd->add_option("--normal", f.normal, "the normal (healthy counterpart) limb's scan: mirrored and registered on the cast ends by ICP");
+  cmd->add_flag("--normal-same-side", f.normal_same_side, "--normal is the same limb (healed, or the swelling simulated), not mirrored");
+  cmd->add_option("--normal-units", f.normal_units, "--normal's unit: auto (default), mm, cm, m or in");
+  cmd->add_flag("--predict-normal", f.predict_normal, "no normal scan: predict S_n by shrinking the swollen limb along its normals");
+  cmd->add_option("--swelling", f.swelling, "normal.profile.peak_fraction: the predicted circumference change at the peak (default 0.08)");
+  cmd->add_option("--swelling-at", f.swelling_at, "normal.profile.peak_position: the peak along the cast, 0 to 1 (default 0.5)");
+  cmd->add_option("--edge-mm", f.edge_mm, "inner.edge_mm: the lattice's least edge on the limb (default 8, the paper's FDM limit)");
+  cmd->add_option("--seam", f.seam, "inner.seam.seam: stitch along seam 0 or 1 of the split plane (default 0)");
+  cmd->add_option("--tension-margin", f.tension_margin, "inner.planar.min_expansion_ratio: least expansion ratio on both shapes (default 0.05)");
+}
+
 }  // namespace
+
+void addInnerLayerCommand(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "inner-layer",
+      "Design the flexible inner layer of a two-layer cast (consistently-fitting paper, section 5): the region cut along the "
+      "stitching seam, Boundary First Flattening, an equilateral lattice (edges >= 8 mm) and its auxetic linkage deployed on "
+      "the swollen limb (Eq. 5) and the normal one (Eq. 7), the flat sheet in tension on both (Eq. 9). Writes "
+      "OUT/inner_layout.svg, inner_layout.dxf, inner_sheet.stl, inner_swollen.ply, inner_normal.ply, inner_flat.ply, "
+      "inner_normal_surface.ply, metrics.json (docs/inner-layer.md)");
+  auto f = std::make_shared<Flags>();
+  cmd->add_option("SWOLLEN", f->mesh, "The swollen limb's scan (STL, OBJ, PLY, OFF); or --sample PART");
+  addInputOptions(cmd, *f);
+  addInnerOptions(cmd, *f);
+  cmd->add_option("--split-angle", f->split_angle, "inner.seam.angle_deg: the seam's plane about the limb axis (the outer layer's split; default 0)");
+  cmd->add_option("--backend", f->backend, "the projective solver's projection kernel: auto (default), gpu or cpu");
+  cmd->callback([f] { runInnerLayerCommand(*f); });
+}
 
 void addOuterLayerCommand(CLI::App& app) {
   auto* cmd = app.add_subcommand(
@@ -414,21 +557,24 @@ void addDesignCommand(CLI::App& app) {
                   "fea.model: assembly (default: the two halves joined only at the pins, as printed) or one-piece");
   cmd->add_option("--split-angle", f->split_angle, "split.angle_deg: cutting plane about the limb axis (default 0)");
   cmd->add_option("--cast", f->cast,
-                  "thermal-comfort (default: paper 1's two-piece cast) or two-layer (the consistently-fitting paper: "
-                  "today its rigid outer layer, as castforge outer-layer; the flexible inner layer is not built yet)");
+                  "thermal-comfort (default: paper 1's two-piece cast) or two-layer (the consistently-fitting paper: the "
+                  "rigid outer layer, as castforge outer-layer, and the flexible inner layer, as castforge inner-layer, "
+                  "on one region and seam plane; needs --normal SCAN or --predict-normal)");
   addOuterOptions(cmd, *f);
+  addInnerOptions(cmd, *f);
   cmd->callback([f] {
     if (f->cast && *f->cast != "thermal-comfort" && *f->cast != "two-layer")
       throw InputError("--cast " + *f->cast + ": must be thermal-comfort or two-layer");
     if (f->cast && *f->cast == "two-layer") {
       if (!f->job_file.empty()) throw InputError("--cast two-layer takes flags, not a job file (" + f->job_file + ")");
-      runOuterLayerCommand(*f, "design", "two-layer: the flexible inner layer (CF section 5) is not built yet; this "
-                                         "folder holds the rigid outer layer only");
+      runTwoLayerCommand(*f);
       return;
     }
-    if (f->sites || f->cvt || f->cvt_iterations || f->backend || f->faces || f->offset || f->tie_spacing || f->tie_diameter || f->no_uniform)
-      throw InputError("--sites, --cvt, --cvt-iterations, --backend, --faces, --offset, --tie-spacing, --tie-diameter and "
-                       "--no-uniform are for --cast two-layer");
+    if (f->sites || f->cvt || f->cvt_iterations || f->backend || f->faces || f->offset || f->tie_spacing || f->tie_diameter || f->no_uniform ||
+        f->normal || f->predict_normal || f->edge_mm || f->seam || f->swelling || f->swelling_at || f->tension_margin)
+      throw InputError("--sites, --cvt, --cvt-iterations, --backend, --faces, --offset, --tie-spacing, --tie-diameter, "
+                       "--no-uniform, --normal, --predict-normal, --edge-mm, --seam, --swelling, --swelling-at and "
+                       "--tension-margin are for --cast two-layer");
     const design::DesignJob job = jobFrom(*f);
     design::validate(job);
     const fs::path out = job.output;

@@ -43,6 +43,7 @@ int main(int argc, char** argv) {
   castforge::cli::addFeaCommand(app);
   castforge::cli::addDesignCommand(app);
   castforge::cli::addOuterLayerCommand(app);
+  castforge::cli::addInnerLayerCommand(app);
   castforge::cli::addViewCommand(app);
   castforge::installInterruptHandlers();  // Ctrl-C cancels through the pipeline (core/output_folder.h)
   try {

@@ -126,8 +126,7 @@ solid::StructuralOptions structuralOptions(const DesignJob& job, const Progress&
   return so;
 }
 
-PreparedRegion prepareRegion(const Input& input, uint64_t thermal_seed, const Progress& progress,
-                             const std::function<void(const mesh::TriangleMesh&)>& check_region) {
+PreparedRegion prepareRegionGeometry(const Input& input, const Progress& progress) {
   PreparedRegion r;
   Timer lap;
   r.region = castRegion(input, r, progress);
@@ -135,6 +134,14 @@ PreparedRegion prepareRegion(const Input& input, uint64_t thermal_seed, const Pr
   if (r.region_openings > 0)
     r.region_report += std::string(r.region_report.empty() ? "region: " : "; ") + std::to_string(r.region_openings) +
                        (r.region_openings == 1 ? " opening" : " openings") + " besides the two ends, kept open with a rim";
+  r.input_s = lap.lap();
+  return r;
+}
+
+PreparedRegion prepareRegion(const Input& input, uint64_t thermal_seed, const Progress& progress,
+                             const std::function<void(const mesh::TriangleMesh&)>& check_region) {
+  Timer lap;
+  PreparedRegion r = prepareRegionGeometry(input, progress);
   if (check_region) check_region(r.region);
   const BodyPart part = bodyPart(input);
   const std::string part_name(sample::bodyPartName(part));

@@ -67,6 +67,9 @@ struct PreparedRegion {
   std::vector<std::string> warnings;
   double input_s = 0, thermal_s = 0;
 };
+/// The cast region alone (read, prepared and cut, or the sample), without the thermal fields: what
+/// the inner layer needs. prepareRegion is this and then the thermal stage.
+PreparedRegion prepareRegionGeometry(const Input& input, const Progress& progress);
 /// `check_region` runs once the region is known, before the thermal work (a job's size checks).
 /// Throws what reading, preparing, cutting and mapping throw; Cancelled from the progress callback.
 PreparedRegion prepareRegion(const Input& input, uint64_t thermal_seed, const Progress& progress,

@@ -30,6 +30,13 @@ inline constexpr const char* kOuter3mf = "outer.3mf";             ///< both piec
 inline constexpr const char* kOuterSurface = "outer_surface.ply"; ///< S_h with rho, cell, thickness_mm, von_mises_mpa
 inline constexpr const char* kOuterRegion = "outer_region.ply";   ///< S_o with T, tau, C, rho and each face's CVT cell
 inline constexpr const char* kOuterCells = "cells.csv";           ///< one row per CVT site
+inline constexpr const char* kInnerLayoutSvg = "inner_layout.svg";  ///< the inner layer's cutting outlines, mm
+inline constexpr const char* kInnerLayoutDxf = "inner_layout.dxf";  ///< the same, DXF R12
+inline constexpr const char* kInnerSheet = "inner_sheet.stl";       ///< the flat sheet, 1 mm (TPU printing)
+inline constexpr const char* kInnerSwollen = "inner_swollen.ply";   ///< the linkage deployed on S, expansion_ratio per opening
+inline constexpr const char* kInnerNormal = "inner_normal.ply";     ///< deployed on S_n
+inline constexpr const char* kInnerFlat = "inner_flat.ply";         ///< the planar rest state (z = 0), the same faces
+inline constexpr const char* kInnerNormalSurface = "inner_normal_surface.ply";  ///< S_n as used (predicted or registered)
 }  // namespace files
 
 namespace keys {

@@ -70,6 +70,13 @@ void writeOuterLayerFolder(OuterLayerDesign& d, const fs::path& folder) {
 }
 
 void writeOuterLayerFolder(OuterLayerDesign& d, OutputFolder& folder) {
+  writeOuterLayerFiles(d, folder);
+  const std::string text = outerLayerMetrics(d, folder.target()).dump(2);
+  writeFileAtomically(folder.staging() / files::kMetrics, [&](std::ostream& os) { os << text << "\n"; });
+  folder.commit();
+}
+
+void writeOuterLayerFiles(OuterLayerDesign& d, OutputFolder& folder) {
   const Timer timer;
   const fs::path& out = folder.staging();
   const auto& pieces = d.layer.pieces;
@@ -88,9 +95,6 @@ void writeOuterLayerFolder(OuterLayerDesign& d, OutputFolder& folder) {
                        });
   d.timings.write_s = timer.seconds();
   d.timings.total_s += d.timings.write_s;
-  const std::string text = outerLayerMetrics(d, folder.target()).dump(2);
-  writeFileAtomically(out / files::kMetrics, [&](std::ostream& os) { os << text << "\n"; });
-  folder.commit();
 }
 
 namespace {

@@ -61,6 +61,9 @@ OuterLayerDesign runOuterLayer(const OuterLayerJob& job, const Progress& progres
 std::vector<std::string> outerLayerFolderFiles();
 void writeOuterLayerFolder(OuterLayerDesign& design, const std::filesystem::path& folder);
 void writeOuterLayerFolder(OuterLayerDesign& design, OutputFolder& folder);
+/// The outer layer's files into `folder`'s staging directory, without metrics.json or the commit
+/// (design --cast two-layer writes the inner layer's beside them).
+void writeOuterLayerFiles(OuterLayerDesign& design, OutputFolder& folder);
 
 /// metrics.json: {"format", "kind": "outer-layer", "input", "material", "outer", "timings_s", "warnings", "outputs"}.
 nlohmann::json outerLayerMetrics(const OuterLayerDesign& design, const std::filesystem::path& folder);

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <map>
 #include <numbers>
 
@@ -116,7 +117,7 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
     for (std::size_t i = 0; i < P; ++i) partial_lower[i] = std::abs(polygonArea(lattice, L.partial_openings[i])) / 3;
   }
   std::vector<double> lambda_partial(P, 0.0);
-  std::vector<double> lambda_area(H, 0.0), lambda_angle(gaps.size(), 0.0);
+  std::vector<double> lambda_area(H, 0.0), lambda_angle(gaps.size(), 0.0), lambda_edge(3 * T, 0.0);
   double mu = 10;
   double theta_min = o.min_angle_deg * std::numbers::pi / 180;
 
@@ -151,9 +152,12 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
         const uint32_t a = L.triangles[t][k], b = L.triangles[t][(k + 1) % 3];
         const Eigen::Vector2d d = at(v, b) - at(v, a);
         const double len = d.norm(), e = len - rest[3 * t + k];
-        value += kEdgeWeight * e * e;
+        // Eq. 9's objective, and the edge as an equality constraint h = e / l = 0 (multiplier and
+        // penalty): rigidity is then enforced like the tension, not only traded against it.
+        const double l = rest[3 * t + k], h = e / l, le = lambda_edge[3 * t + k];
+        value += kEdgeWeight * e * e + le * h + 0.5 * mu * h * h;
         if (len > 0) {
-          const Eigen::Vector2d g = 2 * kEdgeWeight * e * d / len;
+          const Eigen::Vector2d g = (2 * kEdgeWeight * e + (le + mu * h) / l) * d / len;
           grad.segment<2>(2 * b) += g;
           grad.segment<2>(2 * a) -= g;
         }
@@ -212,8 +216,10 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
   };
   PlanarLayout out;
   while (true) {
-    double previous = violation(x);
+    double previous = std::numeric_limits<double>::infinity();
     bool feasible = false;
+    double best_edges = std::numeric_limits<double>::infinity();
+    int stalled = 0;
     for (int outer = 0; outer < o.outer_iterations; ++outer) {
       out.iterations += detail::minimizeLbfgs(x, lagrangian, o.inner_iterations, 1e-9);
       for (std::size_t h = 0; h < H; ++h) {
@@ -222,14 +228,29 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
       for (std::size_t i = 0; i < gaps.size(); ++i) lambda_angle[i] = std::max(0.0, lambda_angle[i] + mu * (theta_min - angle(x, i)));
       for (std::size_t i = 0; i < P; ++i)
         lambda_partial[i] = std::max(0.0, lambda_partial[i] + mu * (partial_lower[i] - polygonArea(x, L.partial_openings[i])) / partial_lower[i]);
+      for (std::size_t t = 0; t < T; ++t)
+        for (int k = 0; k < 3; ++k) {
+          const double len = (at(x, L.triangles[t][(k + 1) % 3]) - at(x, L.triangles[t][k])).norm();
+          lambda_edge[3 * t + k] += mu * (len - rest[3 * t + k]) / rest[3 * t + k];
+        }
       const double now = violation(x);
-      if (now <= o.feasibility_tolerance && outer > 0 && edgeError(x) <= o.rigid_tolerance) {
+      const double edges = edgeError(x);
+      if (now <= o.feasibility_tolerance && outer > 0 && edges <= o.rigid_tolerance) {
         feasible = true;
         break;
       }
-      // A stalled violation raises the penalty (capped: past ~1e6 L-BFGS loses the edge objective).
-      if (now > o.feasibility_tolerance && now > 0.25 * previous) mu = std::min(mu * 4, 1e6);
-      previous = now;
+      // The constraints hold but the triangles stay stretched: when four more updates do not shrink
+      // the worst edge error by a tenth, the minimal angle is what binds (lowered below).
+      if (now <= o.feasibility_tolerance) {
+        stalled = edges > 0.9 * best_edges ? stalled + 1 : 0;
+        best_edges = std::min(best_edges, edges);
+        if (stalled >= 4) break;
+      }
+      // A stalled violation (the inequalities, or the edges against their tolerance) raises the
+      // penalty, capped where L-BFGS would lose the objective.
+      const double combined = std::max(now / o.feasibility_tolerance, edges / o.rigid_tolerance);
+      if (combined > 1 && combined > 0.25 * previous) mu = std::min(mu * 4, 1e7);
+      previous = combined;
     }
     out.max_violation = violation(x);
     out.feasible = feasible;

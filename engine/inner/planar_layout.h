@@ -12,9 +12,11 @@
 // and at every joint the two gaps between its two triangles >= the minimal angle (inside an opening
 // these are its angles; at the boundary they keep the triangles from folding over each other).
 // Solved by an augmented Lagrangian (PHR, multipliers and penalty updated between L-BFGS solves) from
-// the lattice's planar positions: the constraints are few smooth inequalities on a smooth objective,
-// so the method needs only gradients (no Hessians, no extra dependency such as Ipopt) and starts from
-// the infeasible fully open lattice. Where it cannot meet them, the minimal angle is lowered (by 5
+// the lattice's planar positions: the constraints are smooth inequalities on a smooth objective, so
+// the method needs only gradients (no Hessians, no extra dependency such as Ipopt) and starts from
+// the infeasible fully open lattice. Each edge is also an equality constraint (|u_i - u_j| - l) / l = 0
+// with its own multiplier: a soft objective alone leaves the triangles ~0.2 % stretched where the
+// tension constraints bind, the multipliers bring them within rigid_tolerance. Where it cannot meet them, the minimal angle is lowered (by 5
 // degrees, down to min_angle_floor_deg), as CF does; the layout counts as feasible when the
 // constraints hold within feasibility_tolerance and no edge is off by more than rigid_tolerance. The result is checked for overlaps with an exact
 // segment intersection test (CGAL's exact predicates) over all triangle edges.
