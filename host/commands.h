@@ -22,6 +22,7 @@ void addDesignCommand(CLI::App& app);
 /// `castforge outer-layer`: the second paper's rigid outer layer (design_command.cpp, with design's input flags).
 void addOuterLayerCommand(CLI::App& app);
 void addInnerLayerCommand(CLI::App& app);
+void addSwellCommand(CLI::App& app);
 /// `castforge view` (a one-line error when the build has no viewer).
 void addViewCommand(CLI::App& app);
 

@@ -23,6 +23,8 @@
 #include "gpu/backend.h"
 #include "fea/load_case.h"
 #include "fea/material.h"
+#include "inner/normal_shape.h"
+#include "mesh/limb_axis.h"
 #include "mesh/mesh_io.h"
 #include "sample/body_part.h"
 
@@ -478,6 +480,40 @@ void addInnerLayerCommand(CLI::App& app) {
   cmd->add_option("--split-angle", f->split_angle, "inner.seam.angle_deg: the seam's plane about the limb axis (the outer layer's split; default 0)");
   cmd->add_option("--backend", f->backend, "the projective solver's projection kernel: auto (default), gpu or cpu");
   cmd->callback([f] { runInnerLayerCommand(*f); });
+}
+
+void addSwellCommand(CLI::App& app) {
+  auto* cmd = app.add_subcommand(
+      "swell",
+      "Simulate swelling (or healing, --shrink) of a limb: its cast region moved along the normals by a swelling profile "
+      "(--swelling of the circumference at --swelling-at along the cast, fading to 0 at both ends; docs/inner-layer.md). "
+      "Writes the region as OUT (PLY, STL, OBJ): a swollen test shape from a normal scan, for castforge inner-layer");
+  auto f = std::make_shared<Flags>();
+  cmd->add_option("MESH", f->mesh, "A scan (STL, OBJ, PLY, OFF); or --sample PART");
+  cmd->add_option("--sample", f->sample, "A generated sample: forearm, lower-leg, neck or wrist");
+  cmd->add_option("--triangles", f->triangles, "--sample: triangles of the sample (default 120000)")->check(kNotNegative);
+  cmd->add_option("--units", f->units, "the scan's unit: auto (default), mm, cm, m or in");
+  cmd->add_option("--region", f->region, "auto (default), none, or cutting planes (as castforge design --region)");
+  cmd->add_option("-o,--out,--output", f->output, "Output mesh")->required();
+  cmd->add_option("--swelling", f->swelling, "the circumference change at the peak (default 0.08)");
+  cmd->add_option("--swelling-at", f->swelling_at, "the peak along the cast, 0 to 1 (default 0.5)");
+  auto shrink = std::make_shared<bool>(false);
+  cmd->add_flag("--shrink", *shrink, "move inward (a predicted healed shape) instead of outward");
+  cmd->callback([f, shrink] {
+    design::Input input = design::SampleInput{};
+    applyInputFlags(*f, input);
+    inner::SwellingProfile profile;
+    if (f->swelling) profile.peak_fraction = *f->swelling;
+    if (f->swelling_at) profile.peak_position = *f->swelling_at;
+    inner::validate(profile, "--swelling");
+    const design::PreparedRegion prepared = design::prepareRegionGeometry(input, {});
+    const mesh::TriangleMesh out =
+        inner::swellAlongNormals(prepared.region, mesh::limbAxis(prepared.region), profile, *shrink ? -1.0 : 1.0);
+    mesh::writeMesh(*f->output, out);
+    std::cout << "wrote " << *f->output << ": the cast region (" << out.faceCount() << " triangles) " << (*shrink ? "shrunk" : "swollen")
+              << " by " << 100 * profile.peak_fraction << " % of the circumference at " << profile.peak_position
+              << " of its length, fading to its ends\n";
+  });
 }
 
 void addOuterLayerCommand(CLI::App& app) {

@@ -55,7 +55,9 @@ InnerLayerDesign runInnerLayer(const InnerLayerJob& job, PreparedRegion prepared
     mesh::LimbUnits units;
     mesh::TriangleMesh scan = mesh::readLimbMesh(*job.normal.scan, job.normal.units, "normal.units", &units);
     if (units.guessed) d.warnings.push_back("normal scan units: " + units.warning);
+    // Repaired (orientation, fragments, holes) but not remeshed: S_n is only a target for closest points.
     mesh::ScanPreparationOptions preparation;
+    preparation.remesh = false;
     preparation.progress = progress;
     mesh::prepareScan(scan, preparation, name);
     d.registration = inner::registerNormalScan(region, axis, std::move(scan), job.normal.registration);
@@ -154,7 +156,8 @@ json innerLayerJson(const InnerLayerDesign& d) {
       solves.push_back({{"iterations", s.iterations}, {"last_move_mm", s.last_move_mm}, {"backend", s.backend}, {"s", s.ms / 1000},
                         {"projection_s", s.projection_ms / 1000}});
   j["solves"] = solves;
-  j["normal_polish_iterations"] = l.on_normal.polish_iterations;
+  j["normal_polish"] = {{"iterations", l.on_normal.polish_iterations}, {"edge_weight", l.on_normal.polish_edge_weight},
+                        {"edge_error_before", l.on_normal.edge_error_after_solve}};
   j["planar"] = {{"method", l.planar.method},          {"feasible", l.planar.feasible},
                  {"min_angle_deg", l.planar.min_angle_deg_used}, {"angle_reductions", l.planar.angle_reductions},
                  {"max_violation", l.planar.max_violation}, {"iterations", l.planar.iterations},

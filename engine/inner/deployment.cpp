@@ -26,8 +26,8 @@ void validate(const NormalDeploymentOptions& o, std::string_view path) {
   check::positive(o.design_weight, path, "design_weight");
   check::positive(o.edge_weight, path, "edge_weight");
   check::nonNegative(o.boundary_weight, path, "boundary_weight");
-  check::positive(o.polish_edge_weight, path, "polish_edge_weight");
-  check::atLeast(o.polish_iterations, 0, path, "polish_iterations");
+  check::positive(o.rigid_penalty, path, "rigid_penalty");
+  check::atLeast(o.rigid_outer_iterations, 0, path, "rigid_outer_iterations");
   check::inRange(o.rigid_tolerance, 1e-7, 0.01, path, "rigid_tolerance");
   check::atLeast(o.solver.max_iterations, 1, path, "solver.max_iterations");
 }
@@ -156,13 +156,23 @@ Deployment deployOnNormal(const Linkage& L, const Deployment& swollen, const mes
   measure(d, L, onto, ends);
   d.edge_error_after_solve = d.edge_error_max;
   if (d.edge_error_max > options.rigid_tolerance) {
-    // The rigidity polish: L-BFGS on lambda1 sum dist(x_j, S_n)^2 + W sum (|e| - l)^2 with W raised to
-    // polish_edge_weight x lambda1 (projective iterations converge slowly on so stiff a problem).
+    // The rigid solve: minimize lambda1 sum dist(x_j, S_n)^2 (+ E_boundary) subject to every triangle
+    // edge at its L3D(S) length, h_e = (|e| - l) / l = 0, by an augmented Lagrangian (multipliers and
+    // penalty between L-BFGS solves) from the (1, 1) solution. Raising E_edge's weight instead
+    // converges slowly and trades the fit for the rigidity; the multipliers make the edges exact and
+    // leave the linkage as close to S_n as rigid triangles can be.
     std::vector<int> end_of(L.joints.size(), -1);
     for (int e = 0; e < 2; ++e)
       for (uint32_t j : L.end_joints[e]) end_of[j] = e;
-    const double wd = options.design_weight, wb = options.boundary_weight, we = options.polish_edge_weight * options.design_weight;
-    const std::size_t J = d.joints.size();
+    const double wd = options.design_weight, wb = options.boundary_weight;
+    const std::size_t J = d.joints.size(), E = d.rest_lengths.size();
+    std::vector<double> lambda(E, 0.0);
+    double mu = options.rigid_penalty;
+    const auto edgeResidual = [&](const Eigen::VectorXd& v, std::size_t t, int k, Eigen::Vector3d& e) {
+      const uint32_t a = L.triangles[t][k], b = L.triangles[t][(k + 1) % 3];
+      e = v.segment<3>(3 * b) - v.segment<3>(3 * a);
+      return (e.norm() - d.rest_lengths[3 * t + k]) / d.rest_lengths[3 * t + k];
+    };
     const auto energy = [&](const Eigen::VectorXd& v, Eigen::VectorXd& grad) {
       grad.setZero(v.size());
       std::vector<double> parts(J, 0.0);
@@ -183,28 +193,37 @@ Deployment deployOnNormal(const Linkage& L, const Deployment& swollen, const mes
       for (double p : parts) value += p;
       for (std::size_t t = 0; t < L.triangles.size(); ++t)
         for (int k = 0; k < 3; ++k) {
-          const uint32_t a = L.triangles[t][k], b = L.triangles[t][(k + 1) % 3];
-          const Eigen::Vector3d e = v.segment<3>(3 * b) - v.segment<3>(3 * a);
-          const double len = e.norm(), err = len - d.rest_lengths[3 * t + k];
-          value += we * err * err;
+          Eigen::Vector3d e;
+          const double h = edgeResidual(v, t, k, e), len = e.norm(), l = d.rest_lengths[3 * t + k];
+          value += lambda[3 * t + k] * h + 0.5 * mu * h * h;
           if (len > 0) {
-            const Eigen::Vector3d g = 2 * we * err * e / len;
-            grad.segment<3>(3 * b) += g;
-            grad.segment<3>(3 * a) -= g;
+            const Eigen::Vector3d g = (lambda[3 * t + k] + mu * h) / l * e / len;
+            grad.segment<3>(3 * L.triangles[t][(k + 1) % 3]) += g;
+            grad.segment<3>(3 * L.triangles[t][k]) -= g;
           }
         }
       return value;
     };
     Eigen::VectorXd v(3 * J);
     for (std::size_t j = 0; j < J; ++j) v.segment<3>(3 * j) = d.joints[j];
-    // In rounds of 100 iterations, until the edges are within half the tolerance.
-    while (d.polish_iterations < options.polish_iterations) {
-      const int ran = detail::minimizeLbfgs(v, energy, std::min(100, options.polish_iterations - d.polish_iterations), 1e-9, 10);
-      d.polish_iterations += std::max(ran, 1);
-      for (std::size_t j = 0; j < J; ++j) d.joints[j] = v.segment<3>(3 * j);
-      measure(d, L, onto, ends);
-      if (d.edge_error_max <= 0.5 * options.rigid_tolerance || ran < 100) break;
+    double previous = std::numeric_limits<double>::infinity();
+    for (int outer = 0; outer < options.rigid_outer_iterations; ++outer) {
+      d.polish_iterations += detail::minimizeLbfgs(v, energy, 200, 1e-10, 10);
+      double worst = 0;
+      for (std::size_t t = 0; t < L.triangles.size(); ++t)
+        for (int k = 0; k < 3; ++k) {
+          Eigen::Vector3d e;
+          const double h = edgeResidual(v, t, k, e);
+          lambda[3 * t + k] += mu * h;
+          worst = std::max(worst, std::abs(h));
+        }
+      if (worst <= 0.5 * options.rigid_tolerance) break;
+      if (worst > 0.25 * previous) mu *= 4;
+      previous = worst;
     }
+    d.polish_edge_weight = mu;
+    for (std::size_t j = 0; j < J; ++j) d.joints[j] = v.segment<3>(3 * j);
+    measure(d, L, onto, ends);
   }
   return d;
 }

@@ -13,8 +13,8 @@
 // E_design: each joint onto its closest point on the surface; E_boundary: the joints on the end
 // loops onto the loops (the cast's ends, where the inner layer is held with the outer one); E_edge:
 // each triangle edge at its length in L3D(S). The triangles must stay rigid between the states:
-// where the (1, 1) solve leaves an edge more than `rigid_tolerance` off its L3D(S) length, an L-BFGS
-// polish of the same energy with the edge weight raised (polish_edge_weight) follows.
+// where the (1, 1) solve leaves an edge more than `rigid_tolerance` off its L3D(S) length, a rigid
+// solve follows: E_design subject to the edge lengths, by an augmented Lagrangian.
 
 #include <Eigen/Core>
 #include <array>
@@ -37,10 +37,11 @@ struct NormalDeploymentOptions {
   /// well as around it, so held ends and rigid triangles conflict and the ends slide ~2 mm instead).
   double boundary_weight = 0;
   double rigid_tolerance = 5e-4;              ///< relative edge-length change allowed against L3D(S)
-  /// Past the tolerance after the (1, 1) solve: L-BFGS on the same energy with the edge weight raised
-  /// to this many times lambda1, at most polish_iterations iterations.
-  double polish_edge_weight = 1000;
-  int polish_iterations = 2000;
+  /// Past the tolerance after the (1, 1) solve, the rigid solve: E_design (+ E_boundary) subject to
+  /// every edge at its L3D(S) length, by an augmented Lagrangian from this penalty (per unit relative
+  /// edge change squared), at most rigid_outer_iterations multiplier updates of 200 L-BFGS iterations.
+  double rigid_penalty = 100;
+  int rigid_outer_iterations = 30;
   ProjectiveSolverOptions solver;
 };
 void validate(const SwollenDeploymentOptions& options, std::string_view path);
@@ -59,6 +60,7 @@ struct Deployment {
   double end_distance_max_mm = 0;       ///< end joints to their loop
   double edge_error_after_solve = 0;    ///< S_n: before the rigidity polish
   int polish_iterations = 0;
+  double polish_edge_weight = 0;        ///< the rigid solve's final penalty (0: none ran)
 };
 
 Deployment deployOnSwollen(const Linkage& linkage, const mesh::TriangleMesh& swollen, const EndLoops& ends,

@@ -3,6 +3,7 @@
 #include <CGAL/Exact_predicates_inexact_constructions_kernel.h>
 #include <CGAL/intersections.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -31,6 +32,10 @@ namespace {
 // comparable with the penalty's (mu up to 1e6 on constraints normalized by A_max); the minimizer is the
 // same, the L-BFGS solves converge on the edges instead of stalling on the constraints.
 constexpr double kEdgeWeight = 100;
+// A partial opening at the boundary keeps at least this fraction of its fully open (lattice) area:
+// enough to keep its two free triangles from swinging into each other, little enough to let it
+// close with its neighbours.
+constexpr double kPartialOpenFraction = 0.05;
 double cross2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
 Eigen::Vector2d at(const Eigen::VectorXd& x, uint32_t j) { return {x[2 * j], x[2 * j + 1]}; }
 }  // namespace
@@ -71,6 +76,55 @@ std::size_t countOverlaps(const Linkage& L, const std::vector<Eigen::Vector2d>& 
   return count;
 }
 
+namespace {
+
+// The start: the planar lattice (fully open) contracted by the linkage's own mechanism, every triangle
+// turned by phi about its centroid (neighbours the other way) and the centroids scaled by cos phi.
+// The regular linkage's opening then has A(phi) = (8 cos^2 phi - 2) A_triangle of its 6 A_triangle
+// when open; phi is chosen so the openings start at the most closed bound's fraction of A_max (at least
+// 10 %). The optimization must close the whole sheet this much anyway: a global motion that the
+// local constraints alone find slowly.
+Eigen::VectorXd contractedLattice(const Linkage& L, const std::vector<double>& upper, const std::vector<double>& max_area) {
+  const std::size_t J = L.joints.size(), T = L.triangles.size();
+  double fraction = 1.0;
+  for (std::size_t h = 0; h < upper.size(); ++h) fraction = std::min(fraction, upper[h] / max_area[h]);
+  fraction = std::clamp(fraction, 0.1, 1.0);
+  const double c = std::sqrt((6 * fraction + 2) / 8), phi = std::acos(c);
+  // Two-colour the triangles across the joints (each joint joins one of each colour).
+  std::vector<std::vector<uint32_t>> at_joint(J);
+  for (uint32_t t = 0; t < T; ++t)
+    for (uint32_t j : L.triangles[t]) at_joint[j].push_back(t);
+  std::vector<int> colour(T, -1);
+  for (uint32_t seed = 0; seed < T; ++seed) {
+    if (colour[seed] >= 0) continue;
+    colour[seed] = 0;
+    std::vector<uint32_t> stack{seed};
+    while (!stack.empty()) {
+      const uint32_t t = stack.back();
+      stack.pop_back();
+      for (uint32_t j : L.triangles[t])
+        for (uint32_t n : at_joint[j])
+          if (colour[n] < 0) colour[n] = 1 - colour[t], stack.push_back(n);
+    }
+  }
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(2 * J);
+  std::vector<int> count(J, 0);
+  for (uint32_t t = 0; t < T; ++t) {
+    const auto& tri = L.triangles[t];
+    const Eigen::Vector2d centre = (L.planar_joints[tri[0]] + L.planar_joints[tri[1]] + L.planar_joints[tri[2]]) / 3;
+    const Eigen::Rotation2Dd turn(colour[t] == 0 ? phi : -phi);
+    for (uint32_t j : tri) {
+      x.segment<2>(2 * j) += c * centre + turn * (L.planar_joints[j] - centre);
+      ++count[j];
+    }
+  }
+  for (std::size_t j = 0; j < J; ++j)
+    if (count[j] > 0) x.segment<2>(2 * j) /= count[j];
+  return x;
+}
+
+}  // namespace
+
 PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, const std::vector<double>& area_bound,
                           const std::vector<double>& max_area, const PlanarLayoutOptions& o) {
   validate(o, "inner.planar");
@@ -82,8 +136,7 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
   std::vector<double> upper(H);
   for (std::size_t h = 0; h < H; ++h) upper[h] = (area_bound[h] - r * max_area[h]) / (1 - r);
 
-  Eigen::VectorXd x(2 * J);
-  for (std::size_t j = 0; j < J; ++j) x[2 * j] = L.planar_joints[j].x(), x[2 * j + 1] = L.planar_joints[j].y();
+  Eigen::VectorXd x = contractedLattice(L, upper, max_area);
   // The gaps between the two triangles at each joint (both sides): the counter-clockwise angle from
   // one triangle's edge to the other's, which must stay >= the minimal angle (inside an opening the
   // gap is the opening's angle there; at a boundary joint it keeps the triangles from folding over).
@@ -103,7 +156,7 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
       gaps.push_back({uint32_t(j), g[2], f[1]});
     }
   }
-  // Partial openings at the boundary keep at least a third of their fully open (lattice) area.
+  // Partial openings at the boundary keep kPartialOpenFraction of their fully open (lattice) area.
   const std::size_t P = L.partial_openings.size();
   const auto polygonArea = [&](const Eigen::VectorXd& v, const std::vector<uint32_t>& ring) {
     double a = 0;
@@ -114,7 +167,7 @@ PlanarLayout planarLayout(const Linkage& L, const std::vector<double>& rest, con
   {
     Eigen::VectorXd lattice(2 * J);
     for (std::size_t j = 0; j < J; ++j) lattice[2 * j] = L.planar_joints[j].x(), lattice[2 * j + 1] = L.planar_joints[j].y();
-    for (std::size_t i = 0; i < P; ++i) partial_lower[i] = std::abs(polygonArea(lattice, L.partial_openings[i])) / 3;
+    for (std::size_t i = 0; i < P; ++i) partial_lower[i] = std::abs(polygonArea(lattice, L.partial_openings[i])) * kPartialOpenFraction;
   }
   std::vector<double> lambda_partial(P, 0.0);
   std::vector<double> lambda_area(H, 0.0), lambda_angle(gaps.size(), 0.0), lambda_edge(3 * T, 0.0);
