@@ -5,6 +5,7 @@
 #include <tbb/parallel_invoke.h>
 
 #include <algorithm>
+#include <cmath>
 #include <nlohmann/json.hpp>
 
 #include "core/atomic_file.h"
@@ -120,6 +121,15 @@ void writeInnerLayerFiles(InnerLayerDesign& d, OutputFolder& folder) {
   d.timings.total_s += d.timings.write_s;
 }
 
+namespace {
+// Each outline's length in the order the SVG and DXF list them, to 1e-4 mm (what a reader checks).
+json outlineLengths(const inner::Sheet& sheet) {
+  json lengths = json::array();
+  for (const auto& o : sheet.outlines) lengths.push_back(std::round(o.length_mm * 1e4) / 1e4);
+  return lengths;
+}
+}  // namespace
+
 json innerLayerJson(const InnerLayerDesign& d) {
   const inner::InnerLayer& l = d.layer;
   const inner::InnerLayerOptions& o = d.job.inner;
@@ -169,7 +179,8 @@ json innerLayerJson(const InnerLayerDesign& d) {
                 {"size_mm", {l.sheet.max.x() - l.sheet.min.x(), l.sheet.max.y() - l.sheet.min.y()}},
                 {"thickness_mm", o.sheet.thickness_mm},
                 {"joint_disk_radius_mm", o.sheet.joint_disk_radius_mm},
-                {"border_width_mm", o.sheet.border_width_mm}};
+                {"border_width_mm", o.sheet.border_width_mm},
+                {"outline_lengths_mm", outlineLengths(l.sheet)}};
   j["timings_s"] = {{"inner", l.timings.total_s},      {"cut", l.timings.cut_s},       {"flatten", l.timings.flatten_s},
                     {"linkage", l.timings.linkage_s},  {"swollen", l.timings.swollen_s}, {"normal", l.timings.normal_s},
                     {"planar", l.timings.planar_s},    {"sheet", l.timings.sheet_s}};

@@ -57,7 +57,9 @@ void writeLayoutDxf(const Sheet& sheet, const std::filesystem::path& path) {
   dxf.writeLayer(*dw, DL_LayerData("0", 0), DL_Attributes("", 7, 0x00ffffff, 0, "CONTINUOUS"));
   dxf.writeLayer(*dw, DL_LayerData("CUT", 0), DL_Attributes("", 1, 0x00ff0000, 0, "CONTINUOUS"));
   dw->tableEnd();
+  dw->tableStyle(1);
   dxf.writeStyle(*dw, DL_StyleData("Standard", 0, 0.0, 1.0, 0.0, 0, 2.5, "txt", ""));
+  dw->tableEnd();
   dxf.writeView(*dw);
   dxf.writeUcs(*dw);
   dw->tableAppid(1);
