@@ -27,3 +27,6 @@ endif()
 # The outer layer (issue 17): surface and thickness optimization against CF Table 1.
 add_executable(castforge_bench_outer_layer outer_layer_bench.cpp)
 target_link_libraries(castforge_bench_outer_layer PRIVATE castforge_outer castforge_thermal castforge_sample benchmark::benchmark)
+# The inner layer (issue 18): the linkage optimization against CF Table 1.
+add_executable(castforge_bench_inner_layer inner_layer_bench.cpp)
+target_link_libraries(castforge_bench_inner_layer PRIVATE castforge_inner castforge_sample benchmark::benchmark)
