@@ -449,7 +449,7 @@ Scene loadScene(const fs::path& path) {
     layer.mesh = std::move(*m);
     return layer;
   };
-  const bool outer = folder.kind == design::DesignFolder::Kind::OuterLayer;
+  const bool outer = folder.kind == design::DesignFolder::Kind::OuterLayer || folder.kind == design::DesignFolder::Kind::TwoLayer;
   // An outer-layer folder: the scan layer is S_o (the region 1 mm out), the band layer S_h.
   std::optional<Layer> scan = layerOf(folder.surface, "scan");
   std::optional<Layer> band = layerOf(folder.band, outer ? "outer layer" : "band");
@@ -584,8 +584,54 @@ Scene loadScene(const fs::path& path) {
       scene.fields.push_back(plainField("solid", "solid Q", q, l.mesh.vertexCount()));
     }
   }
+  // The inner layer (castforge inner-layer, design --cast two-layer): both deployed states coloured
+  // by each opening's expansion ratio (CF Fig. 7), and the flat sheet's linkage laid beside the limb.
+  const auto innerField = [&](std::optional<mesh::TriangleMesh>& m, const char* layer_name, const char* name, const char* title,
+                              const char* description) {
+    if (!m) return;
+    const std::vector<double> ratio =
+        m->face_properties.count("expansion_ratio") ? m->face_properties.at("expansion_ratio") : std::vector<double>(m->faceCount(), 0.0);
+    Layer layer;
+    layer.name = layer_name;
+    layer.mesh = std::move(*m);
+    const std::size_t index = addLayer(scene, std::move(layer));
+    if (!frame_layer) frame_layer = index;
+    Field f;
+    f.name = name;
+    f.title = title;
+    f.map = ColourMap::Inferno;
+    f.description = description;
+    FieldPart part;
+    part.layer = index;
+    part.values = toValues(ratio);
+    part.per_face = true;
+    f.parts.push_back(std::move(part));
+    updateFieldRange(f);
+    scene.fields.push_back(std::move(f));
+  };
+  innerField(folder.inner_swollen, "inner on S", "inner-swollen", "inner layer on the swollen limb: expansion ratio",
+             "each opening's (A - A_flat) / (A_max - A_flat) on S (CF Fig. 7; the rigid triangles 0): in (0, 1) is in tension");
+  innerField(folder.inner_normal, "inner on S_n", "inner-normal", "inner layer on the normal limb: expansion ratio",
+             "each opening's expansion ratio on S_n, the healed limb: above 0 it still pulls against the skin");
+  if (folder.inner_flat) {
+    // Beside whatever else is drawn: its centre moved next to the limb's, along +x.
+    mesh::TriangleMesh& flat = *folder.inner_flat;
+    if (frame_layer) {
+      const SceneFrame limb = frameOf(scene.layers[*frame_layer].mesh);
+      const SceneFrame sheet = frameOf(flat);
+      const Eigen::Vector3d shift = limb.centre + Eigen::Vector3d(limb.radius_mm + sheet.radius_mm, 0, 0) - sheet.centre;
+      for (auto& p : flat.positions) p += shift;
+    }
+    Layer layer;
+    layer.name = "inner flat";
+    const std::size_t vertices = flat.vertexCount();
+    layer.mesh = std::move(flat);
+    const std::size_t index = addLayer(scene, std::move(layer));
+    if (!frame_layer) frame_layer = index;
+    scene.fields.push_back(plainField("inner-flat", "inner layer, the flat sheet (its linkage as cut)", index, vertices));
+  }
   if (scene.fields.empty())
-    throw InputError(path.string() + ": its meshes carry none of the fields the viewer shows (T, tau, C, rho, cell, distance, thickness_mm, von_mises_mpa)");
+    throw InputError(path.string() + ": its meshes carry none of the fields the viewer shows (T, tau, C, rho, cell, distance, thickness_mm, von_mises_mpa, expansion_ratio)");
   scene.frame = frameOf(scene.layers[*frame_layer].mesh);
   // The frame's sphere holds every layer.
   for (const auto& layer : scene.layers)

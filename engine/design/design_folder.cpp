@@ -128,16 +128,27 @@ DesignFolder readDesignFolder(const fs::path& folder) {
     f.kind = DesignFolder::Kind::Pattern;
     f.surface = readIfPresent(folder / files::kPattern);
     f.band = readIfPresent(folder / files::kBand);
-  } else if (kind == "outer-layer") {
-    f.kind = DesignFolder::Kind::OuterLayer;
-    f.surface = readIfPresent(folder / files::kOuterRegion);
-    f.band = readIfPresent(folder / files::kOuterSurface);
-    if (!f.surface && !f.band)
-      throw InputError(folder.string() + ": an outer-layer folder without " + files::kOuterRegion + " or " + files::kOuterSurface);
-    if (fs::is_regular_file(folder / files::kOuterCells)) f.generators = readGeneratorsCsv(folder / files::kOuterCells);
+  } else if (kind == "outer-layer" || kind == "inner-layer" || kind == "two-layer") {
+    f.kind = kind == "outer-layer" ? DesignFolder::Kind::OuterLayer
+             : kind == "inner-layer" ? DesignFolder::Kind::InnerLayer
+                                     : DesignFolder::Kind::TwoLayer;
+    if (kind != "inner-layer") {
+      f.surface = readIfPresent(folder / files::kOuterRegion);
+      f.band = readIfPresent(folder / files::kOuterSurface);
+      if (!f.surface && !f.band)
+        throw InputError(folder.string() + ": an " + kind + " folder without " + files::kOuterRegion + " or " + files::kOuterSurface);
+      if (fs::is_regular_file(folder / files::kOuterCells)) f.generators = readGeneratorsCsv(folder / files::kOuterCells);
+    }
+    if (kind != "outer-layer") {
+      f.inner_swollen = readIfPresent(folder / files::kInnerSwollen);
+      f.inner_normal = readIfPresent(folder / files::kInnerNormal);
+      f.inner_flat = readIfPresent(folder / files::kInnerFlat);
+      if (!f.inner_swollen && !f.inner_normal)
+        throw InputError(folder.string() + ": an " + kind + " folder without " + files::kInnerSwollen + " or " + files::kInnerNormal);
+    }
     return f;
   } else {
-    throw InputError(metrics_path.string() + ": kind = " + kind + " is not design, pattern or outer-layer");
+    throw InputError(metrics_path.string() + ": kind = " + kind + " is not design, pattern, outer-layer, inner-layer or two-layer");
   }
   f.uniform_band = readIfPresent(folder / files::kUniformBand);
   f.solid = readIfPresent(folder / files::kSolid);

@@ -38,8 +38,9 @@ std::vector<std::string> designFolderFiles(const DesignResult& result);
 struct DesignFolder {
   /// Design: castforge design; Pattern: castforge pattern; OuterLayer: castforge outer-layer (surface =
   /// S_o with the thermal fields and each face's CVT cell, band = S_h with thickness and stress,
-  /// generators = the CVT sites of cells.csv).
-  enum class Kind { Design, Pattern, OuterLayer };
+  /// generators = the CVT sites of cells.csv); InnerLayer: castforge inner-layer (inner_* only);
+  /// TwoLayer: design --cast two-layer (the outer layer's and the inner layer's files).
+  enum class Kind { Design, Pattern, OuterLayer, InnerLayer, TwoLayer };
   Kind kind = Kind::Design;
   std::optional<mesh::TriangleMesh> surface;       ///< the cast region with thermal fields and tessellations
   std::optional<mesh::TriangleMesh> band;          ///< the band surface P (with thickness and stress in a design)
@@ -47,9 +48,13 @@ struct DesignFolder {
   std::optional<mesh::TriangleMesh> solid;         ///< Q with von Mises stress and displacement
   nlohmann::json metrics;                          ///< metrics.json, or null when absent
   std::vector<Eigen::Vector3d> generators;         ///< generators.csv's points, mm (empty when absent)
+  /// The inner layer: the linkage deployed on the swollen and the normal limb (face property
+  /// expansion_ratio per opening) and the flat sheet's linkage (z = 0).
+  std::optional<mesh::TriangleMesh> inner_swollen, inner_normal, inner_flat;
 };
 
-/// Reads a folder written by writeDesignFolder, `castforge pattern` or `castforge outer-layer` (also folders of older
+/// Reads a folder written by writeDesignFolder, `castforge pattern`, `castforge outer-layer`, `castforge
+/// inner-layer` or `design --cast two-layer` (also folders of older
 /// versions, told apart by which files exist). Throws InputError when none of its meshes is there or
 /// a file is malformed (naming the file).
 DesignFolder readDesignFolder(const std::filesystem::path& folder);

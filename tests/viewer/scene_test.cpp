@@ -89,6 +89,39 @@ TEST(Scene, an_outer_layer_folder_shows_cells_rho_thickness_and_stress) {
   EXPECT_FALSE(s.pattern.has_value());  // no pattern re-run panel: that is paper 1's stage
 }
 
+// An inner-layer folder (castforge inner-layer): the linkage deployed on S and S_n with each opening's
+// expansion ratio, and the flat sheet's linkage beside it.
+TEST(Scene, an_inner_layer_folder_shows_both_deployed_states_by_expansion_ratio_and_the_flat_layout) {
+  const fs::path dir = test::scratchDir("viewer_scene_inner");
+  mesh::TriangleMesh swollen = mesh::readMesh(writeStrip(dir));
+  fs::remove(dir / "strip.ply");
+  swollen.vertex_properties.clear();
+  std::vector<double> ratio(swollen.faceCount());
+  for (std::size_t f = 0; f < ratio.size(); ++f) ratio[f] = 0.1 + 0.8 * double(f) / double(ratio.size() - 1);
+  swollen.face_properties["expansion_ratio"] = ratio;
+  mesh::TriangleMesh normal = swollen;
+  for (double& r : normal.face_properties["expansion_ratio"]) r *= 0.5;
+  mesh::TriangleMesh flat = swollen;
+  flat.face_properties.clear();
+  mesh::writeMesh(dir / "inner_swollen.ply", swollen);
+  mesh::writeMesh(dir / "inner_normal.ply", normal);
+  mesh::writeMesh(dir / "inner_flat.ply", flat);
+  std::ofstream(dir / "metrics.json") << R"({"format": 1, "kind": "inner-layer"})";
+  const Scene s = loadScene(dir);
+  EXPECT_NEAR(s.field("inner-swollen").min, 0.1, 1e-6);
+  EXPECT_NEAR(s.field("inner-swollen").max, 0.9, 1e-6);
+  EXPECT_NEAR(s.field("inner-normal").max, 0.45, 1e-6);
+  EXPECT_TRUE(s.field("inner-swollen").parts[0].per_face);
+  const Field& sheet = s.field("inner-flat");
+  // Laid beside the limb, not over it.
+  const Layer& limb = s.layers[s.field("inner-swollen").parts[0].layer];
+  const Layer& laid = s.layers[sheet.parts[0].layer];
+  double limb_max_x = -1e9, sheet_min_x = 1e9;
+  for (const auto& p : limb.mesh.positions) limb_max_x = std::max(limb_max_x, p.x());
+  for (const auto& p : laid.mesh.positions) sheet_min_x = std::min(sheet_min_x, p.x());
+  EXPECT_GE(sheet_min_x, limb_max_x - 1e-6);
+}
+
 TEST(Scene, refuses_a_folder_without_castforge_outputs) {
   const fs::path dir = test::scratchDir("viewer_scene_empty");
   std::ofstream(dir / "metrics.json") << "{}";
