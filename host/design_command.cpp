@@ -342,7 +342,7 @@ std::string innerSummary(const design::InnerLayerDesign& d) {
                 l.linkage.columns, l.linkage.rows, l.linkage.min_edge_mm, l.linkage.max_edge_mm, l.linkage.triangles.size(),
                 l.linkage.openings.size(), l.flattening.angle_distortion_mean_deg);
   s << line;
-  std::snprintf(line, sizeof line, "  tension   expansion ratio on the swollen limb %.3f..%.3f, on the normal one %.3f..%.3f: %s\n",
+  std::snprintf(line, sizeof line, "  tension   expansion ratio on the swollen limb %.4f..%.4f, on the normal one %.4f..%.4f: %s\n",
                 l.expansion_swollen_range.min, l.expansion_swollen_range.max, l.expansion_normal_range.min, l.expansion_normal_range.max,
                 l.in_tension ? "every opening in tension on both" : "NOT in tension everywhere");
   s << line;

@@ -35,7 +35,7 @@ inline constexpr const char* kInnerLayoutDxf = "inner_layout.dxf";  ///< the sam
 inline constexpr const char* kInnerSheet = "inner_sheet.stl";       ///< the flat sheet, 1 mm (TPU printing)
 inline constexpr const char* kInnerSwollen = "inner_swollen.ply";   ///< the linkage deployed on S, expansion_ratio per opening
 inline constexpr const char* kInnerNormal = "inner_normal.ply";     ///< deployed on S_n
-inline constexpr const char* kInnerFlat = "inner_flat.ply";         ///< the planar rest state (z = 0), the same faces
+inline constexpr const char* kInnerFlat = "inner_flat.ply";         ///< the planar rest state (z = 0): the rigid triangles
 inline constexpr const char* kInnerNormalSurface = "inner_normal_surface.ply";  ///< S_n as used (predicted or registered)
 }  // namespace files
 

@@ -107,7 +107,10 @@ void writeInnerLayerFiles(InnerLayerDesign& d, OutputFolder& folder) {
   const mesh::TriangleMesh normal = inner::deployedMesh(l.linkage, l.on_normal.joints, l.expansion_normal);
   std::vector<Eigen::Vector3d> flat_joints(l.planar.joints.size());
   for (std::size_t j = 0; j < flat_joints.size(); ++j) flat_joints[j] = {l.planar.joints[j].x(), l.planar.joints[j].y(), 0.0};
-  const mesh::TriangleMesh flat = inner::deployedMesh(l.linkage, flat_joints, std::vector<double>(l.linkage.openings.size(), 0.0));
+  // The flat sheet's linkage: its rigid triangles only (the openings are what is cut away).
+  mesh::TriangleMesh flat;
+  flat.positions = flat_joints;
+  flat.triangles = l.linkage.triangles;
   tbb::parallel_invoke([&] { inner::writeLayoutSvg(l.sheet, out / files::kInnerLayoutSvg); },
                        [&] { inner::writeLayoutDxf(l.sheet, out / files::kInnerLayoutDxf); },
                        [&] { mesh::writeMesh(out / files::kInnerSheet, l.sheet.solid); },
