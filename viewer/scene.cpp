@@ -93,6 +93,13 @@ Field scalarField(std::string name, std::string title, std::string unit, ColourM
   return f;
 }
 
+/// A field of one value per face of `layer` (a face property).
+Field faceField(std::string name, std::string title, ColourMap map, std::size_t layer, std::vector<float> values, std::string description) {
+  Field f = scalarField(std::move(name), std::move(title), "", map, layer, std::move(values), std::move(description));
+  f.parts[0].per_face = true;
+  return f;
+}
+
 /// A layer drawn in one neutral colour (a mesh without fields).
 Field plainField(std::string name, std::string title, std::size_t layer, std::size_t vertices) {
   Field f;
@@ -420,20 +427,8 @@ Scene loadScene(const fs::path& path) {
     const Layer& l = scene.layers[index];
     for (const auto& [name, values] : l.mesh.vertex_properties)
       scene.fields.push_back(scalarField(name, name, unitOf(name), ColourMap::Inferno, index, toValues(values), "vertex property " + name));
-    for (const auto& [name, values] : l.mesh.face_properties) {
-      Field f;
-      f.name = name;
-      f.title = name;
-      f.map = ColourMap::Categorical;
-      f.description = "face property " + name + ", one colour per value";
-      FieldPart part;
-      part.layer = index;
-      part.values = toValues(values);
-      part.per_face = true;
-      f.parts.push_back(std::move(part));
-      updateFieldRange(f);
-      scene.fields.push_back(std::move(f));
-    }
+    for (const auto& [name, values] : l.mesh.face_properties)
+      scene.fields.push_back(faceField(name, name, ColourMap::Categorical, index, toValues(values), "face property " + name + ", one colour per value"));
     if (scene.fields.empty()) scene.fields.push_back(plainField("surface", "surface", index, l.mesh.vertexCount()));
     scene.frame = frameOf(l.mesh);
     return scene;
@@ -596,31 +591,26 @@ Scene loadScene(const fs::path& path) {
     layer.mesh = std::move(*m);
     const std::size_t index = addLayer(scene, std::move(layer));
     if (!frame_layer) frame_layer = index;
-    Field f;
-    f.name = name;
-    f.title = title;
-    f.map = ColourMap::Inferno;
-    f.description = description;
-    FieldPart part;
-    part.layer = index;
-    part.values = toValues(ratio);
-    part.per_face = true;
-    f.parts.push_back(std::move(part));
-    updateFieldRange(f);
-    scene.fields.push_back(std::move(f));
+    scene.fields.push_back(faceField(name, title, ColourMap::Inferno, index, toValues(ratio), description));
   };
   innerField(folder.inner_swollen, "inner on S", "inner-swollen", "inner layer on the swollen limb: expansion ratio",
              "each opening's (A - A_flat) / (A_max - A_flat) on S (CF Fig. 7; the rigid triangles 0): in (0, 1) is in tension");
   innerField(folder.inner_normal, "inner on S_n", "inner-normal", "inner layer on the normal limb: expansion ratio",
              "each opening's expansion ratio on S_n, the healed limb: above 0 it still pulls against the skin");
   if (folder.inner_flat) {
-    // Beside whatever else is drawn: its centre moved next to the limb's, along +x.
+    // Beside whatever else is drawn, facing the front view: the sheet's plane (x, y) turned into the
+    // plane of the limb axis (its y, end 0 to end 1, up) and the view's side direction, its centre
+    // moved next to the limb.
     mesh::TriangleMesh& flat = *folder.inner_flat;
     if (frame_layer) {
       const SceneFrame limb = frameOf(scene.layers[*frame_layer].mesh);
-      const SceneFrame sheet = frameOf(flat);
-      const Eigen::Vector3d shift = limb.centre + Eigen::Vector3d(limb.radius_mm + sheet.radius_mm, 0, 0) - sheet.centre;
-      for (auto& p : flat.positions) p += shift;
+      const Eigen::Vector3d side = limb.axis.cross(limb.front).normalized();
+      Eigen::Vector3d lo = flat.positions.empty() ? Eigen::Vector3d::Zero() : flat.positions[0], hi = lo;
+      for (const auto& p : flat.positions) lo = lo.cwiseMin(p), hi = hi.cwiseMax(p);
+      const Eigen::Vector3d mid = 0.5 * (lo + hi);
+      const double half = 0.5 * (hi - lo).head<2>().norm();
+      const Eigen::Vector3d centre = limb.centre + (limb.radius_mm + half) * side;
+      for (auto& p : flat.positions) p = centre + (p.x() - mid.x()) * side + (p.y() - mid.y()) * limb.axis;
     }
     Layer layer;
     layer.name = "inner flat";

@@ -20,14 +20,20 @@ namespace {
 
 namespace fs = std::filesystem;
 
-void runOnScan(const fs::path& scan) {
+// mirrored: the swollen limb is the scan's mirror image (the other side of the body), so the normal scan
+// is the healthy counterpart limb and is mirrored back and registered by ICP from scratch.
+void runOnScan(const fs::path& scan, bool mirrored) {
   // The scan's cast region as the pipeline cuts it, inflated: the swollen limb.
   ScanInput input;
   input.mesh = scan;
   const PreparedRegion normal_region = prepareRegionGeometry(input, {});
   const mesh::LimbAxis axis = mesh::limbAxis(normal_region.region);
   const inner::SwellingProfile swelling{.peak_fraction = 0.08, .peak_position = 0.5};
-  const mesh::TriangleMesh swollen = inner::swellAlongNormals(normal_region.region, axis, swelling, +1.0);
+  mesh::TriangleMesh swollen = inner::swellAlongNormals(normal_region.region, axis, swelling, +1.0);
+  if (mirrored) {
+    for (auto& p : swollen.positions) p.x() = 40.0 - p.x();  // across x = 20 mm, not the scan's own mirror plane
+    for (auto& t : swollen.triangles) std::swap(t[1], t[2]);
+  }
   const fs::path dir = fs::temp_directory_path() / ("castforge-inner-" + scan.stem().string());
   fs::create_directories(dir);
   const fs::path swollen_path = dir / "swollen.ply";
@@ -40,13 +46,13 @@ void runOnScan(const fs::path& scan) {
   swollen_input.preparation.remesh = false;  // the region is the pipeline's, remeshed already
   job.input = swollen_input;
   job.normal.scan = scan;
-  job.normal.registration.mirror = false;
+  job.normal.registration.mirror = mirrored;
   job.inner.backend = gpu::Backend::Cpu;
   InnerLayerDesign d = runInnerLayer(job);
   const inner::InnerLayer& l = d.layer;
-  std::printf("  %s: registered on the ends %.3f mm RMS (%s); lattice %d x %d, %zu openings; expansion ratio on S %.3f..%.3f, "
+  std::printf("  %s%s: registered on the ends %.3f mm RMS (%s); lattice %d x %d, %zu openings; expansion ratio on S %.3f..%.3f, "
               "on S_n %.3f..%.3f; edges within %.3f %%; %zu overlaps; distance to S %.3f, to S_n %.3f mm mean; %.1f s\n",
-              scan.filename().string().c_str(), d.registration->anchor_rms_mm, d.registration->start.c_str(), l.linkage.columns,
+              scan.filename().string().c_str(), mirrored ? " (the counterpart limb, mirrored)" : "", d.registration->anchor_rms_mm, d.registration->start.c_str(), l.linkage.columns,
               l.linkage.rows, l.linkage.openings.size(), l.expansion_swollen_range.min, l.expansion_swollen_range.max,
               l.expansion_normal_range.min, l.expansion_normal_range.max, 100 * l.edge_length_error_max, l.planar.overlaps,
               l.on_swollen.distance_mean_mm, l.on_normal.distance_mean_mm, l.timings.total_s);
@@ -65,12 +71,12 @@ void runOnScan(const fs::path& scan) {
   fs::remove_all(dir);
 }
 
-TEST(InnerLayerJob, lower_leg_ampscan_as_the_normal_shape_of_its_swollen_version) {
-  runOnScan(CASTFORGE_SHARED_MESH("lower-leg-ampscan.stl"));
+TEST(InnerLayerJob, lower_leg_ampscan_as_the_mirrored_normal_counterpart_of_its_swollen_version) {
+  runOnScan(CASTFORGE_SHARED_MESH("lower-leg-ampscan.stl"), true);
 }
 
 TEST(InnerLayerJob, lower_leg_openlimb_skin_as_the_normal_shape_of_its_swollen_version) {
-  runOnScan(CASTFORGE_SHARED_MESH("lower-leg-openlimb-mean-skin.stl"));
+  runOnScan(CASTFORGE_SHARED_MESH("lower-leg-openlimb-mean-skin.stl"), false);
 }
 
 TEST(InnerLayerJob, refuses_bad_options_by_field) {

@@ -116,10 +116,12 @@ TEST(Scene, an_inner_layer_folder_shows_both_deployed_states_by_expansion_ratio_
   // Laid beside the limb, not over it.
   const Layer& limb = s.layers[s.field("inner-swollen").parts[0].layer];
   const Layer& laid = s.layers[sheet.parts[0].layer];
-  double limb_max_x = -1e9, sheet_min_x = 1e9;
-  for (const auto& p : limb.mesh.positions) limb_max_x = std::max(limb_max_x, p.x());
-  for (const auto& p : laid.mesh.positions) sheet_min_x = std::min(sheet_min_x, p.x());
-  EXPECT_GE(sheet_min_x, limb_max_x - 1e-6);
+  Eigen::Vector3d limb_centre = Eigen::Vector3d::Zero(), sheet_centre = Eigen::Vector3d::Zero();
+  for (const auto& p : limb.mesh.positions) limb_centre += p / double(limb.mesh.vertexCount());
+  for (const auto& p : laid.mesh.positions) sheet_centre += p / double(laid.mesh.vertexCount());
+  double limb_reach = 0;
+  for (const auto& p : limb.mesh.positions) limb_reach = std::max(limb_reach, (p - limb_centre).norm());
+  EXPECT_GT((sheet_centre - limb_centre).norm(), limb_reach);
 }
 
 TEST(Scene, refuses_a_folder_without_castforge_outputs) {
