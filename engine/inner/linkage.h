@@ -56,7 +56,9 @@ struct Linkage {
   /// Boundary joints along each seam side (the stitching border follows them), in order from end 0.
   std::vector<uint32_t> seam_joints[2];
   double planar_edge_mm = 0;                          ///< the lattice's edge in the plane
-  double min_edge_mm = 0, max_edge_mm = 0;            ///< of the mapped-back lattice on the limb
+  /// Of the mapped-back lattice on the limb, over the faces inside the flattened domain (those that
+  /// straddle its boundary are projected onto the limb and shortened there: the ends' and seams' rows).
+  double min_edge_mm = 0, max_edge_mm = 0;
   int rows = 0, columns = 0;                          ///< the lattice's extent (the paper's "PlanarRes.")
 };
 
