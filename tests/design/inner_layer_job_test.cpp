@@ -72,10 +72,12 @@ void runOnScan(const fs::path& scan, bool mirrored) {
 }
 
 TEST(InnerLayerJob, lower_leg_ampscan_as_the_mirrored_normal_counterpart_of_its_swollen_version) {
+  CASTFORGE_SKIP_WITHOUT_SHARED_DATA();
   runOnScan(CASTFORGE_SHARED_MESH("lower-leg-ampscan.stl"), true);
 }
 
 TEST(InnerLayerJob, lower_leg_openlimb_skin_as_the_normal_shape_of_its_swollen_version) {
+  CASTFORGE_SKIP_WITHOUT_SHARED_DATA();
   runOnScan(CASTFORGE_SHARED_MESH("lower-leg-openlimb-mean-skin.stl"), false);
 }
 
