@@ -14,7 +14,7 @@ PACKAGES=(
   libeigen3-dev libcgal-dev libopenvdb-dev libboost-iostreams-dev libtbb-dev libopencv-dev
   libglfw3-dev libimgui-dev libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev lib3mf-dev xvfb xauth python3
-  libpolyclipping-dev libdxflib-dev python3-ezdxf
+  libpolyclipping-dev libdxflib-dev python3-ezdxf libsqlite3-dev
 )
 BUILD_DIR=${CASTFORGE_BUILD_DIR:-build}
 

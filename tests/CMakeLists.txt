@@ -41,6 +41,7 @@ castforge_add_test_suite(fea castforge_fea castforge_sample castforge_mesh castf
 castforge_add_test_suite(solid castforge_solid castforge_pattern castforge_sample castforge_thermal castforge_shaders)
 castforge_add_test_suite(outer castforge_outer castforge_sample castforge_thermal castforge_shaders)
 castforge_add_test_suite(inner castforge_inner castforge_sample castforge_shaders)
+castforge_add_test_suite(server castforge_server)
 castforge_add_test_suite(design castforge_design)
 castforge_add_test_suite(cli castforge_mesh castforge_thermal castforge_test_scans)
 # The command-line tests run the real castforge binary.
