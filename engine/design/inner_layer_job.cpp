@@ -169,7 +169,7 @@ json innerLayerJson(const InnerLayerDesign& d) {
       solves.push_back({{"iterations", s.iterations}, {"last_move_mm", s.last_move_mm}, {"backend", s.backend}, {"s", s.ms / 1000},
                         {"projection_s", s.projection_ms / 1000}});
   j["solves"] = solves;
-  j["normal_polish"] = {{"iterations", l.on_normal.polish_iterations}, {"edge_weight", l.on_normal.polish_edge_weight},
+  j["normal_rigid_solve"] = {{"iterations", l.on_normal.rigid_iterations}, {"final_penalty", l.on_normal.rigid_penalty},
                         {"edge_error_before", l.on_normal.edge_error_after_solve}};
   j["planar"] = {{"method", l.planar.method},          {"feasible", l.planar.feasible},
                  {"min_angle_deg", l.planar.min_angle_deg_used}, {"angle_reductions", l.planar.angle_reductions},

@@ -208,7 +208,7 @@ Deployment deployOnNormal(const Linkage& L, const Deployment& swollen, const mes
     for (std::size_t j = 0; j < J; ++j) v.segment<3>(3 * j) = d.joints[j];
     double previous = std::numeric_limits<double>::infinity();
     for (int outer = 0; outer < options.rigid_outer_iterations; ++outer) {
-      d.polish_iterations += detail::minimizeLbfgs(v, energy, 200, 1e-10, 10);
+      d.rigid_iterations += detail::minimizeLbfgs(v, energy, 200, 1e-10, 10);
       double worst = 0;
       for (std::size_t t = 0; t < L.triangles.size(); ++t)
         for (int k = 0; k < 3; ++k) {
@@ -221,7 +221,7 @@ Deployment deployOnNormal(const Linkage& L, const Deployment& swollen, const mes
       if (worst > 0.25 * previous) mu *= 4;
       previous = worst;
     }
-    d.polish_edge_weight = mu;
+    d.rigid_penalty = mu;
     for (std::size_t j = 0; j < J; ++j) d.joints[j] = v.segment<3>(3 * j);
     measure(d, L, onto, ends);
   }

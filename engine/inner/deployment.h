@@ -58,9 +58,9 @@ struct Deployment {
   double distance_mean_mm = 0, distance_max_mm = 0;  ///< joints to the surface
   double edge_error_max = 0;            ///< largest relative edge-length change against rest_lengths
   double end_distance_max_mm = 0;       ///< end joints to their loop
-  double edge_error_after_solve = 0;    ///< S_n: before the rigidity polish
-  int polish_iterations = 0;
-  double polish_edge_weight = 0;        ///< the rigid solve's final penalty (0: none ran)
+  double edge_error_after_solve = 0;    ///< S_n: after the (1, 1) solve, before the rigid solve
+  int rigid_iterations = 0;             ///< S_n: L-BFGS iterations of the rigid solve (0: none ran)
+  double rigid_penalty = 0;             ///< the rigid solve's final penalty (0: none ran)
 };
 
 Deployment deployOnSwollen(const Linkage& linkage, const mesh::TriangleMesh& swollen, const EndLoops& ends,

@@ -9,6 +9,7 @@
 #include "core/checks.h"
 #include "core/error.h"
 #include "mesh/closest_point.h"
+#include "inner/seam_cut.h"
 #include "mesh/mesh_repair.h"
 
 namespace castforge::inner {
@@ -39,30 +40,14 @@ struct EndBands {
 EndBands endBands(const mesh::TriangleMesh& region, const mesh::LimbAxis& axis) {
   const mesh::MeshReport r = mesh::inspectMesh(region, {.self_intersections = false});
   if (r.boundary_loops.size() < 2) throw InputError("swelling: the region needs two end loops (" + r.summary() + ")");
-  // The two longest-apart loops of those at least half the longest (mesh::limbAxis' end loops).
-  double longest = 0;
-  for (const auto& l : r.boundary_loops) longest = std::max(longest, l.length);
-  const auto centre = [&](const mesh::BoundaryLoop& l) {
-    Eigen::Vector3d c = Eigen::Vector3d::Zero();
-    for (uint32_t v : l.vertices) c += region.positions[v];
-    return Eigen::Vector3d(c / double(l.vertices.size()));
-  };
-  std::size_t a = 0, b = 1;
-  double far = -1;
-  for (std::size_t i = 0; i < r.boundary_loops.size(); ++i)
-    for (std::size_t j = i + 1; j < r.boundary_loops.size(); ++j) {
-      if (r.boundary_loops[i].length < 0.5 * longest || r.boundary_loops[j].length < 0.5 * longest) continue;
-      const double d = (centre(r.boundary_loops[i]) - centre(r.boundary_loops[j])).norm();
-      if (d > far) far = d, a = i, b = j;
-    }
+  const RegionLoops loops = regionLoops(region, r, axis);
   const auto t = [&](const Eigen::Vector3d& p) { return axis.direction.dot(p - axis.point); };
-  if (t(centre(r.boundary_loops[a])) > t(centre(r.boundary_loops[b]))) std::swap(a, b);
   EndBands e;
   e.on_end.assign(region.vertexCount(), 0);
   e.t0 = -std::numeric_limits<double>::infinity();
   e.t1 = std::numeric_limits<double>::infinity();
-  for (uint32_t v : r.boundary_loops[a].vertices) e.t0 = std::max(e.t0, t(region.positions[v])), e.on_end[v] = 1;
-  for (uint32_t v : r.boundary_loops[b].vertices) e.t1 = std::min(e.t1, t(region.positions[v])), e.on_end[v] = 1;
+  for (uint32_t v : loops.loops[loops.end0].vertices) e.t0 = std::max(e.t0, t(region.positions[v])), e.on_end[v] = 1;
+  for (uint32_t v : loops.loops[loops.end1].vertices) e.t1 = std::min(e.t1, t(region.positions[v])), e.on_end[v] = 1;
   if (!(e.t1 > e.t0)) throw InputError("swelling: the region's end loops overlap along the axis");
   return e;
 }

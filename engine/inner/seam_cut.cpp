@@ -25,11 +25,6 @@ void validate(const SeamCutOptions& options, std::string_view path) {
 
 namespace {
 
-struct Loop {
-  std::vector<uint32_t> vertices;
-  double length = 0;
-  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
-};
 
 // Distance of x from the half-plane {axis.point + t d + s e : s >= 0}.
 double halfPlaneDistance(const Eigen::Vector3d& x, const mesh::LimbAxis& axis, const Eigen::Vector3d& e) {
@@ -41,6 +36,44 @@ double halfPlaneDistance(const Eigen::Vector3d& x, const mesh::LimbAxis& axis, c
 }
 
 }  // namespace
+
+RegionLoops regionLoops(const mesh::TriangleMesh& region, const mesh::MeshReport& report, const mesh::LimbAxis& axis) {
+  if (report.boundary_loops.size() < 2)
+    throw InputError("the region has " + std::to_string(report.boundary_loops.size()) + " boundary loops; a cast region is open at both ends");
+  // The end loops as mesh::limbAxis finds them: of the loops at least half as long as the longest,
+  // the two whose (length-weighted) centres lie farthest apart; the others are openings.
+  RegionLoops r;
+  for (const mesh::BoundaryLoop& b : report.boundary_loops) {
+    RegionLoops::Loop l;
+    l.vertices = b.vertices;
+    const std::size_t n = b.vertices.size();
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d& p = region.positions[b.vertices[i]];
+      const Eigen::Vector3d& q = region.positions[b.vertices[(i + 1) % n]];
+      const double len = (q - p).norm();
+      l.length += len;
+      l.centre += 0.5 * len * (p + q);
+    }
+    if (l.length > 0) l.centre /= l.length;
+    r.loops.push_back(std::move(l));
+  }
+  double longest = 0;
+  for (const auto& l : r.loops) longest = std::max(longest, l.length);
+  double farthest = -1;
+  for (std::size_t i = 0; i < r.loops.size(); ++i)
+    for (std::size_t j = i + 1; j < r.loops.size(); ++j) {
+      if (r.loops[i].length < 0.5 * longest || r.loops[j].length < 0.5 * longest) continue;
+      const double d = (r.loops[i].centre - r.loops[j].centre).norm();
+      if (d > farthest) farthest = d, r.end0 = i, r.end1 = j;
+    }
+  const auto along = [&](const Eigen::Vector3d& p) { return axis.direction.dot(p - axis.point); };
+  if (along(r.loops[r.end0].centre) > along(r.loops[r.end1].centre)) std::swap(r.end0, r.end1);
+  for (std::size_t i = 0; i < r.loops.size(); ++i)
+    if (i != r.end0 && i != r.end1) r.openings.push_back(i);
+  std::sort(r.openings.begin(), r.openings.end(),
+            [&](std::size_t a, std::size_t b) { return along(r.loops[a].centre) < along(r.loops[b].centre); });
+  return r;
+}
 
 SeamCut cutAlongSeam(const mesh::TriangleMesh& region, const mesh::LimbAxis& axis, const SeamCutOptions& options) {
   validate(options, "seam_cut");
@@ -54,41 +87,11 @@ SeamCut cutAlongSeam(const mesh::TriangleMesh& region, const mesh::LimbAxis& axi
     throw InputError("seam cut: the region has " + std::to_string(report.boundaryLoopCount()) +
                      " boundary loops; a cast region is open at both ends");
 
-  // The end loops as mesh::limbAxis finds them: of the loops at least half as long as the longest,
-  // the two whose centres lie farthest apart; the others are openings.
-  std::vector<Loop> loops;
-  for (const mesh::BoundaryLoop& b : report.boundary_loops) {
-    Loop l;
-    l.vertices = b.vertices;
-    const std::size_t n = b.vertices.size();
-    for (std::size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3d& p = region.positions[b.vertices[i]];
-      const Eigen::Vector3d& q = region.positions[b.vertices[(i + 1) % n]];
-      const double len = (q - p).norm();
-      l.length += len;
-      l.centre += 0.5 * len * (p + q);
-    }
-    if (l.length > 0) l.centre /= l.length;
-    loops.push_back(std::move(l));
-  }
-  double longest = 0;
-  for (const Loop& l : loops) longest = std::max(longest, l.length);
-  std::size_t end0 = 0, end1 = 1;
-  double farthest = -1;
-  for (std::size_t i = 0; i < loops.size(); ++i)
-    for (std::size_t j = i + 1; j < loops.size(); ++j) {
-      if (loops[i].length < 0.5 * longest || loops[j].length < 0.5 * longest) continue;
-      const double d = (loops[i].centre - loops[j].centre).norm();
-      if (d > farthest) farthest = d, end0 = i, end1 = j;
-    }
-  const auto along = [&](const Eigen::Vector3d& p) { return axis.direction.dot(p - axis.point); };
-  if (along(loops[end0].centre) > along(loops[end1].centre)) std::swap(end0, end1);
+  const RegionLoops classified = regionLoops(region, report, axis);
+  const std::vector<RegionLoops::Loop>& loops = classified.loops;
+  const std::size_t end0 = classified.end0, end1 = classified.end1;
+  const std::vector<std::size_t>& openings = classified.openings;
   std::vector<std::size_t> chain = {end0};
-  std::vector<std::size_t> openings;
-  for (std::size_t i = 0; i < loops.size(); ++i)
-    if (i != end0 && i != end1) openings.push_back(i);
-  std::sort(openings.begin(), openings.end(),
-            [&](std::size_t a, std::size_t b) { return along(loops[a].centre) < along(loops[b].centre); });
   chain.insert(chain.end(), openings.begin(), openings.end());
   chain.push_back(end1);
 
@@ -111,7 +114,7 @@ SeamCut cutAlongSeam(const mesh::TriangleMesh& region, const mesh::LimbAxis& axi
   SeamCut cut;
   uint32_t arrived = mesh::kInvalid;
   for (std::size_t k = 0; k + 1 < chain.size(); ++k) {
-    const Loop& from = loops[chain[k]];
+    const RegionLoops::Loop& from = loops[chain[k]];
     uint32_t source = mesh::kInvalid;
     for (uint32_t v : from.vertices)
       if (v != arrived && (source == mesh::kInvalid || plane_distance[v] < plane_distance[source])) source = v;

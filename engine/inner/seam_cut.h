@@ -18,7 +18,10 @@
 #include <string_view>
 #include <vector>
 
+#include <Eigen/Core>
+
 #include "mesh/limb_axis.h"
+#include "mesh/mesh_repair.h"
 #include "mesh/triangle_mesh.h"
 
 namespace castforge::inner {
@@ -34,6 +37,23 @@ struct SeamCutOptions {
 /// Throws InputError "<path>.<field> = <value> ..." for a seam other than 0 or 1, a non-finite angle
 /// or a weight that is negative or not finite.
 void validate(const SeamCutOptions& options, std::string_view path);
+
+/// A cast region's boundary loops told apart as mesh::limbAxis does: of the loops at least half as
+/// long as the longest, the two whose centres lie farthest apart are the ends (end 0 at the lower axial
+/// position); the others are openings, in axial order. The one rule the seam cut and the swelling
+/// profile share.
+struct RegionLoops {
+  struct Loop {
+    std::vector<uint32_t> vertices;
+    double length = 0;
+    Eigen::Vector3d centre = Eigen::Vector3d::Zero();  ///< length-weighted
+  };
+  std::vector<Loop> loops;
+  std::size_t end0 = 0, end1 = 1;
+  std::vector<std::size_t> openings;
+};
+/// `report`: mesh::inspectMesh(region). Throws InputError for fewer than two loops.
+RegionLoops regionLoops(const mesh::TriangleMesh& region, const mesh::MeshReport& report, const mesh::LimbAxis& axis);
 
 /// What each boundary edge of the disk was in the region.
 enum class BoundaryKind : uint8_t { End0, End1, Opening, Seam };
