@@ -15,6 +15,7 @@ PACKAGES=(
   libglfw3-dev libimgui-dev libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev lib3mf-dev xvfb xauth python3
   libpolyclipping-dev libdxflib-dev python3-ezdxf libsqlite3-dev
+  libcpp-httplib-dev libhiredis-dev libssl-dev redis-server
 )
 BUILD_DIR=${CASTFORGE_BUILD_DIR:-build}
 

@@ -23,6 +23,8 @@ void addDesignCommand(CLI::App& app);
 void addOuterLayerCommand(CLI::App& app);
 void addInnerLayerCommand(CLI::App& app);
 void addSwellCommand(CLI::App& app);
+/// `castforge serve`, `worker`, `token`, `submit`: the design server (server_commands.cpp, docs/server.md).
+void addServerCommands(CLI::App& app);
 /// `castforge view` (a one-line error when the build has no viewer).
 void addViewCommand(CLI::App& app);
 

@@ -45,6 +45,7 @@ int main(int argc, char** argv) {
   castforge::cli::addOuterLayerCommand(app);
   castforge::cli::addInnerLayerCommand(app);
   castforge::cli::addSwellCommand(app);
+  castforge::cli::addServerCommands(app);
   castforge::cli::addViewCommand(app);
   castforge::installInterruptHandlers();  // Ctrl-C cancels through the pipeline (core/output_folder.h)
   try {

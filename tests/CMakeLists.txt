@@ -41,7 +41,11 @@ castforge_add_test_suite(fea castforge_fea castforge_sample castforge_mesh castf
 castforge_add_test_suite(solid castforge_solid castforge_pattern castforge_sample castforge_thermal castforge_shaders)
 castforge_add_test_suite(outer castforge_outer castforge_sample castforge_thermal castforge_shaders)
 castforge_add_test_suite(inner castforge_inner castforge_sample castforge_shaders)
-castforge_add_test_suite(server castforge_server)
+castforge_add_test_suite(server castforge_server PkgConfig::HTTPLIB)
+# The server tests start castforge serve / worker / submit and share a small job's helpers.
+target_sources(castforge_server_tests PRIVATE server/server_support.cpp)
+add_dependencies(castforge_server_tests castforge)
+target_compile_definitions(castforge_server_tests PRIVATE CASTFORGE_EXE="$<TARGET_FILE:castforge>")
 castforge_add_test_suite(design castforge_design)
 castforge_add_test_suite(cli castforge_mesh castforge_thermal castforge_test_scans)
 # The command-line tests run the real castforge binary.

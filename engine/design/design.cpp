@@ -178,7 +178,7 @@ PreparedRegion prepareRegion(const Input& input, uint64_t thermal_seed, const Pr
   return r;
 }
 
-DesignResult runDesign(const DesignJob& job, const Progress& progress) {
+DesignResult runDesign(const DesignJob& job, const Progress& progress, const ResourceGate& gate) {
   const Timer total;
   validate(job);
   DesignResult r;
@@ -193,7 +193,11 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress) {
     } catch (const InputError& e) {
       throw InputError(job.source + ": " + e.what());
     }
-    checkResources(job, mesh::totalArea(region));
+    const double area_mm2 = mesh::totalArea(region);
+    if (gate)
+      gate(estimateResources(job, area_mm2), area_mm2);
+    else
+      checkResources(job, area_mm2);
   });
   r.region = std::move(prepared.region);
   r.region_report = std::move(prepared.region_report);

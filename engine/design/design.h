@@ -134,10 +134,17 @@ void checkResources(const DesignJob& job, double region_area_mm2, double availab
 /// split and the final solid's checks left to runDesign (beside the uniform comparison).
 solid::StructuralOptions structuralOptions(const DesignJob& job, const Progress& progress = {});
 
+/// A run's admission once its cast region is known, before the thermal, pattern and solid work: called
+/// with the job's estimate and the region's area in place of the default check against this
+/// machine's memory (checkResources). A design server's gate waits there until the memory is free
+/// beside its other running jobs, or throws (InputError) for a job that can never fit.
+using ResourceGate = std::function<void(const ResourceEstimate& estimate, double region_area_mm2)>;
+
 /// Runs the pipeline. Validates the job first (InputError naming the field), then checks what depends
-/// on the region (pattern cells and r against the region's size) before the thermal stage. Throws
-/// Cancelled when `progress` returns false, InputError for bad input, Error for failures.
-DesignResult runDesign(const DesignJob& job, const Progress& progress = {});
+/// on the region (pattern cells and r against the region's size, then `gate` or checkResources) before
+/// the thermal stage. Throws Cancelled when `progress` returns false, InputError for bad input, Error
+/// for failures.
+DesignResult runDesign(const DesignJob& job, const Progress& progress = {}, const ResourceGate& gate = {});
 
 /// metrics.json of a design: {"format": 1, "input", "options", "optimized", "uniform_pattern",
 /// "uniform_thickness", "structural", "pattern", "halves", "timings_s", "warnings", ...}

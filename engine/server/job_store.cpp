@@ -16,7 +16,9 @@ constexpr const char* kStates[] = {"queued", "running", "done", "failed", "cance
 
 double now() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
 
-std::string freshId() {
+}  // namespace
+
+std::string newJobId() {
   static std::mutex mutex;
   static std::random_device device;
   std::lock_guard lock(mutex);
@@ -29,7 +31,12 @@ std::string freshId() {
   return id;
 }
 
-}  // namespace
+bool isJobId(std::string_view text) {
+  if (text.size() != 32) return false;
+  for (char c : text)
+    if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
+  return true;
+}
 
 const char* jobStateName(JobState state) { return kStates[int(state)]; }
 
@@ -103,12 +110,13 @@ struct JobStore::Impl {
     r.submitted_s = sqlite3_column_double(s.stmt, 9);
     r.started_s = sqlite3_column_double(s.stmt, 10);
     r.finished_s = sqlite3_column_double(s.stmt, 11);
+    r.timings_json = s.column(12);
     return r;
   }
 };
 
 constexpr const char* kColumns =
-    "id, state, job, stage, fraction, error, worker, attempts, cancel_requested, submitted, started, finished";
+    "id, state, job, stage, fraction, error, worker, attempts, cancel_requested, submitted, started, finished, timings";
 
 JobStore::JobStore(const std::filesystem::path& database) : impl_(std::make_unique<Impl>()) {
   auto& m = *impl_;
@@ -128,7 +136,8 @@ JobStore::JobStore(const std::filesystem::path& database) : impl_(std::make_uniq
         " seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT UNIQUE NOT NULL, state TEXT NOT NULL, job TEXT NOT NULL,"
         " stage TEXT NOT NULL DEFAULT '', fraction REAL NOT NULL DEFAULT 0, error TEXT NOT NULL DEFAULT '',"
         " worker TEXT NOT NULL DEFAULT '', attempts INTEGER NOT NULL DEFAULT 0, cancel_requested INTEGER NOT NULL DEFAULT 0,"
-        " submitted REAL NOT NULL, started REAL NOT NULL DEFAULT 0, finished REAL NOT NULL DEFAULT 0);"
+        " submitted REAL NOT NULL, started REAL NOT NULL DEFAULT 0, finished REAL NOT NULL DEFAULT 0,"
+        " timings TEXT NOT NULL DEFAULT '');"
         "CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs (state, seq);");
   } catch (...) {
     sqlite3_close(m.db);
@@ -143,7 +152,7 @@ JobStore::~JobStore() {
 
 std::string JobStore::enqueue(const std::string& job_json) {
   for (;;) {
-    const std::string id = freshId();
+    const std::string id = newJobId();
     if (enqueue(id, job_json)) return id;
   }
 }
@@ -189,13 +198,30 @@ void JobStore::progress(const std::string& id, const std::string& stage, double 
   s.text(stage).real(fraction).text(id).step();
 }
 
-bool JobStore::finish(const std::string& id, JobState state, const std::string& error) {
+bool JobStore::finish(const std::string& id, JobState state, const std::string& error, const std::string& timings_json) {
   if (state == JobState::Queued || state == JobState::Running) throw Error("job store: finish needs done, failed or cancelled");
   auto& m = *impl_;
   std::lock_guard lock(m.mutex);
-  Impl::Statement s(m, "UPDATE jobs SET state = ?, error = ?, finished = ? WHERE id = ? AND state = 'running'");
-  s.text(jobStateName(state)).text(error).real(now()).text(id).step();
+  Impl::Statement s(m, "UPDATE jobs SET state = ?, error = ?, finished = ?, timings = ? WHERE id = ? AND state = 'running'");
+  s.text(jobStateName(state)).text(error).real(now()).text(timings_json).text(id).step();
   return sqlite3_changes(m.db) == 1;
+}
+
+bool JobStore::release(const std::string& id) {
+  auto& m = *impl_;
+  std::lock_guard lock(m.mutex);
+  Impl::Statement s(m, "UPDATE jobs SET state = 'queued', worker = '', stage = '', fraction = 0 WHERE id = ? AND state = 'running'");
+  s.text(id).step();
+  return sqlite3_changes(m.db) == 1;
+}
+
+std::vector<std::string> JobStore::finishedTimings() {
+  auto& m = *impl_;
+  std::lock_guard lock(m.mutex);
+  std::vector<std::string> out;
+  Impl::Statement s(m, "SELECT timings FROM jobs WHERE state = 'done' AND timings != '' ORDER BY seq");
+  while (s.step()) out.push_back(s.column(0));
+  return out;
 }
 
 bool JobStore::cancel(const std::string& id) {

@@ -22,6 +22,11 @@
 
 namespace castforge::server {
 
+/// A fresh random job id: 32 lowercase hex digits (128 bits).
+std::string newJobId();
+/// True for what newJobId makes (ids from clients are checked with it before any lookup).
+bool isJobId(std::string_view text);
+
 enum class JobState { Queued, Running, Done, Failed, Cancelled };
 const char* jobStateName(JobState state);
 /// "queued", "running", "done", "failed" or "cancelled"; throws InputError naming the value otherwise.
@@ -38,6 +43,7 @@ struct JobRecord {
   int attempts = 0;               ///< claims so far (a job run again after a restart counts twice)
   bool cancel_requested = false;  ///< DELETE arrived while it was running: the worker's progress callback stops it
   double submitted_s = 0, started_s = 0, finished_s = 0;  ///< Unix time, s (0: not yet)
+  std::string timings_json;       ///< a done job's stage durations, {"stage": seconds, ...} (metrics.json timings_s)
 };
 
 class JobStore {
@@ -57,9 +63,14 @@ class JobStore {
   /// The oldest queued job, now running for `worker` (attempts + 1), or none.
   std::optional<JobRecord> claim(const std::string& worker);
   void progress(const std::string& id, const std::string& stage, double fraction);
-  /// Ends a running job: Done, Failed (with the error) or Cancelled. Returns false for a job that is
-  /// not running (already finished, or cancelled while queued).
-  bool finish(const std::string& id, JobState state, const std::string& error = {});
+  /// Ends a running job: Done, Failed (with the error) or Cancelled; `timings_json` is kept for the
+  /// stage-duration histograms. Returns false for a job that is not running (already finished, or
+  /// cancelled while queued).
+  bool finish(const std::string& id, JobState state, const std::string& error = {}, const std::string& timings_json = {});
+  /// A running job goes back to the queue in its place (a worker that stops before finishing it).
+  bool release(const std::string& id);
+  /// The timings of every done job, in submission order.
+  std::vector<std::string> finishedTimings();
   /// A queued job is cancelled at once; a running one is marked (cancelRequested) for its worker to
   /// stop. Returns false for an unknown or finished job.
   bool cancel(const std::string& id);

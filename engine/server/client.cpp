@@ -1,0 +1,157 @@
+#include "server/client.h"
+
+#include <httplib.h>
+
+#include <chrono>
+#include <fstream>
+#include <thread>
+
+#include "core/error.h"
+#include "core/output_folder.h"
+
+namespace castforge::server {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+namespace {
+
+std::string readFile(const fs::path& file, const std::string& what) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw InputError(what + " = " + file.string() + " cannot be read");
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+std::string errorOf(const httplib::Result& r, const std::string& server, const std::string& what) {
+  if (!r) return server + ": " + what + ": no answer (" + httplib::to_string(r.error()) + ")";
+  std::string message = r->body;
+  const json body = json::parse(r->body, nullptr, false);
+  if (body.is_object() && body.contains("error") && body["error"].is_string()) message = body["error"].get<std::string>();
+  return server + ": " + what + ": " + std::to_string(r->status) + " " + message;
+}
+
+}  // namespace
+
+Submission collectJobFiles(const fs::path& job_file, const std::vector<fs::path>& extra) {
+  Submission s;
+  json job;
+  try {
+    job = json::parse(readFile(job_file, "the job file"));
+  } catch (const json::parse_error& e) {
+    throw InputError(job_file.string() + ": not JSON: " + e.what());
+  }
+  if (!job.is_object()) throw InputError(job_file.string() + ": the job must be a JSON object (docs/design-job.md)");
+  const auto field = [&](const char* object, const char* key) -> json* {
+    if (!job.contains(object) || !job[object].is_object()) return nullptr;
+    json& o = job[object];
+    if (!o.contains(key) || !o[key].is_string()) return nullptr;
+    return &o[key];
+  };
+  const auto add = [&](const std::string& name, const fs::path& file, const std::string& what) {
+    std::error_code ec;
+    if (!fs::is_regular_file(file, ec)) throw InputError(job_file.string() + ": " + what + " = " + file.string() + " is not a file");
+    s.files.emplace_back(name, file);
+  };
+  if (json* mesh = field("input", "mesh")) {
+    const fs::path file = mesh->get<std::string>();
+    add("mesh/" + file.filename().string(), file, "input.mesh");
+    *mesh = "mesh/" + file.filename().string();
+  }
+  if (json* capture = field("input", "capture")) {
+    const fs::path file = capture->get<std::string>();
+    add("capture/capture.json", file, "input.capture");
+    *capture = "capture/capture.json";
+    // The images and camera files capture.json names, relative to its folder (docs/capture-format.md).
+    json c = json::parse(readFile(file, "input.capture"), nullptr, false);
+    for (const char* set : {"T", "tau"}) {
+      if (!c.is_object() || !c.contains(set) || !c[set].is_object() || !c[set].contains("views")) continue;
+      for (const json& view : c[set]["views"])
+        for (const char* key : {"image", "camera"})
+          if (view.is_object() && view.contains(key) && view[key].is_string()) {
+            const std::string ref = view[key].get<std::string>();
+            if (fs::path(ref).is_absolute() || ref.find("..") != std::string::npos)
+              throw InputError(file.string() + ": " + set + ".views." + key + " = " + ref +
+                               ": a capture sent to a server names its files relative to its folder, inside it");
+            bool seen = false;
+            for (const auto& f : s.files) seen |= f.first == "capture/" + ref;
+            if (!seen) add("capture/" + ref, file.parent_path() / ref, std::string("capture ") + set + " " + key);
+          }
+    }
+  }
+  if (json* load_case = field("fea", "load_case")) {
+    const fs::path file = load_case->get<std::string>();
+    add("load_case/" + file.filename().string(), file, "fea.load_case");
+    *load_case = "load_case/" + file.filename().string();
+  }
+  for (const fs::path& file : extra) add(file.filename().string(), file, "file");
+  job.erase("output");
+  s.job_json = job.dump(2);
+  return s;
+}
+
+struct ServerClient::Impl {
+  std::string server;
+  httplib::Client http;
+  Impl(const std::string& url, const std::string& token) : server(url), http(url) {
+    if (!http.is_valid()) throw InputError("--server = " + url + " is not a server URL (http://HOST:PORT)");
+    http.set_bearer_token_auth(token);
+    http.set_connection_timeout(10);
+    http.set_read_timeout(300);
+    http.set_write_timeout(300);
+  }
+  json get(const std::string& path, const std::string& what) {
+    auto r = http.Get(path);
+    if (!r || r->status != 200) throw Error(errorOf(r, server, what));
+    return json::parse(r->body);
+  }
+};
+
+ServerClient::ServerClient(const std::string& server, std::string token) : impl_(std::make_unique<Impl>(server, token)) {}
+ServerClient::~ServerClient() = default;
+
+std::string ServerClient::submit(const Submission& s) {
+  httplib::MultipartFormDataItems items;
+  items.push_back({"job", s.job_json, "job.json", "application/json"});
+  for (const auto& [name, file] : s.files) items.push_back({"file", readFile(file, name), name, "application/octet-stream"});
+  auto r = impl_->http.Post("/v1/jobs", items);
+  if (!r || r->status != 202) throw Error(errorOf(r, impl_->server, "submitting the job"));
+  return json::parse(r->body).at("id").get<std::string>();
+}
+
+json ServerClient::status(const std::string& id) { return impl_->get("/v1/jobs/" + id, "job " + id); }
+
+json ServerClient::wait(const std::string& id, const std::function<bool(const json&)>& on_update, double interval_s) {
+  for (;;) {
+    json s = status(id);
+    if (on_update && !on_update(s)) return s;
+    const std::string state = s.value("state", "");
+    if (state == "done" || state == "failed" || state == "cancelled") return s;
+    std::this_thread::sleep_for(std::chrono::duration<double>(interval_s));
+  }
+}
+
+std::vector<std::string> ServerClient::download(const std::string& id, const fs::path& folder) {
+  const json s = status(id);
+  if (s.value("state", "") != "done") throw InputError("job " + id + " is " + s.value("state", "?") + ": it has no results to download");
+  std::vector<std::string> names = s.value("files", std::vector<std::string>{});
+  OutputFolder out(folder);
+  for (const std::string& name : names) {
+    auto r = impl_->http.Get("/v1/jobs/" + id + "/files/" + name);
+    if (!r || r->status != 200) throw Error(errorOf(r, impl_->server, "downloading " + name));
+    const fs::path file = out.staging() / name;
+    fs::create_directories(file.parent_path());
+    std::ofstream os(file, std::ios::binary);
+    os.write(r->body.data(), std::streamsize(r->body.size()));
+    if (!os.flush()) throw Error(file.string() + ": cannot be written");
+  }
+  out.commit();
+  return names;
+}
+
+json ServerClient::cancel(const std::string& id) {
+  auto r = impl_->http.Delete("/v1/jobs/" + id);
+  if (!r || (r->status != 202)) throw Error(errorOf(r, impl_->server, "cancelling job " + id));
+  return json::parse(r->body);
+}
+
+}  // namespace castforge::server

@@ -1,0 +1,65 @@
+#pragma once
+// @brief `castforge serve`: the design server's HTTP API (cpp-httplib) over a JobQueue, with the
+// node's own workers (docs/server.md).
+//
+//   DesignServer server({.listen = "127.0.0.1:8080", .data_dir = "data", .token_file = "tokens"});
+//   std::thread t([&] { server.run(); });     // serves until stop()
+//   server.stop();                             // stops listening, then the workers gracefully
+//
+//   POST   /v1/jobs                  multipart: "job" (docs/design-job.md JSON) + files -> 202 {id, url}
+//   GET    /v1/jobs/{id}             state, stage, percent, error, timings, files when done
+//   GET    /v1/jobs/{id}/files/{name}  one output file
+//   DELETE /v1/jobs/{id}             cancel
+//   GET    /v1/health                {"status": "ok", ...} (no token needed)
+//   GET    /metrics                  Prometheus text
+// Every other request needs "Authorization: Bearer <token>" whose hash is in the token file (401).
+
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "server/job_files.h"
+#include "server/job_queue.h"
+#include "server/worker_pool.h"
+
+namespace castforge::server {
+
+struct ServerOptions {
+  /// HOST:PORT to listen on; loopback by default (a node serving other machines names its address;
+  /// put TLS in front of it: docs/server.md). Port 0 picks a free one (port()).
+  std::string listen = "127.0.0.1:8080";
+  std::filesystem::path data_dir;    ///< the data store: jobs.sqlite (local queue), jobs/<id>/...
+  std::filesystem::path token_file;  ///< hashes of the accepted tokens (tokens.h)
+  /// "local" (SQLite in data_dir) or "redis://HOST:PORT/STREAM" (castforge worker nodes run the jobs).
+  std::string queue = "local";
+  RedisQueueOptions redis;           ///< group, claim_idle_s, max_deliveries of a Redis queue
+  /// This node's workers (workers.workers 0: none, the Redis queue's workers run elsewhere).
+  WorkerPoolOptions workers;
+  UploadLimits limits;
+  std::function<void(const std::string&)> log;  ///< one line per request and per job event
+};
+/// InputError naming the option (as --flag) and the value.
+void validate(const ServerOptions& options);
+
+class DesignServer {
+ public:
+  /// Reads the token file, opens the queue (the local one requeues jobs a stopped server was running),
+  /// binds the port and starts the workers. InputError / Error naming what failed.
+  explicit DesignServer(ServerOptions options);
+  ~DesignServer();
+  DesignServer(const DesignServer&) = delete;
+  DesignServer& operator=(const DesignServer&) = delete;
+  int port() const;
+  /// Serves until stop(); returns then.
+  void run();
+  /// Stops accepting requests and stops the workers (WorkerPool::stop: running jobs finish within
+  /// the grace period or go back to the queue). Safe from any thread, more than once.
+  void stop();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace castforge::server

@@ -1,0 +1,258 @@
+// castforge serve | worker | submit | token: the design server (engine/server, docs/server.md). These
+// only parse flags, print, and turn SIGTERM / SIGINT into a graceful stop.
+#include <pthread.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <iostream>
+#include <mutex>
+#include <thread>
+
+#include "commands.h"
+#include "core/error.h"
+#include "server/client.h"
+#include "server/design_server.h"
+#include "server/tokens.h"
+
+namespace castforge::cli {
+
+namespace {
+
+/// "2026-12-24T10:20:30Z castforge serve: <line>" on stderr, one line at a time.
+std::function<void(const std::string&)> logger(const std::string& who) {
+  auto mutex = std::make_shared<std::mutex>();
+  return [mutex, who](const std::string& line) {
+    char stamp[32];
+    const std::time_t now = std::time(nullptr);
+    std::tm tm{};
+    gmtime_r(&now, &tm);
+    std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", &tm);
+    std::lock_guard lock(*mutex);
+    std::fprintf(stderr, "%s castforge %s: %s\n", stamp, who.c_str(), line.c_str());
+    std::fflush(stderr);
+  };
+}
+
+/// Blocks SIGTERM and SIGINT in this thread and the ones it starts from now on, so they reach only
+/// waitForStopSignal (not castforge's interrupt flag, which would fail running jobs' commits).
+sigset_t blockStopSignals() {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &set, nullptr);
+  return set;
+}
+int waitForStopSignal(const sigset_t& set) {
+  int signal = 0;
+  sigwait(&set, &signal);
+  return signal;
+}
+
+std::string defaultWorkerName() {
+  char host[256] = "node";
+  gethostname(host, sizeof host - 1);
+  return std::string(host) + ":" + std::to_string(getpid());
+}
+
+struct NodeFlags {
+  double time_limit_s = 3600;
+  double memory_gb = 0;
+  double shutdown_grace_s = 30;
+  double claim_idle_s = 30;
+  int max_deliveries = 3;
+};
+void addNodeFlags(CLI::App* cmd, NodeFlags& f) {
+  cmd->add_option("--job-time-limit-s", f.time_limit_s, "a job running longer fails (default 3600)");
+  cmd->add_option("--memory-gb", f.memory_gb, "estimated peak memory the node's jobs may use together (default 0: 90 % of physical memory)");
+  cmd->add_option("--shutdown-grace-s", f.shutdown_grace_s, "on SIGTERM, running jobs may finish within this, then go back to the queue (default 30)");
+  cmd->add_option("--claim-idle-s", f.claim_idle_s, "Redis: a job whose worker sent no heartbeat for this long is taken over (default 30)");
+  cmd->add_option("--max-deliveries", f.max_deliveries, "Redis: a job delivered more often goes to the dead-letter stream (default 3)");
+}
+server::WorkerPoolOptions poolOptions(const NodeFlags& f, std::size_t workers, const std::string& name) {
+  server::WorkerPoolOptions w;
+  w.name = name;
+  w.workers = workers;
+  w.time_limit_s = f.time_limit_s;
+  w.memory_budget_bytes = f.memory_gb * 1e9;
+  w.shutdown_grace_s = f.shutdown_grace_s;
+  w.heartbeat_s = std::clamp(f.claim_idle_s / 4, 0.2, 5.0);  // several heartbeats within the idle time
+  return w;
+}
+
+}  // namespace
+
+void addServerCommands(CLI::App& app) {
+  // castforge serve
+  {
+    struct Flags {
+      std::string listen = "127.0.0.1:8080", data, token_file, queue = "local";
+      int workers = -1;
+      double max_upload_mb = 1024, max_file_mb = 512;
+      std::size_t max_files = 64;
+      NodeFlags node;
+    };
+    auto f = std::make_shared<Flags>();
+    auto* cmd = app.add_subcommand("serve", "Run the design server: an HTTP API that queues design jobs (docs/design-job.md) and "
+                                            "runs them on this node's workers, or on castforge worker nodes over Redis (docs/server.md)");
+    cmd->add_option("--listen", f->listen, "HOST:PORT (default 127.0.0.1:8080, loopback only)");
+    cmd->add_option("--data", f->data, "the data folder: job database, inputs and results (shared with the workers on Redis)")->required();
+    cmd->add_option("--token-file", f->token_file, "the accepted tokens' hashes (castforge token makes them)")->required();
+    cmd->add_option("--queue", f->queue, "local (SQLite in --data, default) or redis://HOST:PORT/STREAM");
+    cmd->add_option("--workers", f->workers, "jobs this node runs at once, memory allowing (default 2 with the local queue, 0 with Redis)")
+        ->check(CLI::Range(0, 256));
+    cmd->add_option("--max-upload-mb", f->max_upload_mb, "largest request body (default 1024)");
+    cmd->add_option("--max-file-mb", f->max_file_mb, "largest file in a job (default 512)");
+    cmd->add_option("--max-files", f->max_files, "most files in a job (default 64)")->check(kNotNegative);
+    addNodeFlags(cmd, f->node);
+    cmd->callback([f] {
+      const sigset_t signals = blockStopSignals();
+      server::ServerOptions o;
+      o.listen = f->listen;
+      o.data_dir = f->data;
+      o.token_file = f->token_file;
+      o.queue = f->queue;
+      o.redis.claim_idle_s = f->node.claim_idle_s;
+      o.redis.max_deliveries = f->node.max_deliveries;
+      const int workers = f->workers >= 0 ? f->workers : (f->queue == "local" ? 2 : 0);
+      o.workers = poolOptions(f->node, std::size_t(workers), defaultWorkerName());
+      if (!(f->max_upload_mb > 0) || !(f->max_file_mb > 0)) throw InputError("--max-upload-mb and --max-file-mb must be positive");
+      o.limits.max_total_bytes = std::size_t(f->max_upload_mb * 1024 * 1024);
+      o.limits.max_file_bytes = std::size_t(f->max_file_mb * 1024 * 1024);
+      o.limits.max_files = f->max_files;
+      o.log = logger("serve");
+      server::DesignServer server(o);
+      std::thread([&server, signals, log = o.log] {
+        const int s = waitForStopSignal(signals);
+        log(std::string(s == SIGINT ? "SIGINT" : "SIGTERM") + ": stopping (running jobs finish or go back to the queue)");
+        server.stop();
+      }).detach();
+      server.run();
+      server.stop();  // waits for a stop the signal thread began
+      o.log("stopped");
+    });
+  }
+  // castforge worker
+  {
+    struct Flags {
+      std::string redis, data, name;
+      int workers = 1;
+      NodeFlags node;
+    };
+    auto f = std::make_shared<Flags>();
+    auto* cmd = app.add_subcommand("worker", "Run design jobs from a Redis stream that castforge serve --queue redis://... fills; "
+                                             "inputs and results on the shared --data folder (docs/server.md)");
+    cmd->add_option("--redis", f->redis, "redis://HOST:PORT/STREAM (the stream serve writes)")->required();
+    cmd->add_option("--data", f->data, "the shared data folder (the same store serve uses)")->required();
+    cmd->add_option("--workers", f->workers, "jobs at once, memory allowing (default 1)")->check(CLI::Range(1, 256));
+    cmd->add_option("--name", f->name, "this worker's consumer name (default HOST:PID)");
+    addNodeFlags(cmd, f->node);
+    cmd->callback([f] {
+      const sigset_t signals = blockStopSignals();
+      server::RedisQueueOptions r = server::parseRedisUrl(f->redis, "--redis");
+      r.claim_idle_s = f->node.claim_idle_s;
+      r.max_deliveries = f->node.max_deliveries;
+      if (!(r.claim_idle_s > 0)) throw InputError("--claim-idle-s must be positive");
+      if (r.max_deliveries < 1) throw InputError("--max-deliveries must be at least 1");
+      auto queue = server::openRedisQueue(r);
+      server::WorkerPoolOptions w = poolOptions(f->node, std::size_t(f->workers), f->name.empty() ? defaultWorkerName() : f->name);
+      w.log = logger("worker");
+      w.log("reading " + queue->name() + " as " + w.name + ", " + std::to_string(w.workers) + " job(s) at once, data " + f->data);
+      server::WorkerPool pool(*queue, f->data, w);
+      const int s = waitForStopSignal(signals);
+      w.log(std::string(s == SIGINT ? "SIGINT" : "SIGTERM") + ": stopping (running jobs finish or go back to the queue)");
+      pool.stop();
+      w.log("stopped");
+    });
+  }
+  // castforge token
+  {
+    struct Flags {
+      std::string token_file, name, client_file;
+    };
+    auto f = std::make_shared<Flags>();
+    auto* cmd = app.add_subcommand("token", "Make an API token: its hash goes into the server's token file, the token itself is "
+                                            "printed once (and written to --client-file for castforge submit)");
+    cmd->add_option("--token-file", f->token_file, "the server's token file (created with mode 0600)")->required();
+    cmd->add_option("--name", f->name, "who the token is for (logged with their requests)");
+    cmd->add_option("--client-file", f->client_file, "also write the token here (mode 0600), for castforge submit --token-file");
+    cmd->callback([f] {
+      if (f->name.find_first_of(" \t\n") != std::string::npos) throw InputError("--name = " + f->name + " must be one word");
+      const std::string token = server::newToken();
+      server::appendTokenEntry(f->token_file, server::tokenEntry(token, f->name));
+      if (!f->client_file.empty()) server::appendTokenEntry(f->client_file, token);
+      std::cout << token << "\n";
+    });
+  }
+  // castforge submit
+  {
+    struct Flags {
+      std::string server = "http://127.0.0.1:8080", token_file, job, output;
+      std::vector<std::string> files;
+      bool wait = false, json = false;
+    };
+    auto f = std::make_shared<Flags>();
+    auto* cmd = app.add_subcommand("submit", "Send a design job (docs/design-job.md) and the files it names to castforge serve; "
+                                             "--wait follows its progress, -o downloads the outputs");
+    cmd->add_option("JOB", f->job, "the job file")->required();
+    cmd->add_option("FILES", f->files, "more files to send (the scan, capture and load case the job names go by themselves)");
+    cmd->add_option("--server", f->server, "the server's URL (default http://127.0.0.1:8080)");
+    cmd->add_option("--token-file", f->token_file, "a file holding the token (castforge token --client-file); or CASTFORGE_TOKEN");
+    cmd->add_flag("--wait", f->wait, "wait for the job to end, showing its stage and percent");
+    cmd->add_option("-o,--output", f->output, "download the outputs into this folder (implies --wait)");
+    cmd->add_flag("--json", f->json, "print the job's last state as JSON");
+    cmd->callback([f] {
+      std::string token;
+      if (!f->token_file.empty()) token = server::readClientToken(f->token_file);
+      else if (const char* t = std::getenv("CASTFORGE_TOKEN")) token = t;
+      else throw InputError("--token-file or CASTFORGE_TOKEN is required (castforge token --client-file makes one)");
+      std::vector<std::filesystem::path> extra(f->files.begin(), f->files.end());
+      const server::Submission submission = server::collectJobFiles(f->job, extra);
+      server::ServerClient client(f->server, token);
+      const std::string id = client.submit(submission);
+      std::fprintf(stderr, "job %s queued (%zu file(s))\n", id.c_str(), submission.files.size());
+      nlohmann::json last = client.status(id);
+      if (f->wait || !f->output.empty()) {
+        const bool tty = isatty(STDERR_FILENO);
+        std::string shown_step;  // off a terminal: a line per state or stage, and per 10 % within one
+        double shown_percent = -100;
+        last = client.wait(id, [&](const nlohmann::json& s) {
+          const std::string state = s.value("state", "?"), stage = s.value("stage", std::string());
+          const double percent = s.value("percent", 0.0);
+          std::string line = state;
+          if (state == "running") {
+            const int filled = std::clamp(int(std::round(percent / 5)), 0, 20);
+            line = "[" + std::string(std::size_t(filled), '#') + std::string(std::size_t(20 - filled), '.') + "] " + stage + " " +
+                   std::to_string(int(std::round(percent))) + "%  " + std::to_string(int(std::round(s.value("running_s", 0.0)))) + " s";
+          }
+          if (tty) {
+            std::fprintf(stderr, "\r%-78s", line.c_str());
+          } else if (state + stage != shown_step || percent >= shown_percent + 10) {
+            std::fprintf(stderr, "%s\n", line.c_str());
+            shown_step = state + stage;
+            shown_percent = percent;
+          }
+          return true;
+        });
+        if (tty) std::fprintf(stderr, "\n");
+        const std::string state = last.value("state", "?");
+        if (state != "done") {
+          if (f->json) std::cout << last.dump(2) << "\n";
+          throw Error("job " + id + " " + state + (last.contains("error") ? ": " + last["error"].get<std::string>() : std::string()));
+        }
+        if (!f->output.empty()) {
+          const auto names = client.download(id, f->output);
+          std::fprintf(stderr, "%zu file(s) in %s\n", names.size(), f->output.c_str());
+        }
+      }
+      if (f->json) std::cout << last.dump(2) << "\n";
+      else std::cout << id << "\n";
+    });
+  }
+}
+
+}  // namespace castforge::cli

@@ -1,0 +1,299 @@
+// The design server's pieces without child processes: tokens, upload names, a job's files, the
+// Prometheus text, the memory gate, and the HTTP API in process: every refusal the issue names, each
+// answered while a real job still runs to the end.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <thread>
+
+#include "core/error.h"
+#include "server/design_server.h"
+#include "server/job_files.h"
+#include "server/prometheus.h"
+#include "server/server_support.h"
+#include "server/tokens.h"
+#include "server/worker_pool.h"
+#include "support/test_support.h"
+
+#include <httplib.h>  // last: its system headers' macros clash with Eigen's
+
+namespace castforge::server {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+TEST(Tokens, the_file_holds_hashes_and_accepts_only_its_tokens) {
+  const fs::path dir = test::scratchDir("server_tokens");
+  const std::string a = newToken(), b = newToken();
+  EXPECT_EQ(a.size(), 3u + 64u);
+  EXPECT_NE(a, b);
+  EXPECT_EQ(sha256Hex("abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");  // FIPS 180-2
+  appendTokenEntry(dir / "tokens", "# the clinic's tokens");
+  appendTokenEntry(dir / "tokens", tokenEntry(a, "clinic-a"));
+  appendTokenEntry(dir / "tokens", tokenEntry(b, ""));
+  EXPECT_EQ(test::readFile(dir / "tokens").find(a), std::string::npos) << "a token itself never goes into the file";
+  const TokenFile tokens = TokenFile::read(dir / "tokens");
+  EXPECT_EQ(tokens.size(), 2u);
+  EXPECT_EQ(tokens.authenticate(a).value_or("none"), "clinic-a");
+  EXPECT_EQ(tokens.authenticate(b).value_or("none"), "");
+  EXPECT_FALSE(tokens.authenticate(a.substr(0, 66)));
+  EXPECT_FALSE(tokens.authenticate(""));
+  EXPECT_FALSE(tokens.authenticate(tokenEntry(a, "")));  // the hash is not a token
+  // A raw token in the server's file is refused with its line.
+  appendTokenEntry(dir / "raw", a);
+  try {
+    TokenFile::read(dir / "raw");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("raw:1"), std::string::npos) << e.what();
+  }
+  appendTokenEntry(dir / "empty", "# nothing");
+  EXPECT_THROW(TokenFile::read(dir / "empty"), InputError);
+}
+
+TEST(UploadNames, stay_inside_the_jobs_folder) {
+  EXPECT_EQ(safeUploadPath("scan.stl"), fs::path("scan.stl"));
+  EXPECT_EQ(safeUploadPath("capture/cameras/T_back.json"), fs::path("capture/cameras/T_back.json"));
+  for (const char* bad : {"../x", "a/../../b", "/etc/passwd", "a/./b", "a//b", ".hidden", "a\\b", "", "..", "a/..", "x y"}) {
+    try {
+      safeUploadPath(bad);
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(std::string("\"") + bad + "\""), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_THROW(safeUploadPath(std::string(300, 'a')), InputError);
+}
+
+TEST(JobFiles, file_fields_resolve_to_uploaded_files_and_the_server_sets_the_output) {
+  const fs::path data = test::scratchDir("server_job_files");
+  const JobPaths paths = JobPaths::of(data, newJobId());
+  fs::create_directories(paths.input / "mesh");
+  std::ofstream(paths.input / "mesh" / "arm.ply") << "ply";
+  json job = test::smallJob("mesh/arm.ply");
+  job["output"] = "/somewhere/else";
+  const json resolved = json::parse(resolveJobFiles(job.dump(), paths));
+  EXPECT_EQ(resolved["input"]["mesh"], (paths.input / "mesh" / "arm.ply").string());
+  EXPECT_EQ(resolved["output"], paths.result.string());
+  job["input"]["mesh"] = "mesh/missing.ply";
+  try {
+    resolveJobFiles(job.dump(), paths);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("input.mesh = \"mesh/missing.ply\" names no uploaded file"), std::string::npos) << e.what();
+  }
+  job["input"]["mesh"] = "../../../etc/passwd";
+  EXPECT_THROW(resolveJobFiles(job.dump(), paths), InputError);
+  EXPECT_THROW(resolveJobFiles("[1, 2]", paths), InputError);
+  EXPECT_THROW(resolveJobFiles("{", paths), InputError);
+}
+
+TEST(Prometheus, histograms_are_cumulative_and_every_state_is_listed) {
+  ServerMetrics m;
+  for (int i = 0; i < 5; ++i) m.jobs[JobState(i)] = std::size_t(i);
+  m.workers_alive = 2;
+  m.timings_json = {R"({"pattern": 0.3, "total": 12})", R"({"pattern": 3, "total": 40})", "not json"};
+  m.http_responses[202] = 7;
+  const std::string text = prometheusText(m);
+  for (const char* line : {"castforge_jobs{state=\"queued\"} 0\n", "castforge_jobs{state=\"cancelled\"} 4\n", "castforge_queue_depth 0\n",
+                           "castforge_workers_alive 2\n", "castforge_stage_duration_seconds_bucket{stage=\"pattern\",le=\"0.5\"} 1\n",
+                           "castforge_stage_duration_seconds_bucket{stage=\"pattern\",le=\"5\"} 2\n",
+                           "castforge_stage_duration_seconds_bucket{stage=\"pattern\",le=\"+Inf\"} 2\n",
+                           "castforge_stage_duration_seconds_sum{stage=\"pattern\"} 3.3\n",
+                           "castforge_stage_duration_seconds_count{stage=\"total\"} 2\n", "castforge_http_responses_total{code=\"202\"} 7\n",
+                           "# TYPE castforge_stage_duration_seconds histogram\n"})
+    EXPECT_NE(text.find(line), std::string::npos) << line << "\n" << text;
+}
+
+TEST(MemoryGate, a_job_waits_while_the_others_reservations_leave_too_little) {
+  MemoryGate gate(10e9);
+  ASSERT_TRUE(gate.acquire(6e9, {}));
+  std::atomic<bool> admitted{false};
+  std::thread second([&] { admitted = gate.acquire(6e9, [] { return true; }); });
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  EXPECT_FALSE(admitted) << "6 + 6 GB over a 10 GB budget";
+  gate.release(6e9);
+  second.join();
+  EXPECT_TRUE(admitted);
+  EXPECT_DOUBLE_EQ(gate.reservedBytes(), 6e9);
+  EXPECT_FALSE(gate.acquire(6e9, [] { return false; })) << "the caller stops waiting";
+  gate.release(6e9);
+  EXPECT_TRUE(gate.acquire(20e9, {})) << "alone, a job is admitted (the caller checks the budget first)";
+}
+
+// One HTTP client call; `auth` false sends no Authorization header.
+struct Api {
+  httplib::Client http;
+  explicit Api(int port, const std::string& token) : http("127.0.0.1", port) {
+    if (!token.empty()) http.set_bearer_token_auth(token);
+    http.set_read_timeout(60);
+  }
+};
+
+httplib::MultipartFormDataItems jobParts(const json& job, const std::string& mesh_name) {
+  return {{"job", job.dump(), "job.json", "application/json"},
+          {"file", test::readFile(test::forearmScan()), mesh_name, "application/octet-stream"}};
+}
+
+TEST(DesignServerApi, refuses_bad_requests_with_their_codes_and_keeps_serving) {
+  const fs::path dir = test::scratchDir("server_api");
+  const std::string token = newToken();
+  appendTokenEntry(dir / "tokens", tokenEntry(token, "tests"));
+  ServerOptions o;
+  o.listen = "127.0.0.1:0";
+  o.data_dir = dir / "data";
+  o.token_file = dir / "tokens";
+  o.workers.workers = 1;
+  o.workers.shutdown_grace_s = 0;
+  o.limits.max_total_bytes = 8 << 20;
+  o.limits.max_file_bytes = 4 << 20;
+  o.limits.max_files = 3;
+  DesignServer server(o);
+  std::thread serving([&] { server.run(); });
+  const int port = server.port();
+  Api api(port, token), anonymous(port, ""), wrong(port, newToken());
+
+  // The health check needs no token; everything else does.
+  auto health = anonymous.http.Get("/v1/health");
+  ASSERT_TRUE(health);
+  EXPECT_EQ(health->status, 200);
+  EXPECT_EQ(json::parse(health->body)["status"], "ok");
+  for (Api* who : {&anonymous, &wrong}) {
+    auto r = who->http.Get("/metrics");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 401);
+    EXPECT_EQ(r->get_header_value("WWW-Authenticate").rfind("Bearer", 0), 0u);
+    auto p = who->http.Post("/v1/jobs", jobParts(test::smallJob("mesh.ply"), "mesh.ply"));
+    ASSERT_TRUE(p);
+    EXPECT_EQ(p->status, 401);
+  }
+  // A good job, queued while the refusals go on.
+  auto good = api.http.Post("/v1/jobs", jobParts(test::smallJob("mesh/arm.ply"), "mesh/arm.ply"));
+  ASSERT_TRUE(good);
+  ASSERT_EQ(good->status, 202) << good->body;
+  const std::string id = json::parse(good->body)["id"];
+  EXPECT_EQ(good->get_header_value("Location"), "/v1/jobs/" + id);
+
+  // 413: the body, one file, the file count.
+  {
+    auto r = api.http.Post("/v1/jobs", httplib::MultipartFormDataItems{{"job", "{}", "job.json", "application/json"},
+                                                                      {"file", std::string(9 << 20, 'x'), "big.ply", ""}});
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 413);
+  }
+  {
+    auto r = api.http.Post("/v1/jobs", httplib::MultipartFormDataItems{{"job", "{}", "job.json", "application/json"},
+                                                                      {"file", std::string(5 << 20, 'x'), "big.ply", ""}});
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 413);
+    EXPECT_NE(r->body.find("big.ply"), std::string::npos) << r->body;
+  }
+  {
+    httplib::MultipartFormDataItems parts{{"job", "{}", "job.json", "application/json"}};
+    for (int i = 0; i < 4; ++i) parts.push_back({"file", "x", "f" + std::to_string(i), ""});
+    auto r = api.http.Post("/v1/jobs", parts);
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 413);
+  }
+  // 400: a malformed job names the field's path; a traversing file name; no job part; not multipart.
+  {
+    json bad = test::smallJob("mesh.ply");
+    bad["pattern"]["lambda"] = "x";
+    auto r = api.http.Post("/v1/jobs", jobParts(bad, "mesh.ply"));
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400);
+    EXPECT_NE(json::parse(r->body)["error"].get<std::string>().find("pattern.lambda"), std::string::npos) << r->body;
+    bad = test::smallJob("mesh.ply");
+    bad["thickness"]["t_min_mm"] = 7;
+    r = api.http.Post("/v1/jobs", jobParts(bad, "mesh.ply"));
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400);
+    EXPECT_NE(r->body.find("thickness.t_min_mm = 7"), std::string::npos) << r->body;
+    r = api.http.Post("/v1/jobs", jobParts(test::smallJob("other.ply"), "mesh.ply"));
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400);
+    EXPECT_NE(r->body.find("input.mesh"), std::string::npos) << r->body;
+  }
+  {
+    auto r = api.http.Post("/v1/jobs", jobParts(test::smallJob("../mesh.ply"), "../mesh.ply"));
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400);
+    EXPECT_NE(r->body.find("../mesh.ply"), std::string::npos) << r->body;
+    EXPECT_FALSE(fs::exists(dir / "data" / "jobs" / "mesh.ply"));
+  }
+  {
+    auto r = api.http.Post("/v1/jobs", httplib::MultipartFormDataItems{{"file", "x", "a.ply", ""}});
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400);
+    r = api.http.Post("/v1/jobs", "{}", "application/json");
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400);
+  }
+  // 404: an unknown id, an id that is not one, a file of an unknown job; 400: a traversing file name.
+  for (const std::string& path : {"/v1/jobs/" + newJobId(), std::string("/v1/jobs/..%2F..%2Fetc"), "/v1/jobs/" + newJobId() + "/files/metrics.json"}) {
+    auto r = api.http.Get(path.c_str());
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 404) << path;
+  }
+  {
+    auto r = api.http.Get(("/v1/jobs/" + id + "/files/../job.json").c_str());
+    ASSERT_TRUE(r);
+    EXPECT_TRUE(r->status == 400 || r->status == 404) << r->status;
+    EXPECT_NE(r->status, 200);
+    auto d = api.http.Delete(("/v1/jobs/" + newJobId()).c_str());
+    ASSERT_TRUE(d);
+    EXPECT_EQ(d->status, 404);
+  }
+  // A second job, cancelled while it waits behind the first.
+  auto second = api.http.Post("/v1/jobs", jobParts(test::smallJob("arm.ply"), "arm.ply"));
+  ASSERT_TRUE(second);
+  ASSERT_EQ(second->status, 202);
+  const std::string second_id = json::parse(second->body)["id"];
+  auto cancelled = api.http.Delete(("/v1/jobs/" + second_id).c_str());
+  ASSERT_TRUE(cancelled);
+  EXPECT_EQ(cancelled->status, 202);
+
+  // The good job still ran to the end, and its outputs download.
+  json state;
+  ASSERT_TRUE(test::waitFor(
+      [&] {
+        auto r = api.http.Get(("/v1/jobs/" + id).c_str());
+        state = r && r->status == 200 ? json::parse(r->body) : json{};
+        return state.value("state", "") == "done" || state.value("state", "") == "failed";
+      },
+      120))
+      << state.dump();
+  ASSERT_EQ(state["state"], "done") << state.dump();
+  EXPECT_EQ(state["attempts"], 1);
+  EXPECT_GT(state["timings_s"]["total"].get<double>(), 0);
+  const auto files = state["files"].get<std::vector<std::string>>();
+  for (const char* name : {"half_a.stl", "half_b.stl", "cast.3mf", "metrics.json", "stress.vdb"})
+    EXPECT_NE(std::find(files.begin(), files.end(), name), files.end()) << name;
+  auto half = api.http.Get(("/v1/jobs/" + id + "/files/half_a.stl").c_str());
+  ASSERT_TRUE(half);
+  EXPECT_EQ(half->status, 200);
+  EXPECT_EQ(half->body, test::readFile(dir / "data" / "jobs" / id / "result" / "half_a.stl"));
+  EXPECT_EQ(json::parse(api.http.Get(("/v1/jobs/" + second_id).c_str())->body)["state"], "cancelled");
+  auto deleted_done = api.http.Delete(("/v1/jobs/" + id).c_str());
+  ASSERT_TRUE(deleted_done);
+  EXPECT_EQ(deleted_done->status, 409);
+
+  auto metrics = api.http.Get("/metrics");
+  ASSERT_TRUE(metrics);
+  EXPECT_EQ(metrics->status, 200);
+  EXPECT_NE(metrics->body.find("castforge_jobs{state=\"done\"} 1\n"), std::string::npos) << metrics->body;
+  EXPECT_NE(metrics->body.find("castforge_jobs{state=\"cancelled\"} 1\n"), std::string::npos);
+  EXPECT_NE(metrics->body.find("castforge_stage_duration_seconds_count{stage=\"structural\"} 1\n"), std::string::npos);
+  EXPECT_NE(metrics->body.find("castforge_http_responses_total{code=\"401\"} 4\n"), std::string::npos) << metrics->body;
+  EXPECT_NE(metrics->body.find("castforge_workers_alive 1\n"), std::string::npos);
+  // Refused submissions leave nothing behind: only the two queued jobs have folders.
+  std::size_t folders = 0;
+  for (const auto& e : fs::directory_iterator(dir / "data" / "jobs")) folders += e.is_directory();
+  EXPECT_EQ(folders, 2u);
+  server.stop();
+  serving.join();
+}
+
+}  // namespace
+}  // namespace castforge::server
