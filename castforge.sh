@@ -58,7 +58,24 @@ run_tests() {
     log "no usable Vulkan device: the Vulkan conformance tests cannot run (CASTFORGE_ALLOW_NO_VULKAN=1 skips them deliberately)"
     exit 1
   fi
+  start_test_redis
   ctest --test-dir "$BUILD_DIR" --output-on-failure -j"$(nproc)" --timeout 600
+}
+
+# The design server's Redis tests (tests/server) use a private redis-server on a free loopback port,
+# without persistence, started here and stopped when this script exits (CASTFORGE_TEST_REDIS).
+start_test_redis() {
+  command -v redis-server >/dev/null || { log "redis-server is missing: the Redis tests will skip"; return; }
+  local port
+  port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+  local dir="$PWD/$BUILD_DIR/redis-test"
+  mkdir -p "$dir"
+  redis-server --bind 127.0.0.1 --port "$port" --save "" --appendonly no --dir "$dir" \
+    --daemonize yes --pidfile "$dir/redis.pid" --logfile "$dir/redis.log" >/dev/null
+  trap 'redis-cli -h 127.0.0.1 -p '"$port"' shutdown nosave >/dev/null 2>&1 || true' EXIT
+  for _ in $(seq 50); do redis-cli -h 127.0.0.1 -p "$port" ping >/dev/null 2>&1 && break; sleep 0.1; done
+  export CASTFORGE_TEST_REDIS="127.0.0.1:$port"
+  log "test redis-server on $CASTFORGE_TEST_REDIS"
 }
 
 run_demo() {

@@ -13,6 +13,7 @@
 namespace castforge::test {
 
 namespace fs = std::filesystem;
+using nlohmann::json;
 
 const fs::path& forearmScan() {
   static const fs::path scan = [] {
@@ -90,7 +91,9 @@ nlohmann::json withoutTimings(const nlohmann::json& v) {
     nlohmann::json out = nlohmann::json::object();
     for (const auto& [k, x] : v.items()) {
       const bool timing = k == "timings_s" || k == "outputs" || (k.size() > 2 && (k.ends_with("_s") || k.ends_with("_ms")));
-      if (!timing) out[k] = withoutTimings(x);
+      // Input files are compared by name: the server reads them from its store, the reference run
+      // from where they were made.
+      if (!timing) out[k] = (k == "mesh" || k == "capture") && x.is_string() ? json(fs::path(x.get<std::string>()).filename().string()) : withoutTimings(x);
     }
     return out;
   }

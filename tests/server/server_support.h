@@ -38,7 +38,7 @@ int servePort(const Child& serve, double timeout_s = 20);
 bool waitFor(const std::function<bool()>& done, double timeout_s, double interval_s = 0.1);
 
 /// Every file of two result folders is byte-identical, metrics.json without its timings (keys ending
-/// in _s or _ms, timings_s) and output paths; `why` names the first difference.
+/// in _s or _ms, timings_s) and output paths, its input files by name; `why` names the first difference.
 bool sameResults(const std::filesystem::path& a, const std::filesystem::path& b, std::string& why);
 
 /// "127.0.0.1:PORT" of the Redis server castforge.sh test started (CASTFORGE_TEST_REDIS), or empty.

@@ -1,0 +1,301 @@
+// The design server as an operator runs it: castforge serve, castforge worker and castforge submit as
+// processes. Kill -9 of a worker mid-job, 50 concurrent jobs on 2 workers, restarts of serve with
+// queued and running jobs, submit --wait. The Redis tests need CASTFORGE_TEST_REDIS (castforge.sh test
+// starts a private redis-server and sets it).
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <fstream>
+#include <regex>
+#include <set>
+#include <thread>
+
+#include "server/client.h"
+#include "server/job_store.h"
+#include "server/server_support.h"
+#include "server/tokens.h"
+#include "support/test_support.h"
+
+namespace castforge::server {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+
+/// A data folder, a token file and its client token for one test.
+struct Node {
+  fs::path dir, data, tokens, client;
+  std::string token;
+  explicit Node(const std::string& name) : dir(test::scratchDir(name)), data(dir / "data"), tokens(dir / "tokens"), client(dir / "client") {
+    token = newToken();
+    appendTokenEntry(tokens, tokenEntry(token, "tests"));
+    appendTokenEntry(client, token);
+  }
+  /// A job file for smallJob(z0) naming the scan by its path, as a user writes one.
+  fs::path jobFile(double z0, const std::string& name) const {
+    const fs::path file = dir / (name + ".json");
+    std::ofstream(file) << test::smallJob(test::forearmScan().string(), z0).dump(2);
+    return file;
+  }
+  test::Child serve(const std::string& flags, const std::string& log) const {
+    return test::startCastforge("serve --listen 127.0.0.1:0 --data " + data.string() + " --token-file " + tokens.string() + " " + flags,
+                                dir / log);
+  }
+  test::Child worker(const std::string& redis, const std::string& name, const std::string& flags) const {
+    return test::startCastforge("worker --redis " + redis + " --data " + data.string() + " --name " + name + " " + flags,
+                                dir / (name + ".log"));
+  }
+};
+
+/// The single-node result of smallJob(100): castforge design on the same scan, made once.
+const fs::path& referenceDesign() {
+  static const fs::path folder = [] {
+    const fs::path dir = test::scratchDir("server_reference_" + std::to_string(::getpid()));
+    json job = test::smallJob(test::forearmScan().string(), 100);
+    job["output"] = (dir / "cast").string();
+    std::ofstream(dir / "job.json") << job.dump(2);
+    const auto r = test::runCommand(std::string(CASTFORGE_EXE) + " design " + (dir / "job.json").string() + " 2>&1");
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    return dir / "cast";
+  }();
+  return folder;
+}
+
+json jobState(ServerClient& client, const std::string& id) {
+  try {
+    return client.status(id);
+  } catch (const std::exception&) {
+    return json::object();
+  }
+}
+
+/// Only the job's input, job.json and complete result (plus OutputFolder's lock file) remain.
+void expectNoLeftovers(const fs::path& job_dir) {
+  for (const auto& e : fs::directory_iterator(job_dir)) {
+    const std::string name = e.path().filename().string();
+    EXPECT_TRUE(name == "input" || name == "job.json" || name == "result" || name == ".result.lock") << job_dir << ": " << name;
+  }
+  EXPECT_TRUE(fs::is_regular_file(job_dir / "result" / "metrics.json")) << job_dir;
+}
+
+std::string redisCli(const std::string& args) {
+  const std::string r = test::testRedis();
+  const auto colon = r.rfind(':');
+  return test::runCommand("redis-cli -h " + r.substr(0, colon) + " -p " + r.substr(colon + 1) + " " + args + " 2>&1").output;
+}
+
+TEST(ServeCli, submit_wait_shows_progress_and_downloads_what_a_design_run_writes) {
+  Node node("server_submit");
+  test::Child serve = node.serve("--workers 1", "serve.log");
+  const int port = test::servePort(serve);
+  ASSERT_GT(port, 0) << serve.output();
+  const std::string url = "http://127.0.0.1:" + std::to_string(port);
+  const auto r = test::runCommand(std::string(CASTFORGE_EXE) + " submit --server " + url + " --token-file " + node.client.string() + " " +
+                                  node.jobFile(100, "job").string() + " --wait -o " + (node.dir / "out").string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output << serve.output();
+  EXPECT_NE(r.output.find("queued (1 file(s))"), std::string::npos) << r.output;
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(\] pattern [0-9]+%)"))) << r.output;
+  EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(\] split [0-9]+%)"))) << r.output;
+  EXPECT_NE(r.output.find("\ndone\n"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("file(s) in " + (node.dir / "out").string()), std::string::npos) << r.output;
+  std::string why;
+  EXPECT_TRUE(test::sameResults(node.dir / "out", referenceDesign(), why)) << why;
+  // Wrong token and a bad job: one line each, non-zero exit.
+  const auto bad = test::runCommand("CASTFORGE_TOKEN=cf_wrong " + std::string(CASTFORGE_EXE) + " submit --server " + url + " " +
+                                    node.jobFile(100, "job").string() + " 2>&1");
+  EXPECT_EQ(bad.exit_code, 1) << bad.output;
+  EXPECT_NE(bad.output.find("401 the token is not accepted"), std::string::npos) << bad.output;
+  std::ofstream(node.dir / "bad.json") << R"({"input": {"sample": "forearm"}, "pattern": {"lambda": -1}})";
+  const auto invalid = test::runCommand(std::string(CASTFORGE_EXE) + " submit --server " + url + " --token-file " + node.client.string() +
+                                        " " + (node.dir / "bad.json").string() + " 2>&1");
+  EXPECT_EQ(invalid.exit_code, 1) << invalid.output;
+  EXPECT_NE(invalid.output.find("400 job.json: pattern.lambda"), std::string::npos) << invalid.output;
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0) << serve.output();
+}
+
+TEST(ServeCli, restarts_with_queued_and_running_jobs_complete_them_all) {
+  Node node("server_restart");
+  const auto start = [&](const std::string& log) {
+    test::Child serve = node.serve("--workers 1 --shutdown-grace-s 0", log);
+    const int port = test::servePort(serve);
+    EXPECT_GT(port, 0) << serve.output();
+    return std::make_pair(serve, "http://127.0.0.1:" + std::to_string(port));
+  };
+  auto [serve, url] = start("serve1.log");
+  std::vector<std::string> ids;
+  {
+    ServerClient client(url, node.token);
+    for (int i = 0; i < 3; ++i) ids.push_back(client.submit(collectJobFiles(node.jobFile(100 + 10 * i, "job" + std::to_string(i)), {})));
+    // kill -9 while the first runs: the database and the half-written result are all that is left.
+    ASSERT_TRUE(test::waitFor([&] { return !jobState(client, ids[0]).value("stage", "").empty(); }, 60));
+  }
+  serve.kill(SIGKILL);
+  EXPECT_EQ(serve.wait(), 128 + SIGKILL);
+  // Restart: the running job is queued again; SIGTERM while one runs puts it back (grace 0).
+  std::tie(serve, url) = start("serve2.log");
+  {
+    ServerClient client(url, node.token);
+    ASSERT_TRUE(test::waitFor(
+        [&] {
+          for (const auto& id : ids)
+            if (!jobState(client, id).value("stage", "").empty()) return true;
+          return false;
+        },
+        60));
+  }
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0) << serve.output();
+  EXPECT_NE(serve.output().find("back in the queue"), std::string::npos) << serve.output();
+  // The last start finishes them all.
+  std::tie(serve, url) = start("serve3.log");
+  ServerClient client(url, node.token);
+  for (const auto& id : ids) {
+    json s;
+    ASSERT_TRUE(test::waitFor(
+        [&] {
+          s = jobState(client, id);
+          return s.value("state", "") == "done" || s.value("state", "") == "failed";
+        },
+        120))
+        << id;
+    EXPECT_EQ(s["state"], "done") << s.dump();
+    expectNoLeftovers(node.data / "jobs" / id);
+  }
+  EXPECT_GE(jobState(client, ids[0])["attempts"].get<int>(), 2) << "the job running at the kill ran again";
+  std::string why;
+  EXPECT_TRUE(test::sameResults(node.data / "jobs" / ids[0] / "result", referenceDesign(), why)) << why;
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0);
+}
+
+TEST(RedisWorkers, kill_9_of_a_worker_mid_job_another_finishes_it_byte_identical) {
+  if (test::testRedis().empty()) GTEST_SKIP() << "CASTFORGE_TEST_REDIS is unset (castforge.sh test starts a redis-server and sets it)";
+  Node node("server_redis_kill");
+  const std::string stream = "castforge-test-" + std::to_string(::getpid()) + "-kill";
+  const std::string redis = "redis://" + test::testRedis() + "/" + stream;
+  test::Child serve = node.serve("--queue " + redis + " --workers 0", "serve.log");
+  const int port = test::servePort(serve);
+  ASSERT_GT(port, 0) << serve.output();
+  std::map<std::string, test::Child> workers;
+  for (const char* name : {"wa", "wb"}) workers[name] = node.worker(redis, name, "--claim-idle-s 2");
+  ServerClient client("http://127.0.0.1:" + std::to_string(port), node.token);
+  const std::string id = client.submit(collectJobFiles(node.jobFile(100, "job"), {}));
+  std::string first;
+  ASSERT_TRUE(test::waitFor(
+      [&] {
+        const json s = jobState(client, id);
+        if (s.value("stage", "").empty()) return false;
+        first = s.value("worker", "");
+        return true;
+      },
+      60));
+  const std::string victim = first.substr(0, first.find('/')), survivor = victim == "wa" ? "wb" : "wa";
+  workers[victim].kill(SIGKILL);
+  EXPECT_EQ(workers[victim].wait(), 128 + SIGKILL);
+  json s;
+  ASSERT_TRUE(test::waitFor(
+      [&] {
+        s = jobState(client, id);
+        return s.value("state", "") == "done" || s.value("state", "") == "failed";
+      },
+      120))
+      << s.dump();
+  EXPECT_EQ(s["state"], "done") << s.dump();
+  EXPECT_EQ(s["attempts"], 2);
+  const std::string log = workers[survivor].output();
+  EXPECT_NE(log.find("job " + id + " started on " + survivor + "/0 (attempt 2)"), std::string::npos) << log;
+  std::string why;
+  EXPECT_TRUE(test::sameResults(node.data / "jobs" / id / "result", referenceDesign(), why)) << why;
+  expectNoLeftovers(node.data / "jobs" / id);
+  EXPECT_NE(redisCli("XPENDING " + stream + " castforge-workers").rfind("0\n", 0), std::string::npos) << "nothing left pending";
+  EXPECT_EQ(redisCli("SCARD " + stream + ":state:done"), "1\n");
+  workers[survivor].kill(SIGTERM);
+  EXPECT_EQ(workers[survivor].wait(), 0) << workers[survivor].output();
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0);
+}
+
+TEST(RedisWorkers, a_job_whose_workers_keep_dying_goes_to_the_dead_letter_stream) {
+  if (test::testRedis().empty()) GTEST_SKIP() << "CASTFORGE_TEST_REDIS is unset (castforge.sh test starts a redis-server and sets it)";
+  Node node("server_redis_dead");
+  const std::string stream = "castforge-test-" + std::to_string(::getpid()) + "-dead";
+  const std::string redis = "redis://" + test::testRedis() + "/" + stream;
+  test::Child serve = node.serve("--queue " + redis + " --workers 0", "serve.log");
+  const int port = test::servePort(serve);
+  ASSERT_GT(port, 0) << serve.output();
+  ServerClient client("http://127.0.0.1:" + std::to_string(port), node.token);
+  const std::string id = client.submit(collectJobFiles(node.jobFile(100, "job"), {}));
+  test::Child first = node.worker(redis, "wa", "--claim-idle-s 1 --max-deliveries 1");
+  ASSERT_TRUE(test::waitFor([&] { return !jobState(client, id).value("stage", "").empty(); }, 60));
+  first.kill(SIGKILL);
+  first.wait();
+  test::Child second = node.worker(redis, "wb", "--claim-idle-s 1 --max-deliveries 1");
+  json s;
+  ASSERT_TRUE(test::waitFor([&] { return (s = jobState(client, id)).value("state", "") == "failed"; }, 30)) << s.dump();
+  EXPECT_NE(s.value("error", "").find("delivered 2 times: its workers stopped while running it (last: wa/0 in stage"), std::string::npos)
+      << s.dump();
+  EXPECT_EQ(redisCli("XLEN " + stream + ":dead"), "1\n");
+  EXPECT_NE(redisCli("XRANGE " + stream + ":dead - +").find(id), std::string::npos);
+  second.kill(SIGTERM);
+  EXPECT_EQ(second.wait(), 0);
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0);
+}
+
+TEST(RedisWorkers, fifty_concurrent_submissions_on_two_workers_are_all_done_once) {
+  if (test::testRedis().empty()) GTEST_SKIP() << "CASTFORGE_TEST_REDIS is unset (castforge.sh test starts a redis-server and sets it)";
+  Node node("server_redis_fifty");
+  const std::string stream = "castforge-test-" + std::to_string(::getpid()) + "-fifty";
+  const std::string redis = "redis://" + test::testRedis() + "/" + stream;
+  test::Child serve = node.serve("--queue " + redis + " --workers 0", "serve.log");
+  const int port = test::servePort(serve);
+  ASSERT_GT(port, 0) << serve.output();
+  const std::string url = "http://127.0.0.1:" + std::to_string(port);
+  test::Child wa = node.worker(redis, "wa", ""), wb = node.worker(redis, "wb", "");
+  constexpr int kJobs = 50;
+  std::vector<Submission> submissions;
+  for (int i = 0; i < kJobs; ++i) submissions.push_back(collectJobFiles(node.jobFile(90 + 5 * (i % 5), "job" + std::to_string(i)), {}));
+  std::vector<std::string> ids(kJobs);
+  const auto start = std::chrono::steady_clock::now();
+  {
+    std::vector<std::thread> clients;
+    for (int i = 0; i < kJobs; ++i)
+      clients.emplace_back([&, i] {
+        ServerClient client(url, node.token);
+        ids[i] = client.submit(submissions[i]);
+      });
+    for (auto& t : clients) t.join();
+  }
+  EXPECT_EQ(std::set<std::string>(ids.begin(), ids.end()).size(), std::size_t(kJobs));
+  ServerClient client(url, node.token);
+  ASSERT_TRUE(test::waitFor([&] { return redisCli("SCARD " + stream + ":state:done") == std::to_string(kJobs) + "\n"; }, 900, 1))
+      << redisCli("SCARD " + stream + ":state:done");
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::map<std::string, int> done_lines;
+  const std::string logs = wa.output() + wb.output();
+  static const std::regex done_line("job ([0-9a-f]{32}) done on (w[ab])/0");
+  for (auto it = std::sregex_iterator(logs.begin(), logs.end(), done_line); it != std::sregex_iterator(); ++it) ++done_lines[(*it)[1]];
+  for (const std::string& id : ids) {
+    const json s = jobState(client, id);
+    EXPECT_EQ(s["state"], "done") << s.dump();
+    EXPECT_EQ(s["attempts"], 1) << id;
+    EXPECT_EQ(done_lines[id], 1) << id << " ran " << done_lines[id] << " times";
+    EXPECT_TRUE(fs::is_regular_file(node.data / "jobs" / id / "result" / "metrics.json")) << id;
+  }
+  EXPECT_NE(wa.output().find(" done on wa/0"), std::string::npos) << "both workers took jobs";
+  EXPECT_NE(wb.output().find(" done on wb/0"), std::string::npos);
+  EXPECT_NE(redisCli("XPENDING " + stream + " castforge-workers").rfind("0\n", 0), std::string::npos);
+  std::printf("50 jobs on 2 workers (one machine, 2 cores): %.1f s, %.1f jobs/min\n", seconds, 60 * kJobs / seconds);
+  for (test::Child* w : {&wa, &wb}) {
+    w->kill(SIGTERM);
+    EXPECT_EQ(w->wait(), 0);
+  }
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0);
+}
+
+}  // namespace
+}  // namespace castforge::server
