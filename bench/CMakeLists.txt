@@ -30,3 +30,6 @@ target_link_libraries(castforge_bench_outer_layer PRIVATE castforge_outer castfo
 # The inner layer (issue 18): the linkage optimization against CF Table 1.
 add_executable(castforge_bench_inner_layer inner_layer_bench.cpp)
 target_link_libraries(castforge_bench_inner_layer PRIVATE castforge_inner castforge_sample benchmark::benchmark)
+# The design server (issue 19): one node's throughput with 1 and 2 workers.
+add_executable(castforge_bench_server server_bench.cpp)
+target_link_libraries(castforge_bench_server PRIVATE castforge_server)

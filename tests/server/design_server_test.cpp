@@ -122,6 +122,46 @@ TEST(MemoryGate, a_job_waits_while_the_others_reservations_leave_too_little) {
   EXPECT_TRUE(gate.acquire(20e9, {})) << "alone, a job is admitted (the caller checks the budget first)";
 }
 
+TEST(ServerJob, over_the_memory_budget_or_the_time_limit_it_fails_naming_the_figures) {
+  const fs::path data = test::scratchDir("server_job_limits");
+  JobRecord record;
+  record.id = newJobId();
+  const JobPaths paths = JobPaths::of(data, record.id);
+  fs::create_directories(paths.input);
+  fs::copy_file(test::forearmScan(), paths.input / "arm.ply");
+  record.job_json = test::smallJob("arm.ply").dump();
+  MemoryGate small(50e6);
+  JobControl control;
+  control.gate = &small;
+  JobOutcome o = runServerJob(data, record, control);
+  EXPECT_EQ(o.state, JobState::Failed);
+  EXPECT_NE(o.error.find("this job needs about"), std::string::npos) << o.error;
+  EXPECT_NE(o.error.find("over the 0.1 GB"), std::string::npos) << o.error;
+  MemoryGate enough(0);
+  control.gate = &enough;
+  control.time_limit_s = 0.3;  // under the solid's own estimate (~1 s): refused before the heavy stages
+  o = runServerJob(data, record, control);
+  EXPECT_EQ(o.state, JobState::Failed);
+  EXPECT_NE(o.error.find("its solid alone needs about"), std::string::npos) << o.error;
+  EXPECT_NE(o.error.find("over the server's time limit of 0.3 s"), std::string::npos) << o.error;
+  control.time_limit_s = 1.5;  // the job takes ~3 s: stopped by the limit while it runs
+  o = runServerJob(data, record, control);
+  EXPECT_EQ(o.state, JobState::Failed);
+  EXPECT_EQ(o.error.rfind("time limit of 1.5 s exceeded during ", 0), 0u) << o.error;
+  EXPECT_DOUBLE_EQ(enough.reservedBytes(), 0) << "the reservation ends with the job";
+  EXPECT_FALSE(fs::exists(paths.result));
+  // Within the limits it runs; a second delivery keeps the complete result.
+  control.time_limit_s = 600;
+  o = runServerJob(data, record, control);
+  ASSERT_EQ(o.state, JobState::Done) << o.error;
+  EXPECT_FALSE(o.reused);
+  const std::string half = test::readFile(paths.result / "half_a.stl");
+  o = runServerJob(data, record, control);
+  EXPECT_EQ(o.state, JobState::Done);
+  EXPECT_TRUE(o.reused);
+  EXPECT_EQ(test::readFile(paths.result / "half_a.stl"), half);
+}
+
 // One HTTP client call; `auth` false sends no Authorization header.
 struct Api {
   httplib::Client http;
@@ -279,18 +319,33 @@ TEST(DesignServerApi, refuses_bad_requests_with_their_codes_and_keeps_serving) {
   ASSERT_TRUE(deleted_done);
   EXPECT_EQ(deleted_done->status, 409);
 
+  // A running job cancelled: it stops within its stage.
+  auto third = api.http.Post("/v1/jobs", jobParts(test::smallJob("arm.ply"), "arm.ply"));
+  ASSERT_TRUE(third);
+  ASSERT_EQ(third->status, 202);
+  const std::string third_id = json::parse(third->body)["id"];
+  ASSERT_TRUE(test::waitFor([&] { return !json::parse(api.http.Get(("/v1/jobs/" + third_id).c_str())->body).value("stage", "").empty(); }, 60));
+  auto stop = api.http.Delete(("/v1/jobs/" + third_id).c_str());
+  ASSERT_TRUE(stop);
+  EXPECT_EQ(stop->status, 202);
+  json third_state;
+  ASSERT_TRUE(test::waitFor([&] { return (third_state = json::parse(api.http.Get(("/v1/jobs/" + third_id).c_str())->body))["state"] != "running"; }, 30));
+  EXPECT_EQ(third_state["state"], "cancelled") << third_state.dump();
+  EXPECT_EQ(third_state.value("error", "").rfind("cancelled during ", 0), 0u) << third_state.dump();
+  EXPECT_FALSE(fs::exists(dir / "data" / "jobs" / third_id / "result"));
+
   auto metrics = api.http.Get("/metrics");
   ASSERT_TRUE(metrics);
   EXPECT_EQ(metrics->status, 200);
   EXPECT_NE(metrics->body.find("castforge_jobs{state=\"done\"} 1\n"), std::string::npos) << metrics->body;
-  EXPECT_NE(metrics->body.find("castforge_jobs{state=\"cancelled\"} 1\n"), std::string::npos);
+  EXPECT_NE(metrics->body.find("castforge_jobs{state=\"cancelled\"} 2\n"), std::string::npos);
   EXPECT_NE(metrics->body.find("castforge_stage_duration_seconds_count{stage=\"structural\"} 1\n"), std::string::npos);
   EXPECT_NE(metrics->body.find("castforge_http_responses_total{code=\"401\"} 4\n"), std::string::npos) << metrics->body;
   EXPECT_NE(metrics->body.find("castforge_workers_alive 1\n"), std::string::npos);
-  // Refused submissions leave nothing behind: only the two queued jobs have folders.
+  // Refused submissions leave nothing behind: only the three queued jobs have folders.
   std::size_t folders = 0;
   for (const auto& e : fs::directory_iterator(dir / "data" / "jobs")) folders += e.is_directory();
-  EXPECT_EQ(folders, 2u);
+  EXPECT_EQ(folders, 3u);
   server.stop();
   serving.join();
 }

@@ -33,10 +33,10 @@ struct Node {
     appendTokenEntry(tokens, tokenEntry(token, "tests"));
     appendTokenEntry(client, token);
   }
-  /// A job file for smallJob(z0) naming the scan by its path, as a user writes one.
-  fs::path jobFile(double z0, const std::string& name) const {
+  /// A job file for smallJob(z0) naming the scan (and the capture) by their paths, as a user writes one.
+  fs::path jobFile(double z0, const std::string& name, bool capture = false) const {
     const fs::path file = dir / (name + ".json");
-    std::ofstream(file) << test::smallJob(test::forearmScan().string(), z0).dump(2);
+    std::ofstream(file) << test::smallJob(test::forearmScan().string(), z0, capture ? test::forearmCapture().string() : "").dump(2);
     return file;
   }
   test::Child serve(const std::string& flags, const std::string& log) const {
@@ -49,18 +49,20 @@ struct Node {
   }
 };
 
-/// The single-node result of smallJob(100): castforge design on the same scan, made once.
-const fs::path& referenceDesign() {
-  static const fs::path folder = [] {
-    const fs::path dir = test::scratchDir("server_reference_" + std::to_string(::getpid()));
-    json job = test::smallJob(test::forearmScan().string(), 100);
+/// The single-node result of smallJob(100) (with the capture: its images mapped, instead of a
+/// synthetic one): castforge design on the same files, made once.
+fs::path referenceDesign(bool capture = false) {
+  static std::map<bool, fs::path> folders;
+  if (!folders.count(capture)) folders[capture] = [capture] {
+    const fs::path dir = test::scratchDir("server_reference_" + std::to_string(::getpid()) + (capture ? "_capture" : ""));
+    json job = test::smallJob(test::forearmScan().string(), 100, capture ? test::forearmCapture().string() : "");
     job["output"] = (dir / "cast").string();
     std::ofstream(dir / "job.json") << job.dump(2);
     const auto r = test::runCommand(std::string(CASTFORGE_EXE) + " design " + (dir / "job.json").string() + " 2>&1");
     EXPECT_EQ(r.exit_code, 0) << r.output;
     return dir / "cast";
   }();
-  return folder;
+  return folders[capture];
 }
 
 json jobState(ServerClient& client, const std::string& id) {
@@ -93,15 +95,18 @@ TEST(ServeCli, submit_wait_shows_progress_and_downloads_what_a_design_run_writes
   ASSERT_GT(port, 0) << serve.output();
   const std::string url = "http://127.0.0.1:" + std::to_string(port);
   const auto r = test::runCommand(std::string(CASTFORGE_EXE) + " submit --server " + url + " --token-file " + node.client.string() + " " +
-                                  node.jobFile(100, "job").string() + " --wait -o " + (node.dir / "out").string() + " 2>&1");
+                                  node.jobFile(100, "job", true).string() + " --wait -o " + (node.dir / "out").string() + " 2>&1");
   ASSERT_EQ(r.exit_code, 0) << r.output << serve.output();
-  EXPECT_NE(r.output.find("queued (1 file(s))"), std::string::npos) << r.output;
+  // The scan, capture.json and its 8 images and 8 camera files.
+  EXPECT_NE(r.output.find("queued (18 file(s))"), std::string::npos) << r.output;
   EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(\] pattern [0-9]+%)"))) << r.output;
   EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(\] split [0-9]+%)"))) << r.output;
   EXPECT_NE(r.output.find("\ndone\n"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("file(s) in " + (node.dir / "out").string()), std::string::npos) << r.output;
   std::string why;
-  EXPECT_TRUE(test::sameResults(node.dir / "out", referenceDesign(), why)) << why;
+  EXPECT_TRUE(test::sameResults(node.dir / "out", referenceDesign(true), why)) << why;
+  EXPECT_EQ(nlohmann::json::parse(test::readFile(node.dir / "out" / "metrics.json"))["input"]["thermal"], "capture")
+      << "the capture's images were mapped, not a synthetic capture";
   // Wrong token and a bad job: one line each, non-zero exit.
   const auto bad = test::runCommand("CASTFORGE_TOKEN=cf_wrong " + std::string(CASTFORGE_EXE) + " submit --server " + url + " " +
                                     node.jobFile(100, "job").string() + " 2>&1");

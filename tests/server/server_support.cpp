@@ -15,26 +15,42 @@ namespace castforge::test {
 namespace fs = std::filesystem;
 using nlohmann::json;
 
-const fs::path& forearmScan() {
-  static const fs::path scan = [] {
-    const fs::path file = scratchDir("server_forearm_scan_" + std::to_string(::getpid())) / "forearm20k.ply";
-    const auto r = runCommand(std::string(CASTFORGE_EXE) + " sample forearm --triangles 20000 -o " + file.string() + " 2>&1");
+namespace {
+const fs::path& scanDir() {
+  static const fs::path dir = [] {
+    const fs::path d = scratchDir("server_forearm_scan_" + std::to_string(::getpid()));
+    const auto r = runCommand(std::string(CASTFORGE_EXE) + " sample forearm --triangles 20000 -o " + (d / "forearm20k.ply").string() +
+                              " --thermal " + (d / "thermal").string() + " 2>&1");
     EXPECT_EQ(r.exit_code, 0) << r.output;
-    return file;
+    return d;
   }();
+  return dir;
+}
+}  // namespace
+
+const fs::path& forearmScan() {
+  static const fs::path scan = scanDir() / "forearm20k.ply";
   return scan;
 }
+const fs::path& forearmCapture() {
+  static const fs::path capture = scanDir() / "thermal" / "capture" / "capture.json";
+  return capture;
+}
 
-nlohmann::json smallJob(const std::string& mesh, double z0) {
-  return {{"input",
-           {{"mesh", mesh},
-            {"body_part", "forearm"},
-            {"thermal", "synthetic"},
-            {"remesh", false},
-            {"region", {{0, 0, z0, 0, 0, 1}, {0, 0, z0 + 40, 0, 0, -1}}}}},
-          {"pattern", {{"cells", 40}, {"max_iterations", 15}}},
-          {"thickness", {{"sigma_bar_mpa", 100}, {"max_iterations", 1}}},
-          {"fea", {{"voxel_size_mm", 3}}}};
+nlohmann::json smallJob(const std::string& mesh, double z0, const std::string& capture) {
+  nlohmann::json job = {{"input",
+                         {{"mesh", mesh},
+                          {"body_part", "forearm"},
+                          {"remesh", false},
+                          {"region", {{0, 0, z0, 0, 0, 1}, {0, 0, z0 + 40, 0, 0, -1}}}}},
+                        {"pattern", {{"cells", 40}, {"max_iterations", 15}}},
+                        {"thickness", {{"sigma_bar_mpa", 100}, {"max_iterations", 1}}},
+                        {"fea", {{"voxel_size_mm", 3}}}};
+  if (capture.empty())
+    job["input"]["thermal"] = "synthetic";
+  else
+    job["input"]["capture"] = capture;
+  return job;
 }
 
 void Child::kill(int signal) const {

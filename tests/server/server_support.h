@@ -12,12 +12,14 @@
 
 namespace castforge::test {
 
-/// The forearm sample at ~20k triangles as a scan file, made once per test process.
+/// The forearm sample at ~20k triangles as a scan file, made once per test process, and its
+/// synthetic thermal capture (capture.json beside 16 images and camera files; docs/capture-format.md).
 const std::filesystem::path& forearmScan();
-/// A job (docs/design-job.md) on forearmScan() cut to z in [z0, z0 + 40] mm with a synthetic capture,
-/// 40 cells, one FEA run: ~3 s on this project's 2-core machine. `mesh` names the scan as the job
-/// should (a path, or the upload name).
-nlohmann::json smallJob(const std::string& mesh, double z0 = 100);
+const std::filesystem::path& forearmCapture();
+/// A job (docs/design-job.md) on forearmScan() cut to z in [z0, z0 + 40] mm, 40 cells, one FEA run:
+/// ~3 s on this project's 2-core machine; thermal synthetic, or the capture file `capture` names.
+/// `mesh` names the scan as the job should (a path, or the upload name).
+nlohmann::json smallJob(const std::string& mesh, double z0 = 100, const std::string& capture = {});
 
 /// A castforge child process (its own process; stdout and stderr into `log`).
 struct Child {
