@@ -71,6 +71,8 @@ void validate(const ServerOptions& o) {
   if (o.token_file.empty()) throw InputError("--token-file is required: the hashes of the accepted tokens (castforge token makes them)");
   if (o.queue != "local") parseRedisUrl(o.queue, "--queue");
   if (o.workers.workers > 0) validate(o.workers, "--workers");
+  if (o.queue == "local" && o.workers.workers == 0)
+    throw InputError("--workers 0 with the local queue: nothing would run its jobs (give 1 or more, or --queue redis://... with castforge worker nodes)");
   validate(o.limits, "--max-upload");
 }
 
@@ -117,7 +119,7 @@ struct DesignServer::Impl {
     const std::string job_json = req.get_file_value("job").content;
     std::vector<std::pair<fs::path, const std::string*>> files;
     std::set<fs::path> names;
-    std::size_t count = 0;
+    std::size_t count = 0, bytes = 0;
     for (const auto& [part, file] : req.files) {
       if (part == "job") continue;
       if (file.filename.empty()) return refuse(res, 400, "multipart part \"" + part + "\" has no file name");
@@ -134,6 +136,7 @@ struct DesignServer::Impl {
       }
       if (!names.insert(relative).second) return refuse(res, 400, "file \"" + file.filename + "\" is sent twice");
       files.emplace_back(relative, &file.content);
+      bytes += file.content.size();
     }
     const std::string id = newJobId();
     const JobPaths paths = JobPaths::of(o.data_dir, id);
@@ -156,7 +159,7 @@ struct DesignServer::Impl {
       throw;
     }
     queue->submit(id, job_json);
-    log("job " + id + " queued (" + std::to_string(files.size()) + " file(s), " + std::to_string(req.body.size()) + " bytes)");
+    log("job " + id + " queued (" + std::to_string(files.size()) + " file(s), " + std::to_string(bytes) + " bytes)");
     res.set_header("Location", "/v1/jobs/" + id);
     reply(res, 202, json{{"id", id}, {"url", "/v1/jobs/" + id}, {"state", "queued"}});
   }

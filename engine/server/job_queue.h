@@ -69,7 +69,7 @@ struct RedisQueueOptions {
 RedisQueueOptions parseRedisUrl(const std::string& url, const std::string& field);
 
 /// "local": the SQLite queue DATA/jobs.sqlite (jobs a stopped server was running are queued again
-/// here: requeueRunning). "redis://...": Redis Streams (redis_queue.cpp), `redis` the rest of the
+/// here: requeueRunning; locked for this process: InputError when another serve holds it). "redis://...": Redis Streams (redis_queue.cpp), `redis` the rest of the
 /// settings. InputError for another value; Error when the queue cannot be reached.
 std::unique_ptr<JobQueue> openJobQueue(const std::string& queue, const std::filesystem::path& data_dir,
                                        const RedisQueueOptions& redis = {});

@@ -1,6 +1,10 @@
 // The embedded queue of one node: the SQLite JobStore behind the JobQueue interface. Its workers are
 // threads of the serve process itself, so "alive" is the heartbeats this process received.
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <mutex>
 #include <thread>
@@ -14,9 +18,23 @@ namespace {
 
 double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
+// One serve per database: a second one would requeue the first one's running jobs at its start.
+int lockDatabase(const std::filesystem::path& database) {
+  const std::string lock = database.string() + ".lock";
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0600);
+  if (fd < 0) throw InputError(lock + ": cannot be created (is the data folder writable?)");
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    ::close(fd);
+    throw InputError(database.string() + " is in use by another castforge serve (one serve per data folder with the local queue; "
+                     "use --queue redis://... for several nodes)");
+  }
+  return fd;
+}
+
 class LocalQueue final : public JobQueue {
  public:
-  explicit LocalQueue(const std::filesystem::path& database) : store_(database) {}
+  explicit LocalQueue(const std::filesystem::path& database) : lock_fd_(lockDatabase(database)), store_(database) {}
+  ~LocalQueue() override { ::close(lock_fd_); }
   std::string name() const override { return "local"; }
   void submit(const std::string& id, const std::string& job_json) override { store_.enqueue(id, job_json); }
   std::optional<JobRecord> get(const std::string& id) override { return store_.get(id); }
@@ -49,6 +67,7 @@ class LocalQueue final : public JobQueue {
     heartbeats_[worker] = now();
   }
 
+  int lock_fd_;
   JobStore store_;
 
  private:

@@ -193,6 +193,17 @@ TEST(DesignServerApi, refuses_bad_requests_with_their_codes_and_keeps_serving) {
   std::thread serving([&] { server.run(); });
   const int port = server.port();
   Api api(port, token), anonymous(port, ""), wrong(port, newToken());
+  // One serve per data folder with the local queue; and a local queue needs workers.
+  try {
+    DesignServer second(o);
+    ADD_FAILURE() << "a second serve on the same data folder started";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("is in use by another castforge serve"), std::string::npos) << e.what();
+  }
+  ServerOptions idle = o;
+  idle.data_dir = dir / "other";
+  idle.workers.workers = 0;
+  EXPECT_THROW(DesignServer{idle}, InputError);
 
   // The health check needs no token; everything else does.
   auto health = anonymous.http.Get("/v1/health");
