@@ -179,12 +179,12 @@ void addServerCommands(CLI::App& app) {
                                             "printed once (and written to --client-file for castforge submit)");
     cmd->add_option("--token-file", f->token_file, "the server's token file (created with mode 0600)")->required();
     cmd->add_option("--name", f->name, "who the token is for (logged with their requests)");
-    cmd->add_option("--client-file", f->client_file, "also write the token here (mode 0600), for castforge submit --token-file");
+    cmd->add_option("--client-file", f->client_file, "also write the token here (mode 0600, replacing the file), for castforge submit --token-file");
     cmd->callback([f] {
       if (f->name.find_first_of(" \t\n") != std::string::npos) throw InputError("--name = " + f->name + " must be one word");
       const std::string token = server::newToken();
       server::appendTokenEntry(f->token_file, server::tokenEntry(token, f->name));
-      if (!f->client_file.empty()) server::appendTokenEntry(f->client_file, token);
+      if (!f->client_file.empty()) server::writeClientToken(f->client_file, token);
       std::cout << token << "\n";
     });
   }

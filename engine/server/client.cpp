@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/output_folder.h"
+#include "server/job_files.h"
 
 namespace castforge::server {
 
@@ -136,9 +137,15 @@ std::vector<std::string> ServerClient::download(const std::string& id, const fs:
   std::vector<std::string> names = s.value("files", std::vector<std::string>{});
   OutputFolder out(folder);
   for (const std::string& name : names) {
+    fs::path relative;
+    try {
+      relative = safeUploadPath(name);  // the server's names, too, stay inside the folder
+    } catch (const InputError& e) {
+      throw Error(impl_->server + ": job " + id + " lists a file outside its folder: " + e.what());
+    }
     auto r = impl_->http.Get("/v1/jobs/" + id + "/files/" + name);
     if (!r || r->status != 200) throw Error(errorOf(r, impl_->server, "downloading " + name));
-    const fs::path file = out.staging() / name;
+    const fs::path file = out.staging() / relative;
     fs::create_directories(file.parent_path());
     std::ofstream os(file, std::ios::binary);
     os.write(r->body.data(), std::streamsize(r->body.size()));

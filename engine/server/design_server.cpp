@@ -6,6 +6,7 @@
 #include <fstream>
 #include <mutex>
 #include <set>
+#include <thread>
 
 #include "core/atomic_file.h"
 #include "core/error.h"
@@ -26,7 +27,8 @@ namespace {
 
 void reply(httplib::Response& res, int status, const json& body) {
   res.status = status;
-  res.set_content(body.dump(2) + "\n", "application/json");
+  // Replace, not throw, for invalid UTF-8 a client's name or id brought into a message.
+  res.set_content(body.dump(2, ' ', false, json::error_handler_t::replace) + "\n", "application/json");
 }
 void refuse(httplib::Response& res, int status, const std::string& why) { reply(res, status, json{{"error", why}}); }
 
@@ -69,7 +71,11 @@ void validate(const ServerOptions& o) {
   parseListen(o.listen);
   if (o.data_dir.empty()) throw InputError("--data is required: the folder of the job database, inputs and results");
   if (o.token_file.empty()) throw InputError("--token-file is required: the hashes of the accepted tokens (castforge token makes them)");
-  if (o.queue != "local") parseRedisUrl(o.queue, "--queue");
+  if (o.queue != "local") {
+    parseRedisUrl(o.queue, "--queue");
+    if (!(o.redis.claim_idle_s > 0)) throw InputError("--claim-idle-s = " + formatNumber(o.redis.claim_idle_s) + " must be positive");
+    if (o.redis.max_deliveries < 1) throw InputError("--max-deliveries = " + std::to_string(o.redis.max_deliveries) + " must be at least 1");
+  }
   if (o.workers.workers > 0) validate(o.workers, "--workers");
   if (o.queue == "local" && o.workers.workers == 0)
     throw InputError("--workers 0 with the local queue: nothing would run its jobs (give 1 or more, or --queue redis://... with castforge worker nodes)");
@@ -84,7 +90,7 @@ struct DesignServer::Impl {
   httplib::Server http;
   int port = 0;
   std::mutex stop_mutex, counts_mutex;
-  bool stopped = false;
+  bool stopped = false, listening = false;
   std::map<int, std::size_t> responses;
 
   explicit Impl(ServerOptions options) : o(std::move(options)), tokens(TokenFile::read(o.token_file)) {}
@@ -153,12 +159,23 @@ struct DesignServer::Impl {
       std::error_code ec;
       fs::remove_all(paths.dir, ec);
       return refuse(res, 400, e.what());
+    } catch (const fs::filesystem_error& e) {
+      // e.g. a file "mesh" beside a file "mesh/arm.ply": the names cannot both be paths.
+      std::error_code ec;
+      fs::remove_all(paths.dir, ec);
+      return refuse(res, 400, std::string("the file names cannot be stored together: ") + e.what());
     } catch (...) {
       std::error_code ec;
       fs::remove_all(paths.dir, ec);
       throw;
     }
-    queue->submit(id, job_json);
+    try {
+      queue->submit(id, job_json);
+    } catch (...) {
+      std::error_code ec;
+      fs::remove_all(paths.dir, ec);
+      throw;
+    }
     log("job " + id + " queued (" + std::to_string(files.size()) + " file(s), " + std::to_string(bytes) + " bytes)");
     res.set_header("Location", "/v1/jobs/" + id);
     reply(res, 202, json{{"id", id}, {"url", "/v1/jobs/" + id}, {"state", "queued"}});
@@ -282,12 +299,21 @@ DesignServer::~DesignServer() { stop(); }
 
 int DesignServer::port() const { return impl_->port; }
 
-void DesignServer::run() { impl_->http.listen_after_bind(); }
+void DesignServer::run() {
+  {
+    std::lock_guard lock(impl_->stop_mutex);
+    if (impl_->stopped) return;  // a SIGTERM before the first request
+    impl_->listening = true;
+  }
+  impl_->http.listen_after_bind();
+}
 
 void DesignServer::stop() {
   std::lock_guard lock(impl_->stop_mutex);
   if (impl_->stopped) return;
   impl_->stopped = true;
+  // httplib's stop() does nothing before listen_after_bind has started: wait for it (briefly).
+  for (int i = 0; impl_->listening && !impl_->http.is_running() && i < 200; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
   impl_->http.stop();
   if (impl_->pool) impl_->pool->stop();
 }

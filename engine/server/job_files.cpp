@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cctype>
+#include <fstream>
 
 #include "core/error.h"
 
@@ -50,6 +51,39 @@ fs::path safeUploadPath(std::string_view name) {
   return out;
 }
 
+namespace {
+
+// The images and camera files a capture.json names are read from its folder (thermal/capture.h): each
+// must be a safe relative name of an uploaded file, so a capture cannot reach outside the job's folder.
+void checkCaptureFiles(const std::string& capture_file) {
+  std::ifstream in(capture_file);
+  const json capture = json::parse(in, nullptr, false);
+  if (!capture.is_object()) return;  // the capture reader names what is wrong with it
+  const fs::path folder = fs::path(capture_file).parent_path();
+  for (const char* set : {"T", "tau"}) {
+    if (!capture.contains(set) || !capture[set].is_object() || !capture[set].contains("views") || !capture[set]["views"].is_array()) continue;
+    std::size_t index = 0;
+    for (const json& view : capture[set]["views"]) {
+      for (const char* key : {"image", "camera"}) {
+        if (!view.is_object() || !view.contains(key) || !view[key].is_string()) continue;
+        const std::string name = view[key].get<std::string>();
+        const std::string field = std::string("capture.json: ") + set + ".views[" + std::to_string(index) + "]." + key;
+        try {
+          const fs::path file = folder / safeUploadPath(name);
+          std::error_code ec;
+          if (!fs::is_regular_file(file, ec))
+            throw InputError("names no uploaded file (send it beside capture.json, under the name capture.json gives it)");
+        } catch (const InputError& e) {
+          throw InputError(field + " = \"" + name + "\": " + e.what());
+        }
+      }
+      ++index;
+    }
+  }
+}
+
+}  // namespace
+
 std::string resolveJobFiles(const std::string& job_json, const JobPaths& paths) {
   json job;
   try {
@@ -75,7 +109,11 @@ std::string resolveJobFiles(const std::string& job_json, const JobPaths& paths) 
     object[key] = file.string();
   };
   if (job.contains("input")) resolve(job["input"], "mesh", "input.mesh");
-  if (job.contains("input")) resolve(job["input"], "capture", "input.capture");
+  if (job.contains("input")) {
+    resolve(job["input"], "capture", "input.capture");
+    if (job["input"].is_object() && job["input"].contains("capture") && job["input"]["capture"].is_string())
+      checkCaptureFiles(job["input"]["capture"].get<std::string>());
+  }
   if (job.contains("fea")) resolve(job["fea"], "load_case", "fea.load_case");
   job["output"] = paths.result.string();
   return job.dump();

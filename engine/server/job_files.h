@@ -41,8 +41,8 @@ void validate(const UploadLimits& limits, const std::string& path);
 std::filesystem::path safeUploadPath(std::string_view name);
 
 /// The submitted job (docs/design-job.md) with its file fields (input.mesh, input.capture,
-/// fea.load_case) resolved against `paths.input` (each must be a safe name of a file there:
-/// InputError naming the field) and `output` set to paths.result (a client's own output is ignored:
+/// fea.load_case) resolved against `paths.input` (each must be a safe name of a file there, and so
+/// must every image and camera file the capture names, relative to it: InputError naming the field) and `output` set to paths.result (a client's own output is ignored:
 /// the server decides where results go). Throws InputError for JSON that is not an object.
 std::string resolveJobFiles(const std::string& job_json, const JobPaths& paths);
 

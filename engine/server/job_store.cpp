@@ -219,7 +219,8 @@ std::vector<std::string> JobStore::finishedTimings() {
   auto& m = *impl_;
   std::lock_guard lock(m.mutex);
   std::vector<std::string> out;
-  Impl::Statement s(m, "SELECT timings FROM jobs WHERE state = 'done' AND timings != '' ORDER BY seq");
+  // The latest 10000, oldest first (a scrape stays cheap on a node that ran many jobs).
+  Impl::Statement s(m, "SELECT timings FROM (SELECT seq, timings FROM jobs WHERE state = 'done' AND timings != '' ORDER BY seq DESC LIMIT 10000) ORDER BY seq");
   while (s.step()) out.push_back(s.column(0));
   return out;
 }

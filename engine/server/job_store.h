@@ -69,7 +69,7 @@ class JobStore {
   bool finish(const std::string& id, JobState state, const std::string& error = {}, const std::string& timings_json = {});
   /// A running job goes back to the queue in its place (a worker that stops before finishing it).
   bool release(const std::string& id);
-  /// The timings of every done job, in submission order.
+  /// The timings of the latest 10000 done jobs, in submission order.
   std::vector<std::string> finishedTimings();
   /// A queued job is cancelled at once; a running one is marked (cancelRequested) for its worker to
   /// stop. Returns false for an unknown or finished job.

@@ -78,6 +78,9 @@ class Connection {
       const std::string why = c_ ? c_->errstr : "out of memory";
       throw Error("redis " + host_ + ":" + std::to_string(port_) + ": cannot connect: " + why);
     }
+    // A half-open link fails a command after 30 s instead of blocking its caller (XREADGROUP's BLOCK
+    // is at most a second).
+    redisSetTimeout(c_, timeval{30, 0});
   }
   std::string host_;
   int port_;
@@ -109,11 +112,15 @@ redis.call('HSET', h, 'state', 'running', 'worker', ARGV[3], 'started', ARGV[4],
 redis.call('HINCRBY', h, 'attempts', 1)
 return 'run')lua";
 
-// ARGV: prefix, id, state, error, now, timings. An end state is final: a second finish changes nothing.
+// ARGV: prefix, id, state, error, now, timings. An end state is final (a second finish changes
+// nothing), except that done replaces failed.
 constexpr const char* kFinish = R"lua(
 local h = ARGV[1] .. ':job:' .. ARGV[2]
 local state = redis.call('HGET', h, 'state')
-if not state or state == 'done' or state == 'failed' or state == 'cancelled' then return 0 end
+if not state or state == 'done' or state == 'cancelled' then return 0 end
+-- A job run twice (taken over from a worker that was alive after all) may have its second run fail on
+-- the first one's result folder: the first run's done still wins over that failure.
+if state == 'failed' and ARGV[3] ~= 'done' then return 0 end
 redis.call('SMOVE', ARGV[1] .. ':state:' .. state, ARGV[1] .. ':state:' .. ARGV[3], ARGV[2])
 redis.call('HSET', h, 'state', ARGV[3], 'error', ARGV[4], 'finished', ARGV[5], 'timings', ARGV[6])
 if ARGV[3] == 'done' and ARGV[6] ~= '' then
@@ -137,15 +144,16 @@ if state == 'running' then
 end
 return 0)lua";
 
-// ARGV: prefix, group, id, entry. Back to queued under a fresh entry (its deliveries start again).
+// ARGV: prefix, group, id, entry, worker. Back to queued under a fresh entry (its deliveries start
+// again), only by the worker the job runs on: one that took it over keeps it.
 constexpr const char* kRelease = R"lua(
 local h = ARGV[1] .. ':job:' .. ARGV[3]
-if redis.call('HGET', h, 'state') == 'running' then
-  redis.call('SMOVE', ARGV[1] .. ':state:running', ARGV[1] .. ':state:queued', ARGV[3])
-  redis.call('HSET', h, 'state', 'queued', 'worker', '', 'stage', '', 'fraction', 0)
-  redis.call('XADD', ARGV[1], '*', 'id', ARGV[3])
-end
+if redis.call('HGET', h, 'state') ~= 'running' or redis.call('HGET', h, 'worker') ~= ARGV[5] then return 0 end
+redis.call('SMOVE', ARGV[1] .. ':state:running', ARGV[1] .. ':state:queued', ARGV[3])
+redis.call('HSET', h, 'state', 'queued', 'worker', '', 'stage', '', 'fraction', 0)
+redis.call('XADD', ARGV[1], '*', 'id', ARGV[3])
 redis.call('XACK', ARGV[1], ARGV[2], ARGV[4])
+redis.call('XDEL', ARGV[1], ARGV[4])
 return 1)lua";
 
 // ARGV: prefix, group, id, entry, deliveries, now, error.
@@ -158,6 +166,7 @@ if state and state ~= 'done' and state ~= 'failed' and state ~= 'cancelled' then
 end
 redis.call('XADD', ARGV[1] .. ':dead', '*', 'id', ARGV[3], 'error', ARGV[7], 'deliveries', ARGV[5])
 redis.call('XACK', ARGV[1], ARGV[2], ARGV[4])
+redis.call('XDEL', ARGV[1], ARGV[4])
 return 1)lua";
 
 constexpr const char* kStates[] = {"queued", "running", "done", "failed", "cancelled"};
@@ -235,9 +244,15 @@ class RedisQueue final : public JobQueue {
       // 1. A dead worker's job, idle past claim_idle_s.
       {
         std::lock_guard lock(mutex_);
-        Reply r = link_.run({"XAUTOCLAIM", o_.stream, o_.group, worker, std::to_string(long(o_.claim_idle_s * 1000)), "0-0", "COUNT", "1"});
-        if (r->type == REDIS_REPLY_ARRAY && r->elements >= 2 && r->element[1]->type == REDIS_REPLY_ARRAY && r->element[1]->elements > 0)
-          parseEntry(r->element[1]->element[0], entry, id);
+        // XAUTOCLAIM looks at COUNT x 10 pending entries per call: follow its cursor through the whole
+        // pending list, or a dead worker's entry behind many live ones would never be reached.
+        std::string cursor = "0-0";
+        do {
+          Reply r = link_.run({"XAUTOCLAIM", o_.stream, o_.group, worker, std::to_string(long(o_.claim_idle_s * 1000)), cursor, "COUNT", "1"});
+          if (r->type != REDIS_REPLY_ARRAY || r->elements < 2) break;
+          cursor = str(r->element[0]);
+          if (r->element[1]->type == REDIS_REPLY_ARRAY && r->element[1]->elements > 0) parseEntry(r->element[1]->element[0], entry, id);
+        } while (entry.empty() && !cursor.empty() && cursor != "0-0");
         if (!entry.empty()) {
           Reply p = link_.run({"XPENDING", o_.stream, o_.group, entry, entry, "1"});
           long long deliveries = 1;
@@ -266,7 +281,7 @@ class RedisQueue final : public JobQueue {
       if (outcome != "run") {
         // A second delivery of a finished job (its worker died between the end state and XACK), or a
         // job cancelled while queued: nothing to run.
-        link_.run({"XACK", o_.stream, o_.group, entry});
+        acknowledge(entry);
         continue;
       }
       running_[id] = {entry, worker};
@@ -283,22 +298,22 @@ class RedisQueue final : public JobQueue {
   }
   void finish(const std::string& id, JobState state, const std::string& error, const std::string& timings_json) override {
     std::lock_guard lock(mutex_);
+    // Forgotten first: should the calls below fail, the heartbeats no longer renew the entry, so it
+    // idles and another worker takes the job over.
+    const auto running = takeRunning(id);
     link_.run({"EVAL", kFinish, "0", o_.stream, id, jobStateName(state), error, number(unixNow()), timings_json});
-    if (auto it = running_.find(id); it != running_.end()) {
-      link_.run({"XACK", o_.stream, o_.group, it->second.entry});
-      running_.erase(it);
-    }
+    if (running) acknowledge(running->entry);
   }
   void release(const std::string& id) override {
     std::lock_guard lock(mutex_);
-    if (auto it = running_.find(id); it != running_.end()) {
-      link_.run({"EVAL", kRelease, "0", o_.stream, o_.group, id, it->second.entry});
-      running_.erase(it);
-    }
+    if (const auto running = takeRunning(id))
+      link_.run({"EVAL", kRelease, "0", o_.stream, o_.group, id, running->entry, running->consumer});
   }
   void heartbeat(const std::string& worker) override {
     std::lock_guard lock(mutex_);
     link_.run({"ZADD", o_.stream + ":workers", number(unixNow() * 1000), worker});
+    // Workers silent for a day are gone (each start of a worker is a new name).
+    link_.run({"ZREMRANGEBYSCORE", o_.stream + ":workers", "-inf", number((unixNow() - 86400) * 1000)});
     // Renew the pending entries of the jobs this worker runs: their idle time restarts, so no other
     // worker takes them over (JUSTID: the delivery count stays).
     for (const auto& [id, r] : running_)
@@ -309,6 +324,18 @@ class RedisQueue final : public JobQueue {
   struct Running {
     std::string entry, consumer;
   };
+  std::optional<Running> takeRunning(const std::string& id) {
+    const auto it = running_.find(id);
+    if (it == running_.end()) return std::nullopt;
+    Running r = it->second;
+    running_.erase(it);
+    return r;
+  }
+  // XACK, then XDEL: an acknowledged entry is not needed again, so the stream does not grow.
+  void acknowledge(const std::string& entry) {
+    link_.run({"XACK", o_.stream, o_.group, entry});
+    link_.run({"XDEL", o_.stream, entry});
+  }
   static void parseEntry(const redisReply* e, std::string& entry, std::string& id) {
     if (!e || e->type != REDIS_REPLY_ARRAY || e->elements < 2) return;
     entry = str(e->element[0]);

@@ -73,6 +73,12 @@ void appendTokenEntry(const std::filesystem::path& file, const std::string& line
   if (!out.flush()) throw InputError(file.string() + ": cannot be written");
 }
 
+void writeClientToken(const std::filesystem::path& file, const std::string& token) {
+  std::error_code ec;
+  std::filesystem::remove(file, ec);
+  appendTokenEntry(file, token);
+}
+
 std::string readClientToken(const std::filesystem::path& file) {
   std::ifstream in(file);
   if (!in) throw InputError(file.string() + ": the token file cannot be read");

@@ -28,6 +28,8 @@ std::string newToken();
 std::string tokenEntry(std::string_view token, std::string_view name);
 /// Appends `line` to the token file (created with mode 0600 when missing).
 void appendTokenEntry(const std::filesystem::path& file, const std::string& line);
+/// Writes a client's token file: the token alone, mode 0600, replacing what was there.
+void writeClientToken(const std::filesystem::path& file, const std::string& token);
 /// A client's token file: its first line that is neither blank nor a comment, trimmed. InputError
 /// naming the file when it has none or it cannot be read.
 std::string readClientToken(const std::filesystem::path& file);

@@ -77,13 +77,14 @@ JobOutcome runServerJob(const fs::path& data_dir, const JobRecord& record, const
   JobOutcome out;
   // A second delivery of a job whose result is complete: that result stands (at least once delivery,
   // one result).
-  if (fs::exists(paths.result / "metrics.json")) {
+  std::error_code ec;
+  if (fs::exists(paths.result / "metrics.json", ec)) {
     out.state = JobState::Done;
     out.reused = true;
     out.timings_json = readTimings(paths.result / "metrics.json");
     return out;
   }
-  const auto start = Clock::now();
+  auto start = Clock::now();  // restarts once admitted: waiting for memory is not the job's time
   enum class Stop { None, Cancel, TimeLimit, Shutdown } why = Stop::None;
   double reserved = 0;
   std::string last_stage;
@@ -108,6 +109,7 @@ JobOutcome runServerJob(const fs::path& data_dir, const JobRecord& record, const
       if (!control.gate->acquire(e.peak_memory_bytes, [&] { return progress("waiting for memory", 0); }))
         throw Cancelled("waiting for memory");
       reserved = e.peak_memory_bytes;
+      start = Clock::now();
       if (control.progress) control.progress("admitted, " + gigabytes(e.peak_memory_bytes) + " reserved", 0);
     };
     fs::create_directories(paths.dir);
@@ -141,7 +143,7 @@ WorkerPool::WorkerPool(JobQueue& queue, fs::path data_dir, WorkerPoolOptions opt
   for (std::size_t i = 0; i < o_.workers; ++i) threads_.emplace_back([this, i] { work(i); });
   heartbeat_ = std::thread([this] {
     std::unique_lock lock(stop_mutex_);
-    while (!stop_cv_.wait_for(lock, std::chrono::duration<double>(o_.heartbeat_s), [this] { return stop_jobs_.load(); })) {
+    while (!stop_cv_.wait_for(lock, std::chrono::duration<double>(o_.heartbeat_s), [this] { return stop_heartbeat_.load(); })) {
       lock.unlock();
       for (std::size_t i = 0; i < o_.workers; ++i) {
         try {
@@ -164,13 +166,16 @@ void WorkerPool::stop() {
     o_.log(std::to_string(running_.load()) + " job(s) running: " + formatNumber(o_.shutdown_grace_s) + " s to finish, then back to the queue");
   const auto until = Clock::now() + std::chrono::duration<double>(o_.shutdown_grace_s);
   while (running_ > 0 && Clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  {
-    std::lock_guard lock(stop_mutex_);
-    stop_jobs_ = true;
-  }
-  stop_cv_.notify_all();
+  stop_jobs_ = true;
   for (auto& t : threads_) t.join();
   threads_.clear();
+  // Heartbeats go on until the last job was finished or released: a job still writing its folder
+  // must not look abandoned to other workers.
+  {
+    std::lock_guard lock(stop_mutex_);
+    stop_heartbeat_ = true;
+  }
+  stop_cv_.notify_all();
   if (heartbeat_.joinable()) heartbeat_.join();
 }
 

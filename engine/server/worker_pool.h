@@ -98,7 +98,7 @@ class WorkerPool {
   std::filesystem::path data_;
   WorkerPoolOptions o_;
   MemoryGate gate_;
-  std::atomic<bool> stop_claims_{false}, stop_jobs_{false};
+  std::atomic<bool> stop_claims_{false}, stop_jobs_{false}, stop_heartbeat_{false};
   std::atomic<std::size_t> running_{0};
   std::vector<std::thread> threads_;
   std::thread heartbeat_;

@@ -85,6 +85,27 @@ TEST(JobFiles, file_fields_resolve_to_uploaded_files_and_the_server_sets_the_out
   }
   job["input"]["mesh"] = "../../../etc/passwd";
   EXPECT_THROW(resolveJobFiles(job.dump(), paths), InputError);
+  // A capture's images and cameras are held to the same rule, relative to capture.json.
+  job["input"]["mesh"] = "mesh/arm.ply";
+  job["input"].erase("thermal");
+  job["input"]["capture"] = "capture/capture.json";
+  fs::create_directories(paths.input / "capture");
+  std::ofstream(paths.input / "capture" / "T.png") << "png";
+  const auto captureNaming = [&](const std::string& image) {
+    std::ofstream(paths.input / "capture" / "capture.json")
+        << json{{"format", "castforge-capture"}, {"T", {{"views", {{{"name", "a"}, {"image", "T.png"}}, {{"name", "b"}, {"image", image}}}}}}}.dump();
+  };
+  captureNaming("T.png");
+  EXPECT_NO_THROW(resolveJobFiles(job.dump(), paths));
+  for (const std::string bad : {"../mesh/arm.ply", "/etc/passwd", "missing.png"}) {
+    captureNaming(bad);
+    try {
+      resolveJobFiles(job.dump(), paths);
+      ADD_FAILURE() << bad;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("capture.json: T.views[1].image = \"" + bad + "\""), std::string::npos) << e.what();
+    }
+  }
   EXPECT_THROW(resolveJobFiles("[1, 2]", paths), InputError);
   EXPECT_THROW(resolveJobFiles("{", paths), InputError);
 }
@@ -272,6 +293,14 @@ TEST(DesignServerApi, refuses_bad_requests_with_their_codes_and_keeps_serving) {
     EXPECT_EQ(r->status, 400);
     EXPECT_NE(r->body.find("../mesh.ply"), std::string::npos) << r->body;
     EXPECT_FALSE(fs::exists(dir / "data" / "jobs" / "mesh.ply"));
+  }
+  {
+    // Two names that cannot both be paths: a file "mesh" and a file "mesh/arm.ply".
+    auto parts = jobParts(test::smallJob("mesh/arm.ply"), "mesh/arm.ply");
+    parts.insert(parts.begin() + 1, {"file", "x", "mesh", ""});
+    auto r = api.http.Post("/v1/jobs", parts);
+    ASSERT_TRUE(r);
+    EXPECT_EQ(r->status, 400) << r->body;
   }
   {
     auto r = api.http.Post("/v1/jobs", httplib::MultipartFormDataItems{{"file", "x", "a.ply", ""}});
