@@ -17,6 +17,9 @@
 #include "server/client.h"
 #include "server/design_server.h"
 #include "server/tokens.h"
+#ifdef CASTFORGE_HAVE_VIEWER
+#include "viewer/viewer.h"
+#endif
 
 namespace castforge::cli {
 
@@ -59,7 +62,33 @@ std::string defaultWorkerName() {
   return std::string(host) + ":" + std::to_string(getpid());
 }
 
+/// The previews of a done job: the viewer's off-screen pictures of C (front) and of the stress (iso),
+/// as `castforge view DIR --field C|stress --screenshot` draws them; one at a time per process (one
+/// Vulkan device). None in a build without the viewer.
+server::PreviewRenderer previewRenderer(bool wanted) {
+#ifdef CASTFORGE_HAVE_VIEWER
+  if (!wanted) return {};
+  auto mutex = std::make_shared<std::mutex>();
+  return [mutex](const std::filesystem::path& result, const std::filesystem::path& previews) {
+    std::lock_guard lock(*mutex);
+    const viewer::Scene scene = viewer::loadScene(result);
+    for (const auto& [field, view] : {std::pair{"C", viewer::ViewPreset::Front}, std::pair{"stress", viewer::ViewPreset::Iso}}) {
+      viewer::ViewOptions o;
+      o.field = field;
+      o.view = view;
+      o.width = 800;
+      o.height = 640;
+      viewer::writePng(previews / (std::string(field) + ".png"), viewer::renderScreenshot(scene, o));
+    }
+  };
+#else
+  if (wanted) throw InputError("--previews: this build has no viewer (CASTFORGE_BUILD_VIEWER=OFF); give --no-previews");
+  return {};
+#endif
+}
+
 struct NodeFlags {
+  bool previews = true;
   double time_limit_s = 3600;
   double memory_gb = 0;
   double shutdown_grace_s = 30;
@@ -72,6 +101,8 @@ void addNodeFlags(CLI::App* cmd, NodeFlags& f) {
   cmd->add_option("--shutdown-grace-s", f.shutdown_grace_s, "on SIGTERM, running jobs may finish within this, then go back to the queue (default 30)");
   cmd->add_option("--claim-idle-s", f.claim_idle_s, "Redis: a job whose worker sent no heartbeat for this long is taken over (default 30)");
   cmd->add_option("--max-deliveries", f.max_deliveries, "Redis: a job delivered more often goes to the dead-letter stream (default 3)");
+  cmd->add_flag("--previews,!--no-previews", f.previews,
+                "pictures of each done job's C and stress fields, previews/C.png and previews/stress.png (default on; ~3 s a job on lavapipe)");
 }
 server::WorkerPoolOptions poolOptions(const NodeFlags& f, std::size_t workers, const std::string& name) {
   server::WorkerPoolOptions w;
@@ -81,6 +112,7 @@ server::WorkerPoolOptions poolOptions(const NodeFlags& f, std::size_t workers, c
   w.memory_budget_bytes = f.memory_gb * 1e9;
   w.shutdown_grace_s = f.shutdown_grace_s;
   w.heartbeat_s = std::clamp(f.claim_idle_s / 4, 0.2, 5.0);  // several heartbeats within the idle time
+  w.render_previews = previewRenderer(f.previews);
   return w;
 }
 

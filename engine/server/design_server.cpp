@@ -112,7 +112,10 @@ struct DesignServer::Impl {
     if (j.finished_s > 0 && j.started_s > 0) out["run_s"] = std::round(1000 * (j.finished_s - j.started_s)) / 1000;
     if (j.state == JobState::Done) {
       if (!j.timings_json.empty()) out["timings_s"] = json::parse(j.timings_json, nullptr, false);
-      out["files"] = resultFiles(JobPaths::of(o.data_dir, j.id).result);
+      const JobPaths paths = JobPaths::of(o.data_dir, j.id);
+      std::vector<std::string> files = resultFiles(paths.result);
+      for (const std::string& p : resultFiles(paths.previews)) files.push_back("previews/" + p);
+      out["files"] = files;
     }
     return out;
   }
@@ -245,7 +248,9 @@ DesignServer::DesignServer(ServerOptions options) : impl_(std::make_unique<Impl>
     const auto job = isJobId(id) ? m.queue->get(id) : std::nullopt;
     if (!job) return refuse(res, 404, "no job " + id);
     if (job->state != JobState::Done) return refuse(res, 409, "job " + id + " is " + jobStateName(job->state) + ": it has no results yet");
-    const fs::path file = JobPaths::of(m.o.data_dir, id).result / relative;
+    const JobPaths paths = JobPaths::of(m.o.data_dir, id);
+    const bool preview = *relative.begin() == "previews";
+    const fs::path file = preview ? paths.previews / relative.lexically_relative("previews") : paths.result / relative;
     std::ifstream in(file, std::ios::binary);
     if (!in || !fs::is_regular_file(file)) return refuse(res, 404, "job " + id + " has no file " + name);
     std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());

@@ -18,6 +18,7 @@ JobPaths JobPaths::of(const fs::path& data_dir, const std::string& id) {
   p.input = p.dir / "input";
   p.job_file = p.dir / "job.json";
   p.result = p.dir / "result";
+  p.previews = p.dir / "previews";
   return p;
 }
 

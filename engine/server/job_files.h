@@ -5,6 +5,7 @@
 //   DATA/jobs/<id>/input/<name>   the uploaded files, under the names the client gave (checked here)
 //   DATA/jobs/<id>/job.json       the job as submitted, its file fields naming uploaded files
 //   DATA/jobs/<id>/result/        the design folder, complete or absent (OutputFolder's swap)
+//   DATA/jobs/<id>/previews/      pictures of the result (C.png, stress.png), complete or absent
 //
 //   const JobPaths paths = JobPaths::of(data, id);
 //   std::filesystem::path p = paths.input / safeUploadPath("capture/T_front.png");   // InputError on "../x"
@@ -21,7 +22,7 @@
 namespace castforge::server {
 
 struct JobPaths {
-  std::filesystem::path dir, input, job_file, result;
+  std::filesystem::path dir, input, job_file, result, previews;
   static JobPaths of(const std::filesystem::path& data_dir, const std::string& id);
 };
 

@@ -118,6 +118,16 @@ JobOutcome runServerJob(const fs::path& data_dir, const JobRecord& record, const
     design::writeDesignFolder(result, folder);
     out.state = JobState::Done;
     out.timings_json = readTimings(paths.result / "metrics.json");
+    if (control.render_previews) {
+      if (control.progress) control.progress("previews", 0);
+      try {
+        OutputFolder previews(paths.previews, {"C.png"});
+        control.render_previews(paths.result, previews.staging());
+        previews.commit();
+      } catch (const std::exception& e) {
+        out.warnings.push_back(std::string("previews: ") + e.what());
+      }
+    }
   } catch (const Cancelled& e) {
     switch (why) {
       case Stop::Cancel: out.state = JobState::Cancelled, out.error = "cancelled during " + last_stage; break;
@@ -203,6 +213,7 @@ void WorkerPool::work(std::size_t index) {
     JobControl control;
     control.time_limit_s = o_.time_limit_s;
     control.gate = &gate_;
+    control.render_previews = o_.render_previews;
     control.stopping = [this] { return stop_jobs_.load(); };
     control.progress = [&](const std::string& stage, double fraction) {
       if (stage == last_stage && secondsSince(last_write) < o_.progress_interval_s) return;
@@ -230,6 +241,7 @@ void WorkerPool::work(std::size_t index) {
         queue_.release(job->id);
         log("job " + job->id + " back in the queue after " + took + " (" + outcome.error + ")");
       } else {
+        for (const std::string& w : outcome.warnings) log("job " + job->id + ": " + w);
         queue_.finish(job->id, outcome.state, outcome.error, outcome.timings_json);
         log("job " + job->id + " " + jobStateName(outcome.state) + " on " + worker + " in " + took +
             (outcome.reused ? " (its result was complete already)" : "") + (outcome.error.empty() ? "" : ": " + outcome.error));

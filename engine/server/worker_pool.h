@@ -47,6 +47,8 @@ class MemoryGate {
   std::condition_variable freed_;
 };
 
+using PreviewRenderer = std::function<void(const std::filesystem::path& result, const std::filesystem::path& previews)>;
+
 struct WorkerPoolOptions {
   std::string name = "worker";      ///< workers are "<name>/0", "<name>/1", ... in logs and the queue
   std::size_t workers = 1;          ///< jobs at most at once
@@ -56,6 +58,10 @@ struct WorkerPoolOptions {
   double shutdown_grace_s = 30;     ///< stop(): running jobs may finish within this, then are requeued
   double progress_interval_s = 0.5; ///< stage and percent written to the queue at most this often
   std::function<void(const std::string&)> log;  ///< one line per job event (ids in every line)
+  /// Pictures of a done job's result folder (first argument) into a folder (second): the previews
+  /// GET /v1/jobs/{id}/files/previews/<name> serves. host/ gives the viewer's screenshots; none: no
+  /// previews. A failure is logged and the job stays done.
+  PreviewRenderer render_previews;
 };
 /// InputError naming `path`.<field> and the value.
 void validate(const WorkerPoolOptions& options, const std::string& path);
@@ -66,6 +72,7 @@ struct JobOutcome {
   std::string error;
   std::string timings_json;           ///< metrics.json's timings_s when done
   bool reused = false;                ///< the result folder was complete already (a second delivery)
+  std::vector<std::string> warnings;  ///< what did not stop the job (previews that could not be drawn)
 };
 
 /// Control of one run, from the worker.
@@ -75,6 +82,7 @@ struct JobControl {
   std::function<bool()> stopping;           ///< shutdown past its grace: requeue
   double time_limit_s = 3600;
   MemoryGate* gate = nullptr;               ///< none: the default check against this machine
+  PreviewRenderer render_previews;          ///< WorkerPoolOptions::render_previews
 };
 
 /// Runs one job: its stored JSON resolved against DATA/jobs/<id>/input, runDesign, the folder written

@@ -39,12 +39,14 @@ struct Node {
     std::ofstream(file) << test::smallJob(test::forearmScan().string(), z0, capture ? test::forearmCapture().string() : "").dump(2);
     return file;
   }
+  /// Without previews unless `flags` asks for them (they cost ~3 s a job on lavapipe).
   test::Child serve(const std::string& flags, const std::string& log) const {
-    return test::startCastforge("serve --listen 127.0.0.1:0 --data " + data.string() + " --token-file " + tokens.string() + " " + flags,
+    return test::startCastforge("serve --listen 127.0.0.1:0 --data " + data.string() + " --token-file " + tokens.string() +
+                                    " --no-previews " + flags,
                                 dir / log);
   }
   test::Child worker(const std::string& redis, const std::string& name, const std::string& flags) const {
-    return test::startCastforge("worker --redis " + redis + " --data " + data.string() + " --name " + name + " " + flags,
+    return test::startCastforge("worker --redis " + redis + " --data " + data.string() + " --name " + name + " --no-previews " + flags,
                                 dir / (name + ".log"));
   }
 };
@@ -90,7 +92,7 @@ std::string redisCli(const std::string& args) {
 
 TEST(ServeCli, submit_wait_shows_progress_and_downloads_what_a_design_run_writes) {
   Node node("server_submit");
-  test::Child serve = node.serve("--workers 1", "serve.log");
+  test::Child serve = node.serve("--workers 1 --previews", "serve.log");
   const int port = test::servePort(serve);
   ASSERT_GT(port, 0) << serve.output();
   const std::string url = "http://127.0.0.1:" + std::to_string(port);
@@ -103,6 +105,14 @@ TEST(ServeCli, submit_wait_shows_progress_and_downloads_what_a_design_run_writes
   EXPECT_TRUE(std::regex_search(r.output, std::regex(R"(\] split [0-9]+%)"))) << r.output;
   EXPECT_NE(r.output.find("\ndone\n"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("file(s) in " + (node.dir / "out").string()), std::string::npos) << r.output;
+  // The previews (the viewer's pictures of C and the stress) come with the files: PNGs of 800 x 640.
+  for (const char* png : {"C.png", "stress.png"}) {
+    const std::string image = test::readFile(node.dir / "out" / "previews" / png);
+    ASSERT_GT(image.size(), 24u) << png << "\n" << serve.output();
+    EXPECT_EQ(image.substr(1, 3), "PNG");
+    EXPECT_EQ(uint8_t(image[18]) * 256 + uint8_t(image[19]), 800) << png;  // IHDR width
+  }
+  fs::remove_all(node.dir / "out" / "previews");
   std::string why;
   EXPECT_TRUE(test::sameResults(node.dir / "out", referenceDesign(true), why)) << why;
   EXPECT_EQ(nlohmann::json::parse(test::readFile(node.dir / "out" / "metrics.json"))["input"]["thermal"], "capture")
