@@ -23,12 +23,16 @@ std::string readFile(const fs::path& file, const std::string& what) {
   return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
 }
 
-std::string errorOf(const httplib::Result& r, const std::string& server, const std::string& what) {
-  if (!r) return server + ": " + what + ": no answer (" + httplib::to_string(r.error()) + ")";
+// The server's refusal as an exception: InputError (exit 2 at the command line) for what the user
+// sent (400 a bad job, 401 a token, 404 an id, 413 too large), Error for the rest.
+[[noreturn]] void fail(const httplib::Result& r, const std::string& server, const std::string& what) {
+  if (!r) throw Error(server + ": " + what + ": no answer (" + httplib::to_string(r.error()) + ")");
   std::string message = r->body;
   const json body = json::parse(r->body, nullptr, false);
   if (body.is_object() && body.contains("error") && body["error"].is_string()) message = body["error"].get<std::string>();
-  return server + ": " + what + ": " + std::to_string(r->status) + " " + message;
+  const std::string text = server + ": " + what + ": " + std::to_string(r->status) + " " + message;
+  if (r->status == 400 || r->status == 401 || r->status == 404 || r->status == 413) throw InputError(text);
+  throw Error(text);
 }
 
 }  // namespace
@@ -102,7 +106,7 @@ struct ServerClient::Impl {
   }
   json get(const std::string& path, const std::string& what) {
     auto r = http.Get(path);
-    if (!r || r->status != 200) throw Error(errorOf(r, server, what));
+    if (!r || r->status != 200) fail(r, server, what);
     return json::parse(r->body);
   }
 };
@@ -115,7 +119,7 @@ std::string ServerClient::submit(const Submission& s) {
   items.push_back({"job", s.job_json, "job.json", "application/json"});
   for (const auto& [name, file] : s.files) items.push_back({"file", readFile(file, name), name, "application/octet-stream"});
   auto r = impl_->http.Post("/v1/jobs", items);
-  if (!r || r->status != 202) throw Error(errorOf(r, impl_->server, "submitting the job"));
+  if (!r || r->status != 202) fail(r, impl_->server, "submitting the job");
   return json::parse(r->body).at("id").get<std::string>();
 }
 
@@ -144,7 +148,7 @@ std::vector<std::string> ServerClient::download(const std::string& id, const fs:
       throw Error(impl_->server + ": job " + id + " lists a file outside its folder: " + e.what());
     }
     auto r = impl_->http.Get("/v1/jobs/" + id + "/files/" + name);
-    if (!r || r->status != 200) throw Error(errorOf(r, impl_->server, "downloading " + name));
+    if (!r || r->status != 200) fail(r, impl_->server, "downloading " + name);
     const fs::path file = out.staging() / relative;
     fs::create_directories(file.parent_path());
     std::ofstream os(file, std::ios::binary);
@@ -157,7 +161,7 @@ std::vector<std::string> ServerClient::download(const std::string& id, const fs:
 
 json ServerClient::cancel(const std::string& id) {
   auto r = impl_->http.Delete("/v1/jobs/" + id);
-  if (!r || (r->status != 202)) throw Error(errorOf(r, impl_->server, "cancelling job " + id));
+  if (!r || r->status != 202) fail(r, impl_->server, "cancelling job " + id);
   return json::parse(r->body);
 }
 

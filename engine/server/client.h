@@ -8,8 +8,9 @@
 //   nlohmann::json state = client.wait(id, [](const nlohmann::json& job) { draw(job); return true; });
 //   client.download(id, "out/cast");                             // every file of the result
 //
-// Errors: InputError for what the user gave (a job file that names a missing file, an unknown job),
-// Error naming the server for what it answered (the server's own message: 400's field path, 401, 413).
+// Errors name the server and carry its own message (400's field path): InputError for what the user
+// gave (a job file naming a missing file; the server's 400, 401, 404, 413), Error for the rest (no
+// answer, 409, 500).
 
 #include <nlohmann/json.hpp>
 

@@ -130,13 +130,22 @@ JobOutcome runServerJob(const fs::path& data_dir, const JobRecord& record, const
     }
   } catch (const Cancelled& e) {
     switch (why) {
-      case Stop::Cancel: out.state = JobState::Cancelled, out.error = "cancelled during " + last_stage; break;
+      case Stop::Cancel:
+        out.state = JobState::Cancelled;
+        out.error = "cancelled during " + last_stage;
+        break;
       case Stop::TimeLimit:
         out.state = JobState::Failed;
         out.error = "time limit of " + formatNumber(control.time_limit_s) + " s exceeded during " + last_stage;
         break;
-      case Stop::Shutdown: out.state = JobState::Queued, out.error = "stopped by a shutdown during " + last_stage; break;
-      case Stop::None: out.state = JobState::Failed, out.error = e.what(); break;
+      case Stop::Shutdown:
+        out.state = JobState::Queued;
+        out.error = "stopped by a shutdown during " + last_stage;
+        break;
+      case Stop::None:
+        out.state = JobState::Failed;
+        out.error = e.what();
+        break;
     }
   } catch (const std::exception& e) {
     out.state = JobState::Failed;

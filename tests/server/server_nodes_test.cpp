@@ -120,12 +120,12 @@ TEST(ServeCli, submit_wait_shows_progress_and_downloads_what_a_design_run_writes
   // Wrong token and a bad job: one line each, non-zero exit.
   const auto bad = test::runCommand("CASTFORGE_TOKEN=cf_wrong " + std::string(CASTFORGE_EXE) + " submit --server " + url + " " +
                                     node.jobFile(100, "job").string() + " 2>&1");
-  EXPECT_EQ(bad.exit_code, 1) << bad.output;
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
   EXPECT_NE(bad.output.find("401 the token is not accepted"), std::string::npos) << bad.output;
   std::ofstream(node.dir / "bad.json") << R"({"input": {"sample": "forearm"}, "pattern": {"lambda": -1}})";
   const auto invalid = test::runCommand(std::string(CASTFORGE_EXE) + " submit --server " + url + " --token-file " + node.client.string() +
                                         " " + (node.dir / "bad.json").string() + " 2>&1");
-  EXPECT_EQ(invalid.exit_code, 1) << invalid.output;
+  EXPECT_EQ(invalid.exit_code, 2) << invalid.output;
   EXPECT_NE(invalid.output.find("400 job.json: pattern.lambda"), std::string::npos) << invalid.output;
   serve.kill(SIGTERM);
   EXPECT_EQ(serve.wait(), 0) << serve.output();
