@@ -16,6 +16,8 @@ void addInfoCommand(CLI::App& app);
 void addSampleCommand(CLI::App& app);
 void addTrimCommand(CLI::App& app);
 void addThermalCommand(CLI::App& app);
+/// `castforge thermal-info FILE`: a FLIR radiometric file's calibration and temperatures.
+void addThermalInfoCommand(CLI::App& app);
 void addPatternCommand(CLI::App& app);
 void addFeaCommand(CLI::App& app);
 void addDesignCommand(CLI::App& app);

@@ -39,6 +39,7 @@ int main(int argc, char** argv) {
   castforge::cli::addSampleCommand(app);
   castforge::cli::addTrimCommand(app);
   castforge::cli::addThermalCommand(app);
+  castforge::cli::addThermalInfoCommand(app);
   castforge::cli::addPatternCommand(app);
   castforge::cli::addFeaCommand(app);
   castforge::cli::addDesignCommand(app);

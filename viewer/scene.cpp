@@ -467,6 +467,20 @@ Scene loadScene(const fs::path& path) {
       for (std::size_t i = 0; i < d.size(); ++i) d[i] = (*T)[i] - (*tau)[i];
       scene.fields.push_back(scalarField("T-tau", "T - tau", "degC", ColourMap::Inferno, s, toValues(d), "how far the skin is above its threshold"));
     }
+    // The skin under the printed cast (thermal/skin_under_cast.h): theta for the optimized and the
+    // uniform cast, their difference (the comparison: positive where the optimized cast is cooler) and
+    // the local sensation.
+    const auto* theta = vertexProperty(l, design::keys::kTheta);
+    const auto* theta_uniform = vertexProperty(l, design::keys::kUniformTheta);
+    const auto* sensation = vertexProperty(l, design::keys::kSensation);
+    if (theta) scene.fields.push_back(scalarField("theta", "theta, skin under the cast", "degC", ColourMap::Inferno, s, toValues(*theta), "the predicted skin temperature under the optimized cast"));
+    if (theta_uniform) scene.fields.push_back(scalarField("theta-uniform", "theta, skin under the uniform cast", "degC", ColourMap::Inferno, s, toValues(*theta_uniform), "the same under the uniform cast of equal coverage"));
+    if (theta && theta_uniform) {
+      std::vector<double> d(theta->size());
+      for (std::size_t i = 0; i < d.size(); ++i) d[i] = (*theta_uniform)[i] - (*theta)[i];
+      scene.fields.push_back(scalarField("theta-gain", "theta uniform - theta optimized", "degC", ColourMap::Viridis, s, toValues(d), "how much cooler the optimized cast keeps the skin"));
+    }
+    if (sensation) scene.fields.push_back(scalarField("sensation", "local thermal sensation under the cast", "", ColourMap::Inferno, s, toValues(*sensation), "Zhang's 9-point scale: 0 neutral, 1 slightly warm, 2 warm"));
     if (C) scene.fields.push_back(scalarField("C", "C, thermal-comfort sensitivity", "", ColourMap::Inferno, s, toValues(*C), "Eq. 2: high = keep uncovered"));
     if (rho) scene.fields.push_back(scalarField("rho", "rho, cell density", "", ColourMap::Viridis, s, toValues(*rho), "Eq. 2's density of the second paper's CVT"));
     if (C && !outer) {  // the pattern panel re-runs paper 1's pattern stage

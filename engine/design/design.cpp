@@ -178,6 +178,42 @@ PreparedRegion prepareRegion(const Input& input, uint64_t thermal_seed, const Pr
   return r;
 }
 
+namespace {
+
+// The skin under both casts: the band's covered share of each region face (P where the boundary
+// distance is at most r, fixings and seam rims included), then theta and its figures.
+DesignResult::Comfort skinUnderCasts(const DesignResult& r, const DesignJob& job, const Progress& progress) {
+  thermal::SkinUnderCastOptions options = job.comfort;
+  options.body_part = bodyPart(job);
+  options.progress = progress;
+  const std::vector<double>& T = r.region.vertex_properties.at(keys::kTemperature);
+  const std::vector<double>& tau = r.region.vertex_properties.at(keys::kThreshold);
+  const std::vector<double>& C = r.region.vertex_properties.at(keys::kSensitivity);
+  DesignResult::Comfort c;
+  c.optimized = thermal::predictSkinUnderCast(r.region, T, tau, thermal::faceCoverage(r.region, r.band.distance, job.pattern.band_width_mm), options);
+  c.optimized_figures = thermal::comfortFigures(r.region, c.optimized.theta, tau, C);
+  if (r.uniform_band && r.baseline) {
+    c.uniform = thermal::predictSkinUnderCast(r.region, T, tau,
+                                              thermal::faceCoverage(r.region, r.uniform_band->distance, r.baseline->band_width_mm), options);
+    c.uniform_figures = thermal::comfortFigures(r.region, c.uniform->theta, tau, C);
+    c.histogram_png = thermal::comfortHistogramPng(r.region, tau, C, c.optimized.theta, c.uniform->theta);
+  }
+  return c;
+}
+
+void addComfortFields(mesh::TriangleMesh& surface, const DesignResult::Comfort& c) {
+  surface.vertex_properties[keys::kTheta] = c.optimized.theta;
+  surface.vertex_properties[keys::kSensation] = c.optimized.sensation;
+  surface.vertex_properties[keys::kCoveredFraction] = c.optimized.covered_fraction;
+  if (c.uniform) {
+    surface.vertex_properties[keys::kUniformTheta] = c.uniform->theta;
+    surface.vertex_properties[keys::kUniformSensation] = c.uniform->sensation;
+    surface.vertex_properties[keys::kUniformCoveredFraction] = c.uniform->covered_fraction;
+  }
+}
+
+}  // namespace
+
 DesignResult runDesign(const DesignJob& job, const Progress& progress, const ResourceGate& gate) {
   const Timer total;
   validate(job);
@@ -311,6 +347,12 @@ DesignResult runDesign(const DesignJob& job, const Progress& progress, const Res
         }
       });
   r.generators_csv = generatorsCsv(r.region, r.optimized.tessellation, r.band.cells);
+  {
+    const Timer clock;
+    r.comfort = skinUnderCasts(r, job, progress);
+    addComfortFields(r.surface, r.comfort);
+    r.timings.comfort_s = clock.seconds();
+  }
   r.timings.fields_s = lap.lap();
   r.timings.total_s = total.seconds();
   return r;

@@ -29,6 +29,7 @@
 #include "pattern/uniform_baseline.h"
 #include "solid/split.h"
 #include "solid/structural.h"
+#include "thermal/skin_under_cast.h"
 
 namespace castforge::design {
 
@@ -43,6 +44,7 @@ struct Timings {
   double solid_check_s = 0;        ///< closed / manifold / self-intersection checks, within uniform_thickness_s
   double split_s = 0;              ///< the two halves
   double fields_s = 0;             ///< the output fields (uniform band, tessellated surface, stress on Q)
+  double comfort_s = 0;            ///< the skin temperature under both casts (within fields_s)
   double write_s = 0;              ///< writeDesignFolder
   double total_s = 0;              ///< runDesign and, once written, the write
 };
@@ -105,6 +107,17 @@ struct DesignResult {
   mesh::TriangleMesh pattern_surface;         ///< P + thickness_mm and von_mises_mpa (pattern.ply)
   mesh::TriangleMesh solid_fields;            ///< Q + von_mises_mpa and displacement (solid.ply)
   std::string generators_csv;                 ///< generators.csv
+  /// The skin under the printed cast (thermal/skin_under_cast.h): theta, f and the local sensation
+  /// per region vertex under the optimized cast (its band P, fixings and seam rims included) and, when
+  /// the baseline exists, under the uniform cast of the same coverage; metrics.json "comfort".
+  struct Comfort {
+    thermal::SkinUnderCast optimized;
+    std::optional<thermal::SkinUnderCast> uniform;
+    thermal::ComfortFigures optimized_figures;
+    std::optional<thermal::ComfortFigures> uniform_figures;
+    std::string histogram_png;  ///< comfort_histogram.png; empty without the baseline
+  };
+  Comfort comfort;
   std::vector<std::string> warnings;          ///< "stage: what happened", also in metrics.json
   Timings timings;
 };
@@ -155,6 +168,10 @@ nlohmann::json designMetrics(const DesignResult& result, const std::filesystem::
 nlohmann::json inputMetrics(const Input& input, const mesh::TriangleMesh& region, const std::string& region_report,
                             std::size_t region_openings, const std::string& scan_units,
                             const std::vector<std::string>& scan_preparation, const ThermalSummary& thermal);
+
+/// metrics.json's "comfort": {conduction_length_mm, optimized, uniform}, each {sensitive, all}, each
+/// {mean, p95, above_1c_fraction, area_mm2} of theta - tau (uniform null without the baseline).
+nlohmann::json comfortMetrics(const DesignResult::Comfort& comfort, const thermal::SkinUnderCastOptions& options);
 
 /// The pattern figures of metrics.json ("pattern" of a design; the top level of a pattern folder).
 nlohmann::json patternMetrics(const pattern::PatternResult& result, const pattern::CellBand& band, double lambda);

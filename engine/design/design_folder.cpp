@@ -22,6 +22,7 @@ std::vector<std::string> designFolderFiles(const DesignResult& r) {
   std::vector<std::string> names{files::kHalfA,   files::kHalfB,      files::kCast3mf,    files::kSolid,
                                  files::kPattern, files::kSurface,    files::kGenerators, files::kStressVdb};
   if (r.uniform_band) names.push_back(files::kUniformBand);
+  if (!r.comfort.histogram_png.empty()) names.push_back(files::kComfortHistogram);
   names.push_back(files::kMetrics);
   return names;
 }
@@ -45,6 +46,8 @@ void writeDesignFolder(DesignResult& r, OutputFolder& folder) {
                          mesh::writeMesh(out / files::kSurface, r.surface);
                          writeFileAtomically(out / files::kGenerators, [&](std::ostream& os) { os << r.generators_csv; });
                          if (r.uniform_band) mesh::writeMesh(out / files::kUniformBand, r.uniform_band->surface);
+                         if (!r.comfort.histogram_png.empty())
+                           writeFileAtomically(out / files::kComfortHistogram, [&](std::ostream& os) { os << r.comfort.histogram_png; });
                        },
                        [&] { fea::writeFieldsVdb(out / files::kStressVdb, a.level, a.von_mises_mpa, a.displacement_mm); });
   r.timings.write_s = timer.seconds();

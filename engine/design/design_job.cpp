@@ -83,6 +83,7 @@ void validateJobFields(const DesignJob& job) {
   if (2 * job.structural.solid.voxel_size_mm > job.structural.t_min_mm)
     check::fail("solid", "voxel_size_mm", job.structural.solid.voxel_size_mm, "must be at most half of thickness.t_min_mm");
   solid::validate(job.split, "split");
+  job.comfort.validate();
   if (job.output.empty()) throw InputError("output is required (-o DIR)");
 }
 
@@ -255,6 +256,10 @@ DesignJob parseDesignJob(const std::string& json_text, const std::string& source
     sp->number("voxel_size_mm", job.split.voxel_size_mm);
     sp->number("seam_rim_mm", job.split.seam_rim_mm);
     sp->finish();
+  }
+  if (auto c = top.object("comfort")) {
+    c->number("conduction_length_mm", job.comfort.conduction_length_mm);
+    c->finish();
   }
   std::string output;
   top.string("output", output);

@@ -26,6 +26,7 @@
 #include "mesh/trim.h"
 #include "pattern/hollowed_voronoi.h"
 #include "sample/body_part.h"
+#include "thermal/skin_under_cast.h"
 #include "solid/split.h"
 #include "solid/structural.h"
 
@@ -95,6 +96,9 @@ struct DesignJob {
   /// are taken from `material` by runDesign.
   solid::StructuralOptions structural;
   solid::SplitOptions split;            ///< angle_deg 0; voxel_size_mm 0.5 for the design
+  /// The skin temperature under the cast (comfort.conduction_length_mm, default 5 mm; the body part
+  /// is the input's): theta, the local sensation and metrics.json "comfort".
+  thermal::SkinUnderCastOptions comfort;
   /// fea.model: "assembly" (default, true): the FEA of the thickness loop and of the reports is the
   /// two halves joined only at the pins (solid/assembly.h), the one-piece solid is analysed once more
   /// for comparison; "one-piece" (false): the solid Q as one body, as the paper does.

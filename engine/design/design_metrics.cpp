@@ -129,6 +129,25 @@ json patternMetrics(const pattern::PatternResult& r, const pattern::CellBand& ba
           {"history", history}};
 }
 
+namespace {
+
+json warmingJson(const thermal::WarmingStats& s) {
+  return {{"mean", s.mean}, {"p95", s.p95}, {"above_1c_fraction", s.above_1c_fraction}, {"area_mm2", s.area_mm2}};
+}
+json comfortFiguresJson(const thermal::ComfortFigures& f) {
+  return {{"sensitive", warmingJson(f.sensitive)}, {"all", warmingJson(f.all)}};
+}
+
+}  // namespace
+
+json comfortMetrics(const DesignResult::Comfort& c, const thermal::SkinUnderCastOptions& options) {
+  json j{{"quantity", "theta - tau, degC (the predicted skin temperature under the cast above the neutral skin)"},
+         {"conduction_length_mm", options.conduction_length_mm},
+         {"optimized", comfortFiguresJson(c.optimized_figures)},
+         {"uniform", c.uniform_figures ? comfortFiguresJson(*c.uniform_figures) : json(nullptr)}};
+  return j;
+}
+
 json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
   const DesignJob& job = r.job;
   const solid::StructuralResult& structural = r.structural;
@@ -193,6 +212,7 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
                            {"sigma_bar_mpa", structural.sigma_bar_mpa},
                            {"history", history}};
   metrics["pattern"] = patternMetrics(r.optimized, r.band, job.pattern.lambda);
+  metrics["comfort"] = comfortMetrics(r.comfort, job.comfort);
   const auto& halves = r.halves;
   int slots_a = 0, slots_b = 0;
   json slot_places = json::array();
@@ -220,7 +240,7 @@ json designMetrics(const DesignResult& r, const std::filesystem::path& folder) {
   metrics["timings_s"] = {{"input", t.input_s}, {"thermal", t.thermal_s}, {"pattern", t.pattern_s},
                           {"uniform_pattern", t.uniform_pattern_s}, {"structural", t.structural_s},
                           {"uniform_thickness", t.uniform_thickness_s}, {"solid_check", t.solid_check_s},
-                          {"split", t.split_s}, {"fields", t.fields_s}, {"write", t.write_s}, {"total", t.total_s}};
+                          {"split", t.split_s}, {"fields", t.fields_s}, {"comfort", t.comfort_s}, {"write", t.write_s}, {"total", t.total_s}};
   return metrics;
 }
 

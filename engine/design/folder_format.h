@@ -22,6 +22,7 @@ inline constexpr const char* kUniformBand = "uniform_band.ply";  ///< the unifor
 inline constexpr const char* kGenerators = "generators.csv";  ///< one row per cell
 inline constexpr const char* kStressVdb = "stress.vdb";       ///< von Mises and displacement per voxel
 inline constexpr const char* kMetrics = "metrics.json";       ///< every figure of the run, written last
+inline constexpr const char* kComfortHistogram = "comfort_histogram.png";  ///< theta - tau under both casts (thermal/skin_under_cast.h)
 inline constexpr const char* kFeaSurface = "surface.ply";     ///< castforge fea: the analysed solid's surface with its stress
 // The outer-layer folder (castforge outer-layer, docs/outer-layer.md).
 inline constexpr const char* kOuterA = "outer_a.stl";             ///< outer layer, piece A (loaded front)
@@ -47,6 +48,12 @@ inline constexpr const char* kSensitivity = "C";        ///< Eq. 2
 inline constexpr const char* kDensity = "rho";          ///< Eq. 2's CVT density
 inline constexpr const char* kBoundaryDistance = "boundary_distance";  ///< mm to the cell boundary
 inline constexpr const char* kUniformBoundaryDistance = "uniform_boundary_distance";
+inline constexpr const char* kTheta = "theta";                  ///< predicted skin temperature under the cast, degC
+inline constexpr const char* kUniformTheta = "theta_uniform";   ///< the same under the uniform cast of equal coverage
+inline constexpr const char* kSensation = "sensation";          ///< Zhang's local sensation of theta (9-point scale)
+inline constexpr const char* kUniformSensation = "sensation_uniform";
+inline constexpr const char* kCoveredFraction = "covered_fraction";  ///< f: the cast's smoothed cover, 0..1
+inline constexpr const char* kUniformCoveredFraction = "covered_fraction_uniform";
 // Per-face keys of the cast region.
 inline constexpr const char* kCell = "cell";            ///< compact cell id
 inline constexpr const char* kBandFlag = "band";        ///< 1 = the triangle is in the band L

@@ -19,6 +19,7 @@
 #include "core/error.h"
 #include "core/json_fields.h"
 #include "core/text.h"
+#include "thermal/flir.h"
 
 namespace castforge::thermal {
 
@@ -144,7 +145,7 @@ class CaptureReader {
     for (std::size_t i = 0; i < views.size(); ++i) {
       JsonFields v = block.element(views, "views", i);
       const std::string& vpath = v.path();
-      v.allow({"name", "image", "camera", "rig_index", "scale", "offset"});
+      v.allow({"name", "image", "camera", "rig_index", "scale", "offset", "emissivity", "distance_mm", "reflected_celsius"});
       v.finish();
       std::string name, image_file;
       v.required("name", "the view's name");
@@ -181,11 +182,38 @@ class CaptureReader {
 
       ImageSource source;
       source.file = folder_ / image_file;
-      source.scale = set_scale;
-      source.offset = set_offset;
-      v.number("scale", source.scale);
-      v.number("offset", source.offset);
-      if (source.scale == 0) v.fail(v.name("scale"), *v.value("scale"), "must not be 0");  // set scales are checked above
+      // A FLIR radiometric file carries its own calibration: the set's scale and offset do not apply
+      // to it, and a view's own would be a mistake; its scene parameters may be overridden instead.
+      const std::string ext = lowerExtension(source.file);
+      const bool flir = ext == ".fff" || ext == ".jpg" || ext == ".jpeg" || (ext != ".csv" && isFlirFile(source.file));
+      if (flir) {
+        for (const char* key : {"scale", "offset"})
+          if (v.has(key)) v.fail(v.name(key), *v.value(key), "does not apply to the FLIR radiometric file " + image_file + " (it carries its calibration)");
+        if (v.has("emissivity")) {
+          double e = 0;
+          v.numberIn("emissivity", e, 0, 1, /*open=*/false);
+          if (!(e > 0)) v.fail(v.name("emissivity"), *v.value("emissivity"), "must be in (0, 1] (skin: 0.98)");
+          source.radiometric.emissivity = e;
+        }
+        if (v.has("distance_mm")) {
+          double d = 0;
+          v.numberIn("distance_mm", d, 0, 1e6);
+          source.radiometric.distance_mm = d;
+        }
+        if (v.has("reflected_celsius")) {
+          double r = 0;
+          v.numberIn("reflected_celsius", r, -100, 500);
+          source.radiometric.reflected_celsius = r;
+        }
+      } else {
+        for (const char* key : {"emissivity", "distance_mm", "reflected_celsius"})
+          if (v.has(key)) v.fail(v.name(key), *v.value(key), "applies to FLIR radiometric files only, not " + image_file);
+        source.scale = set_scale;
+        source.offset = set_offset;
+        v.number("scale", source.scale);
+        v.number("offset", source.offset);
+        if (source.scale == 0) v.fail(v.name("scale"), *v.value("scale"), "must not be 0");  // set scales are checked above
+      }
       try {
         view.image = readThermalImage(source);
       } catch (const InputError& e) {

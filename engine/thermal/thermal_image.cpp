@@ -19,6 +19,7 @@
 #include "core/atomic_file.h"
 #include "core/error.h"
 #include "core/text.h"
+#include "thermal/flir.h"
 
 namespace castforge::thermal {
 
@@ -196,8 +197,16 @@ ThermalImage readThermalImage(const ImageSource& source) {
     throw InputError(file + ": scale = " + formatNumber(source.scale) + " must be finite and non-zero");
   if (!std::isfinite(source.offset)) throw InputError(file + ": offset = " + formatNumber(source.offset) + " is not finite");
   const std::string ext = lowerExtension(source.file);
+  const bool flir = ext == ".fff" || ext == ".jpg" || ext == ".jpeg" || (ext != ".csv" && isFlirFile(source.file));
+  if (!flir && source.radiometric.any())
+    throw InputError(file + ": emissivity, distance_mm and reflected_celsius apply to FLIR radiometric files only");
   ThermalImage image;
-  if (ext == ".csv") {
+  if (flir) {
+    if (source.scale != 1 || source.offset != 0)
+      throw InputError(file + ": a FLIR radiometric file is converted by its own calibration; scale = " + formatNumber(source.scale) +
+                       " and offset = " + formatNumber(source.offset) + " must not be given for it");
+    image = flirCelsius(readFlirFile(source.file), source.radiometric);
+  } else if (ext == ".csv") {
     image = readCsv(source.file);
     if (source.scale != 1 || source.offset != 0)
       for (float& v : image.celsius) v = float(double(v) * source.scale + source.offset);
@@ -205,7 +214,7 @@ ThermalImage readThermalImage(const ImageSource& source) {
     image = readRaster(source.file, source.scale, source.offset);
   } else {
     throw InputError(file + ": unsupported image format '" + source.file.extension().string() +
-                     "' (expected .png, .tif, .tiff or .csv)");
+                     "' (expected .png, .tif, .tiff, .csv, or a FLIR .jpg / .fff)");
   }
 
   double lo = std::numeric_limits<double>::infinity(), hi = -lo;

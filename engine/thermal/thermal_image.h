@@ -9,11 +9,14 @@
 // degC (scale and offset applied too, default 1 and 0); CSV: one image row per line, values in degC
 // separated by commas, semicolons or tabs (a non-numeric first line is taken as a header and
 // skipped; empty cells and "nan" are no data; with semicolons or tabs a ',' is a decimal comma;
-// scale and offset applied too). See docs/capture-format.md.
+// scale and offset applied too); FLIR radiometric JPEG (.jpg/.jpeg) and FFF (.fff) files, converted
+// by the camera's own calibration (thermal/flir.h; scale and offset not used). See
+// docs/capture-format.md.
 
 #include <cmath>
 #include <cstddef>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -27,10 +30,21 @@ struct ThermalImage {
   std::size_t invalidPixels() const;  ///< NaN count
 };
 
+/// Per-view overrides of the scene parameters a FLIR camera stored (capture.json's `emissivity`,
+/// `distance_mm`, `reflected_celsius`). Skin's clinical emissivity is 0.98; many cameras keep 0.95.
+struct RadiometricOverrides {
+  std::optional<double> emissivity{};
+  std::optional<double> distance_mm{};
+  std::optional<double> reflected_celsius{};
+  bool any() const { return emissivity || distance_mm || reflected_celsius; }
+};
+
 struct ImageSource {
   std::filesystem::path file;
   double scale = 1.0;   ///< degC per raw unit (integer images); also applied to float images
   double offset = 0.0;  ///< degC added after scaling (e.g. -273.15 for images in kelvin)
+  /// FLIR radiometric files only (scale and offset do not apply to them): thermal/flir.h.
+  RadiometricOverrides radiometric{};
 };
 
 /// Throws InputError naming the file: missing, unreadable, not an image/CSV, colour (3-channel)

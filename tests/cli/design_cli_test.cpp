@@ -120,6 +120,29 @@ TEST(CliDesign, forearm_sample_gives_two_closed_halves_a_3mf_and_better_than_bot
   EXPECT_TRUE(p.face_properties.count("cell"));
   EXPECT_TRUE(fs::exists(out / "stress.vdb"));
   EXPECT_TRUE(fs::exists(out / "solid.ply"));
+
+  // The skin under the cast (issue 29): theta on the scan for both casts, the figures and the
+  // histograms; the optimized cast keeps the sensitive half cooler than the uniform one.
+  const mesh::TriangleMesh s = mesh::readMesh(out / "surface.ply");
+  for (const char* key : {"theta", "theta_uniform", "sensation", "sensation_uniform", "covered_fraction", "covered_fraction_uniform"})
+    EXPECT_TRUE(s.vertex_properties.count(key)) << key;
+  const auto& theta = s.vertex_properties.at("theta");
+  const auto& T = s.vertex_properties.at("T");
+  const auto& tau = s.vertex_properties.at("tau");
+  for (std::size_t i = 0; i < theta.size(); i += 101) {
+    ASSERT_GE(theta[i], tau[i] - 1e-6);
+    ASSERT_LE(theta[i], std::max(T[i], tau[i]) + 1e-6);
+  }
+  const auto& c = m["comfort"];
+  EXPECT_EQ(c["conduction_length_mm"], 5.0);
+  for (const char* cast : {"optimized", "uniform"})
+    for (const char* part : {"sensitive", "all"})
+      for (const char* key : {"mean", "p95", "above_1c_fraction"}) EXPECT_TRUE(c[cast][part].contains(key)) << cast << part << key;
+  EXPECT_LT(c["optimized"]["sensitive"]["p95"].get<double>(), c["uniform"]["sensitive"]["p95"].get<double>());
+  EXPECT_GT(c["optimized"]["sensitive"]["mean"].get<double>(), c["optimized"]["all"]["mean"].get<double>() - 1e-9)
+      << "the sensitive skin is the skin that warms most";
+  const std::string png = readFile(out / "comfort_histogram.png");
+  EXPECT_EQ(png.substr(1, 3), "PNG");
 }
 
 TEST(CliDesign, bad_job_fields_are_rejected_before_any_work_naming_the_field) {

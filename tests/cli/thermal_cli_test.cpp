@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -170,4 +171,44 @@ TEST(CliThermal, sample_thermal_into_a_file_path_fails_before_writing_anything) 
   EXPECT_EQ(r.exit_code, 2) << r.output;
   EXPECT_NE(r.output.find("occupied"), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(dir / "arm.ply"));
+}
+
+// castforge thermal-info on the shared FLIR frame: the figures exiftool reads, one line and exit 2
+// for a file that is not radiometric.
+TEST(CliThermal, thermal_info_prints_a_flir_files_calibration_and_temperatures) {
+  const auto dir = castforge::test::sharedDataDir();
+  if (!dir || !fs::exists(*dir / "flir" / "frame_000000.fff")) GTEST_SKIP() << "../shared/data/flir is absent; skipping";
+  const std::string frame = (*dir / "flir" / "frame_000000.fff").string();
+  const auto r = runCommand(exe() + " thermal-info " + frame + " --json 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json j = nlohmann::json::parse(r.output);
+  EXPECT_EQ(j["width"], 640);
+  EXPECT_EQ(j["height"], 512);
+  EXPECT_EQ(j["raw"]["median"], 2681);
+  EXPECT_EQ(j["raw"]["range"], 116);
+  EXPECT_EQ(j["constants"]["planck_r1"], 364058);
+  EXPECT_EQ(j["constants"]["planck_o"], -228);
+  EXPECT_NEAR(j["constants"]["emissivity"].get<double>(), 0.94, 1e-3);
+  EXPECT_NEAR(j["constants"]["object_distance_m"].get<double>(), 50, 1e-9);
+  EXPECT_NEAR(j["constants"]["relative_humidity"].get<double>(), 0.3, 1e-6);
+  for (const char* key : {"planck_r2", "planck_b", "planck_f", "reflected_celsius", "atmospheric_celsius"})
+    EXPECT_TRUE(j["constants"].contains(key)) << key;
+  const double lo = j["celsius"]["min"], mean = j["celsius"]["mean"], hi = j["celsius"]["max"];
+  EXPECT_LT(lo, mean);
+  EXPECT_LT(mean, hi);
+  EXPECT_GT(lo, 0);  // an outdoor scene at about 12 degC
+  EXPECT_LT(hi, 20);
+  // The skin's emissivity given on the command line replaces the camera's.
+  const auto e = runCommand(exe() + " thermal-info " + frame + " --json --emissivity 0.98 2>&1");
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  EXPECT_NEAR(nlohmann::json::parse(e.output)["constants"]["emissivity"].get<double>(), 0.98, 1e-12);
+  const auto text = runCommand(exe() + " thermal-info " + frame + " 2>&1");
+  EXPECT_NE(text.output.find("camera median 2681, range 116"), std::string::npos) << text.output;
+
+  const fs::path bad = scratchDir("cli_thermal_info_bad") / "photo.jpg";
+  std::ofstream(bad, std::ios::binary) << std::string("\xff\xd8\xff\xd9", 4);
+  const auto b = runCommand(exe() + " thermal-info " + bad.string() + " 2>&1");
+  EXPECT_EQ(b.exit_code, 2) << b.output;
+  EXPECT_NE(b.output.find("photo.jpg: a JPEG without APP1 \"FLIR\" segments"), std::string::npos) << b.output;
+  EXPECT_EQ(std::count(b.output.begin(), b.output.end(), '\n'), 1) << b.output;
 }

@@ -20,7 +20,8 @@ that of the same solid in one piece, and the time. --design-args: more flags for
 keeps 1 mm: the 330 mm leg at 1 mm is an ordinary case). --check: exit 1 unless
 every row closes: exit 0, both halves closed and manifold, at least 2 pins per seam, a strap slot at
 each end of each seam on each half; and that the FEA analysed the assembly with every pin joined and
-found it less stiff than the one-piece solid.
+found it less stiff than the one-piece solid; and that under the optimized cast the sensitive half of the
+skin is cooler than under the uniform one (p95 of theta - tau, issue 29).
 """
 import argparse, json, os, subprocess, sys, tempfile, time
 
@@ -106,6 +107,9 @@ def run_row(exe, label, kind, what, seed, size, scratch, reduced, extra):
         "one_piece_stiffness": opt.get("one_piece", {}).get("stiffness_n_per_mm"),
         "bosses": halves.get("pin_bosses", {}).get("max_thickness_mm", 0),
         "total_s": m["timings_s"]["total"],
+        # p95 of theta - tau on the sensitive half under the optimized and the uniform cast (issue 29)
+        "comfort_p95": [m["comfort"]["optimized"]["sensitive"]["p95"],
+                        None if not m["comfort"]["uniform"] else m["comfort"]["uniform"]["sensitive"]["p95"]],
     })
     return row
 
@@ -119,16 +123,22 @@ def assembly_analysed(row):
             row["one_piece_stiffness"] is not None and row["stiffness"] < row["one_piece_stiffness"])
 
 
+def cooler(row):
+    """The optimized cast keeps the sensitive skin cooler than the uniform one (p95 of theta - tau)."""
+    opt, uni = row["comfort_p95"]
+    return uni is None or opt < uni
+
+
 def table(results):
     lines = ["| input | exit | halves closed, manifold | pins per seam | strap slots A / B (every end of every seam) | "
              "baseline coverage diff | E_T optimized / uniform | peak / sigma_bar, MPa (assembly) | "
              "stiffness N/mm, assembly / one piece | "
-             "FEA runs | pin bosses, mm | time, s | closes |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "FEA runs | pin bosses, mm | p95 theta - tau sensitive, degC, optimized / uniform | time, s | closes |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in results:
         if row["exit"] != 0:
             msg = row["stderr"].strip().splitlines()[-1] if row["stderr"].strip() else ""
-            lines.append(f"| {row['label']} | {row['exit']} | | | | | | | | | | {row['seconds']:.1f} | no: {msg} |")
+            lines.append(f"| {row['label']} | {row['exit']} | | | | | | | | | | | {row['seconds']:.1f} | no: {msg} |")
             continue
         cov = "none" if row["coverage_diff"] is None else f"{100 * row['coverage_diff']:.2f} %"
         e_t = " / ".join("-" if v is None else f"{v:.0f}" for v in row["E_T"])
@@ -137,7 +147,8 @@ def table(results):
             f"{row['slots'][0]} / {row['slots'][1]} ({'yes' if row['every_slot_place'] else 'no'}) | {cov} | {e_t} | "
             f"{row['peak']:.2f} / {row['sigma_bar']:.2f} | {row['stiffness']:.0f} / {row['one_piece_stiffness'] or 0:.0f} | "
             f"{row['fea_runs']} | "
-            f"{row['bosses']:.2f} | {row['total_s']:.1f} | {'yes' if closes(row) else 'NO'} |")
+            f"{row['bosses']:.2f} | {' / '.join('-' if v is None else f'{v:.2f}' for v in row['comfort_p95'])} | "
+            f"{row['total_s']:.1f} | {'yes' if closes(row) else 'NO'} |")
     return "\n".join(lines)
 
 
@@ -167,6 +178,11 @@ def main():
         bad = [r["label"] for r in results if not closes(r)]
         if bad:
             print("these casts do not close: " + ", ".join(bad), file=sys.stderr)
+            return 1
+        bad = [r["label"] for r in results if not cooler(r)]
+        if bad:
+            print("under these optimized casts the sensitive skin is not cooler (p95 of theta - tau) than under the uniform one: " +
+                  ", ".join(bad), file=sys.stderr)
             return 1
         bad = [r["label"] for r in results if not assembly_analysed(r)]
         if bad:

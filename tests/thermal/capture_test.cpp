@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "mesh/mesh_test_meshes.h"
 #include "support/test_support.h"
+#include "thermal/flir.h"
 
 namespace castforge::thermal {
 namespace {
@@ -286,6 +287,47 @@ TEST_F(CaptureTest, UnreadableFilesAreInputErrors) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("capture.json: rig: limb axis"), std::string::npos) << e.what();
   }
+}
+
+
+// A FLIR radiometric file as a view's image: no scale or offset, the camera's calibration converts
+// it, and the view may override emissivity, distance and reflected temperature.
+TEST_F(CaptureTest, AViewMayNameAFlirFileWithItsSceneOverrides) {
+  FlirConstants c;  // the Duo Pro R's calibration (../shared/data/flir/frame_000000.txt)
+  c.planck_r1 = 364058, c.planck_r2 = 1, c.planck_b = 1428, c.planck_f = 1, c.planck_o = -228;
+  c.emissivity = 0.95, c.object_distance_m = 1, c.reflected_celsius = 20, c.atmospheric_celsius = 20, c.ir_window_celsius = 20;
+  c.ir_window_transmission = 1, c.relative_humidity = 0.5;
+  c.atmospheric_alpha1 = 0.006569, c.atmospheric_alpha2 = 0.01262, c.atmospheric_beta1 = -0.002276, c.atmospheric_beta2 = -0.00667;
+  c.atmospheric_x = 1.9;
+  c.camera_range_min_celsius = -25, c.camera_range_max_celsius = 135;
+  // The skin field T_front as the camera would record it at emissivity 0.98 and 0.5 m.
+  FlirConstants scene = c;
+  scene.emissivity = 0.98, scene.object_distance_m = 0.5, scene.reflected_celsius = 23;
+  const RadiometricModel model(scene, "scene");
+  FlirRawImage raw{.width = 64, .height = 48, .values = {}, .encoding = "raw16", .byte_swapped = false};
+  for (float t : T_front.celsius) raw.values.push_back(uint16_t(std::lround(model.raw(t))));
+  {
+    std::ofstream(dir / "T_front.fff", std::ios::binary) << encodeFff(raw, c, 24.0);
+  }
+  json j = base;
+  j["T"]["views"][0] = {{"name", "front"}, {"image", "T_front.fff"}, {"camera", "T_front.yml"},
+                        {"emissivity", 0.98}, {"distance_mm", 500}, {"reflected_celsius", 23}};
+  const Capture capture = loadCapture(write(j), tube);
+  const ThermalImage expected = flirCelsius(readFlirFile(dir / "T_front.fff"), {0.98, 500.0, 23.0});
+  expectSameImage(capture.T[0].image, expected, 0);
+  expectSameImage(capture.T[0].image, T_front, 0.1);  // a raw count is ~0.05 degC here
+
+  json scaled = j;
+  scaled["T"]["views"][0]["scale"] = 0.01;
+  EXPECT_NE(errorOf(scaled).find("T.views[0].scale = 0.01 does not apply to the FLIR radiometric file T_front.fff"), std::string::npos)
+      << errorOf(scaled);
+  json png_emissivity = base;
+  png_emissivity["T"]["views"][0]["emissivity"] = 0.98;
+  EXPECT_NE(errorOf(png_emissivity).find("T.views[0].emissivity = 0.98 applies to FLIR radiometric files only"), std::string::npos)
+      << errorOf(png_emissivity);
+  json bad_emissivity = j;
+  bad_emissivity["T"]["views"][0]["emissivity"] = 1.5;
+  EXPECT_NE(errorOf(bad_emissivity).find("T.views[0].emissivity = 1.5 must be in [0, 1]"), std::string::npos) << errorOf(bad_emissivity);
 }
 
 }  // namespace

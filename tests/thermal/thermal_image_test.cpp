@@ -244,8 +244,12 @@ TEST(ThermalImage, EightBitGreyIsReadAndColourIsRefused) {
 TEST(ThermalImage, ReadRefusesMissingAndUnknownFiles) {
   const fs::path dir = test::scratchDir("thermal_image_missing");
   EXPECT_NE(errorOf({.file = dir / "none.png"}).find("none.png: image file does not exist"), std::string::npos);
+  writeBytes(dir / "t.bmp", "xx");
+  EXPECT_NE(errorOf({.file = dir / "t.bmp"}).find("unsupported image format '.bmp'"), std::string::npos);
+  // .jpg and .fff are FLIR radiometric files (thermal/flir.h).
   writeBytes(dir / "t.jpg", "xx");
-  EXPECT_NE(errorOf({.file = dir / "t.jpg"}).find("unsupported image format '.jpg'"), std::string::npos);
+  EXPECT_NE(errorOf({.file = dir / "t.jpg"}).find("t.jpg: not a FLIR FFF record nor a radiometric JPEG"), std::string::npos)
+      << errorOf({.file = dir / "t.jpg"});
   writeBytes(dir / "junk.png", "this is not a png");
   EXPECT_NE(errorOf({.file = dir / "junk.png"}).find("junk.png: not a readable PNG or TIFF image"), std::string::npos);
 }
