@@ -33,3 +33,6 @@ target_link_libraries(castforge_bench_inner_layer PRIVATE castforge_inner castfo
 # The design server (issue 19): one node's throughput with 1 and 2 workers.
 add_executable(castforge_bench_server server_bench.cpp)
 target_link_libraries(castforge_bench_server PRIVATE castforge_server)
+# Camera poses from the thermal images (issue 29): registration errors and time per view on the samples.
+add_executable(castforge_bench_capture_registration capture_registration_bench.cpp)
+target_link_libraries(castforge_bench_capture_registration PRIVATE castforge_thermal castforge_sample)

@@ -18,6 +18,8 @@ void addTrimCommand(CLI::App& app);
 void addThermalCommand(CLI::App& app);
 /// `castforge thermal-info FILE`: a FLIR radiometric file's calibration and temperatures.
 void addThermalInfoCommand(CLI::App& app);
+/// `castforge capture`: camera poses from the thermal images (thermal/camera_registration.h).
+void addCaptureCommand(CLI::App& app);
 void addPatternCommand(CLI::App& app);
 void addFeaCommand(CLI::App& app);
 void addDesignCommand(CLI::App& app);

@@ -40,6 +40,7 @@ int main(int argc, char** argv) {
   castforge::cli::addTrimCommand(app);
   castforge::cli::addThermalCommand(app);
   castforge::cli::addThermalInfoCommand(app);
+  castforge::cli::addCaptureCommand(app);
   castforge::cli::addPatternCommand(app);
   castforge::cli::addFeaCommand(app);
   castforge::cli::addDesignCommand(app);

@@ -185,7 +185,7 @@ void validateCamera(const Camera& camera, const std::string& context) {
   if (std::abs(det - 1) > 1e-6) fail("rotation_matrix has determinant " + formatNumber(det) + ", expected +1 (a reflection)");
 }
 
-Camera loadCamera(const std::filesystem::path& path) {
+Camera loadCamera(const std::filesystem::path& path, bool* has_pose) {
   const std::string file = path.string();
   const int format = storageFormat(path);
   std::error_code ec;
@@ -255,10 +255,18 @@ Camera loadCamera(const std::filesystem::path& path) {
     camera.intrinsics.width = readPositiveInt(fs, file, "image_width");
     camera.intrinsics.height = readPositiveInt(fs, file, "image_height");
 
-    const cv::FileNode rm = fs["rotation_matrix"], rv = fs["rotation_vector"];
+    const cv::FileNode rm = fs["rotation_matrix"], rv = fs["rotation_vector"], tn = fs["translation"];
     const bool has_matrix = !rm.empty() && !rm.isNone(), has_vector = !rv.empty() && !rv.isNone();
+    const bool has_translation = !tn.empty() && !tn.isNone();
     if (has_matrix && has_vector)
       throw InputError(file + ": both 'rotation_matrix' and 'rotation_vector' are given; give one");
+    if (has_pose) *has_pose = true;
+    if (has_pose && !has_matrix && !has_vector && !has_translation) {
+      // Intrinsics only: the pose is to be found from the image (thermal/camera_registration.h).
+      *has_pose = false;
+      validateCamera(camera, file);
+      return camera;
+    }
     if (!has_matrix && !has_vector)
       throw InputError(file + ": missing field 'rotation_matrix' (3x3) or 'rotation_vector' (3, Rodrigues)");
     if (has_matrix) {
@@ -305,6 +313,54 @@ void saveCamera(const std::filesystem::path& path, const Camera& camera) {
   writeFileAtomically(path, [&](std::ostream& os) { os << text; });
 }
 
+CameraIntrinsics intrinsicsFromFieldOfView(int width, int height, double fov_deg, const std::string& context) {
+  if (!(fov_deg > 1 && fov_deg < 179))
+    throw InputError(context + ": field of view " + formatNumber(fov_deg) + " deg is outside (1, 179): give a camera file with the intrinsics");
+  if (width <= 0 || height <= 0) throw InputError(context + ": image size " + std::to_string(width) + "x" + std::to_string(height));
+  CameraIntrinsics k;
+  k.width = width;
+  k.height = height;
+  k.fx = k.fy = 0.5 * width / std::tan(0.5 * fov_deg * std::acos(-1.0) / 180);
+  k.cx = 0.5 * (width - 1);
+  k.cy = 0.5 * (height - 1);
+  return k;
+}
+
+RigFrame rigFrame(const mesh::TriangleMesh& mesh) {
+  const mesh::LimbAxis axis = mesh::limbAxis(mesh);
+  RigFrame f;
+  f.point = axis.point;
+  f.direction = axis.direction;
+  f.min_projection = axis.min_projection;
+  f.max_projection = axis.max_projection;
+  const Eigen::Vector3d& d = axis.direction;
+  // Reference direction for angle 0: the world axis least aligned with the limb axis (ties go to x,
+  // then y), made perpendicular to it. For a limb along z this is +x, and angle 90 is +y.
+  int least = 0;
+  for (int i = 1; i < 3; ++i)
+    if (std::abs(d[i]) < std::abs(d[least]) - 1e-6) least = i;  // near-equal counts as a tie: rounding must not pick
+  const Eigen::Vector3d world_axis = Eigen::Vector3d::Unit(least);
+  f.e0 = (world_axis - world_axis.dot(d) * d).normalized();
+  f.e1 = d.cross(f.e0);
+  return f;
+}
+
+Eigen::Vector3d RigFrame::radial(double angle_deg) const {
+  const auto [c, s] = cosSinDegrees(angle_deg);
+  return c * e0 + s * e1;
+}
+
+Eigen::Matrix3d RigFrame::lookAtAxis(double angle_deg) const {
+  const Eigen::Vector3d z = -radial(angle_deg);  // optical axis towards the axis point
+  const Eigen::Vector3d y = -direction;          // image down = against the limb axis, so the limb runs vertically
+  const Eigen::Vector3d x = y.cross(z);          // right-handed camera frame, det R = +1
+  Eigen::Matrix3d r;
+  r.row(0) = x.transpose();
+  r.row(1) = y.transpose();
+  r.row(2) = z.transpose();
+  return r;
+}
+
 std::vector<Camera> rigCameras(const mesh::TriangleMesh& mesh, const RigOptions& options) {
   if (options.count < 1 || options.count > 8)
     throw InputError("rig: count = " + std::to_string(options.count) + " is outside 1 to 8");
@@ -315,35 +371,18 @@ std::vector<Camera> rigCameras(const mesh::TriangleMesh& mesh, const RigOptions&
   if (!std::isfinite(options.start_angle_deg))
     throw InputError("rig: start_angle_deg = " + formatNumber(options.start_angle_deg) + " is not finite");
 
-  const mesh::LimbAxis axis = mesh::limbAxis(mesh);
-  const Eigen::Vector3d& d = axis.direction;
-  const Eigen::Vector3d target =
-      axis.point + d * (axis.min_projection + options.height_fraction * (axis.max_projection - axis.min_projection));
-
-  // Reference direction for angle 0: the world axis least aligned with the limb axis (ties go to x,
-  // then y), made perpendicular to it. For a limb along z this is +x, and angle 90 is +y.
-  int least = 0;
-  for (int i = 1; i < 3; ++i)
-    if (std::abs(d[i]) < std::abs(d[least]) - 1e-6) least = i;  // near-equal counts as a tie: rounding must not pick
-  const Eigen::Vector3d world_axis = Eigen::Vector3d::Unit(least);
-  const Eigen::Vector3d e0 = (world_axis - world_axis.dot(d) * d).normalized();
-  const Eigen::Vector3d e1 = d.cross(e0);
+  const RigFrame frame = rigFrame(mesh);
+  const Eigen::Vector3d target = frame.target(options.height_fraction);
 
   std::vector<Camera> cameras;
   cameras.reserve(std::size_t(options.count));
   for (int i = 0; i < options.count; ++i) {
-    const auto [c, s] = cosSinDegrees(options.start_angle_deg + 360.0 * i / options.count);
-    const Eigen::Vector3d radial = c * e0 + s * e1;
-    const Eigen::Vector3d center = target + options.distance_mm * radial;
-    const Eigen::Vector3d z = -radial;     // optical axis towards the axis point
-    const Eigen::Vector3d y = -d;          // image down = against the limb axis, so the limb runs vertically
-    const Eigen::Vector3d x = y.cross(z);  // right-handed camera frame, det R = +1
+    const double angle = options.start_angle_deg + 360.0 * i / options.count;
+    const Eigen::Vector3d center = target + options.distance_mm * frame.radial(angle);
     Camera cam;
     cam.name = "rig_" + std::to_string(i);
     cam.intrinsics = options.intrinsics;
-    cam.rotation.row(0) = x.transpose();
-    cam.rotation.row(1) = y.transpose();
-    cam.rotation.row(2) = z.transpose();
+    cam.rotation = frame.lookAtAxis(angle);
     cam.translation = -cam.rotation * center;
     validateCamera(cam, "rig camera " + std::to_string(i));
     cameras.push_back(std::move(cam));

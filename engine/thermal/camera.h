@@ -45,8 +45,14 @@ struct Camera {
 /// `distortion_coefficients` (4, 5 or more values; only k1 k2 p1 p2 k3 are used, more non-zero ones
 /// are an error), `image_width`, `image_height`, and the pose as `rotation_matrix` (3x3) or
 /// `rotation_vector` (Rodrigues, 3), plus `translation` (3, mm). Throws InputError naming the file
-/// and the missing or invalid field.
-Camera loadCamera(const std::filesystem::path& path);
+/// and the missing or invalid field. With `has_pose`, a file without any of rotation_matrix,
+/// rotation_vector and translation is accepted as intrinsics only (*has_pose = false, identity pose).
+Camera loadCamera(const std::filesystem::path& path, bool* has_pose = nullptr);
+
+/// The intrinsics of an ideal pinhole of `width` x `height` pixels whose horizontal field of view is
+/// `horizontal_fov_deg` (a FLIR file's FieldOfView): fx = fy = (width / 2) / tan(fov / 2), the
+/// principal point at the image centre. InputError for a field of view outside (1, 179) degrees.
+CameraIntrinsics intrinsicsFromFieldOfView(int width, int height, double horizontal_fov_deg, const std::string& context);
 /// Writes the same fields (rotation as rotation_matrix) through writeFileAtomically.
 void saveCamera(const std::filesystem::path& path, const Camera& camera);
 /// Throws InputError (prefixed by `context`) unless the focal lengths are finite and positive, the
@@ -72,5 +78,23 @@ struct RigOptions {
   CameraIntrinsics intrinsics{.fx = 600, .fy = 600, .cx = 319.5, .cy = 239.5, .distortion = {}, .width = 640, .height = 480};
 };
 std::vector<Camera> rigCameras(const mesh::TriangleMesh& mesh, const RigOptions& options);
+
+/// The frame the rig's convention places cameras in: the limb axis (mesh::limbAxis) and angle 0's
+/// reference direction e0 (see rigCameras), e1 = axis x e0 (angle 90). Shared by rigCameras and the
+/// pose search of thermal/camera_registration.h.
+struct RigFrame {
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();       ///< on the axis
+  Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();  ///< the limb axis, unit
+  Eigen::Vector3d e0 = Eigen::Vector3d::UnitX(), e1 = Eigen::Vector3d::UnitY();
+  double min_projection = 0, max_projection = 0;         ///< the vertices' extent along the axis from `point`, mm
+  /// The axis point at `height_fraction` of the extent (0 = lower end).
+  Eigen::Vector3d target(double height_fraction) const {
+    return point + direction * (min_projection + height_fraction * (max_projection - min_projection));
+  }
+  Eigen::Vector3d radial(double angle_deg) const;
+  /// The rig's camera orientation at `angle_deg`: optical axis towards the axis, image down = -axis.
+  Eigen::Matrix3d lookAtAxis(double angle_deg) const;
+};
+RigFrame rigFrame(const mesh::TriangleMesh& mesh);
 
 }  // namespace castforge::thermal

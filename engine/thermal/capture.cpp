@@ -114,6 +114,19 @@ class CaptureReader {
     rig_ = options;
   }
 
+  PoseHint readHint(JsonFields& v) {
+    JsonFields h = *v.object("hint");
+    h.allow({"angle_deg", "distance_mm", "height_fraction"});
+    h.finish();
+    PoseHint hint;
+    h.required("angle_deg", "the view's angle around the limb in the rig's convention");
+    h.number("angle_deg", hint.angle_deg);
+    h.required("distance_mm", "roughly how far the camera was from the limb axis");
+    h.positive("distance_mm", hint.distance_mm);
+    h.numberIn("height_fraction", hint.height_fraction, 0, 1);
+    return hint;
+  }
+
   const std::vector<Camera>& rigCamerasOnce() {
     if (!rig_cameras_) {
       try {
@@ -145,7 +158,7 @@ class CaptureReader {
     for (std::size_t i = 0; i < views.size(); ++i) {
       JsonFields v = block.element(views, "views", i);
       const std::string& vpath = v.path();
-      v.allow({"name", "image", "camera", "rig_index", "scale", "offset", "emissivity", "distance_mm", "reflected_celsius"});
+      v.allow({"name", "image", "camera", "rig_index", "hint", "scale", "offset", "emissivity", "distance_mm", "reflected_celsius"});
       v.finish();
       std::string name, image_file;
       v.required("name", "the view's name");
@@ -156,22 +169,29 @@ class CaptureReader {
         v.fail(v.name("name"), json(name), "is a duplicate view name (also " + block.name("views") + "[" + std::to_string(it->second) + "])");
       v.required("image", "the image file");
       v.nonEmptyString("image", image_file);
-      const bool has_camera = v.has("camera"), has_rig = v.has("rig_index");
-      if (has_camera == has_rig)
-        v.fail(vpath, has_camera ? "gives both 'camera' and 'rig_index' (give one)" : "needs 'camera' (a camera file) or 'rig_index'");
+      const bool has_camera = v.has("camera"), has_rig = v.has("rig_index"), has_hint = v.has("hint");
+      if (has_camera && has_rig) v.fail(vpath, "gives both 'camera' and 'rig_index' (give one)");
+      if (has_rig && has_hint) v.fail(vpath, "gives both 'rig_index' and 'hint' (a rig camera's pose is known)");
+      if (!has_camera && !has_rig && !has_hint)
+        v.fail(vpath, "needs 'camera' (a camera file), 'rig_index', or a 'hint' to find its pose from the image");
 
       ThermalView view;
       view.name = key + "/" + name;
+      if (has_hint) view.hint = readHint(v);
       std::string camera_label;
       if (has_camera) {
         std::string camera_file;
         v.nonEmptyString("camera", camera_file);
+        bool has_pose = true;
         try {
-          view.camera = loadCamera(folder_ / camera_file);
+          view.camera = loadCamera(folder_ / camera_file, has_hint ? &has_pose : nullptr);
         } catch (const InputError& e) {
           v.fail(v.name("camera"), std::string("cannot be read: ") + e.what());
         }
+        view.posed = has_pose;
         camera_label = "camera " + camera_file;
+      } else if (has_hint) {
+        view.posed = false;  // intrinsics from the FLIR file's field of view, below
       } else {
         if (!rig_) v.fail(v.name("rig_index"), *v.value("rig_index"), "is given but the file has no 'rig' block");
         int index = 0;
@@ -218,6 +238,20 @@ class CaptureReader {
         view.image = readThermalImage(source);
       } catch (const InputError& e) {
         v.fail(v.name("image"), std::string("cannot be read: ") + e.what());
+      }
+      view.source = source;
+      if (!has_camera && has_hint) {
+        // No camera file: a FLIR file's own field of view gives an ideal pinhole.
+        if (!flir)
+          v.fail(vpath, "has a hint but no 'camera' (its intrinsics): only a FLIR file records its field of view; give a camera file");
+        try {
+          view.camera.name = name;
+          view.camera.intrinsics = intrinsicsFromFieldOfView(view.image.width, view.image.height,
+                                                             readFlirFile(source.file).field_of_view_deg, image_file);
+        } catch (const InputError& e) {
+          v.fail(v.name("image"), e.what());
+        }
+        camera_label = "the field of view of " + image_file;
       }
       const auto& in = view.camera.intrinsics;
       if (view.image.width != in.width || view.image.height != in.height)

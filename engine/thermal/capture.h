@@ -17,10 +17,25 @@
 
 namespace castforge::thermal {
 
+/// Where a person roughly took a view, in the rig's convention (rigCameras): the angle around the
+/// limb axis, the distance from it, and the height along it. capture.json's `"hint"`.
+struct PoseHint {
+  double angle_deg = 0;
+  double distance_mm = 500;
+  double height_fraction = 0.5;
+};
+
 struct ThermalView {
   std::string name;      ///< e.g. "T/front"
-  Camera camera;
+  Camera camera;         ///< the pose is meaningful only when `posed`
   ThermalImage image;    ///< its size equals the camera's image size
+  /// false: the camera file held only intrinsics (or the FLIR file's field of view gave them) and the
+  /// pose is to be found from the image (thermal/camera_registration.h) starting from `hint`.
+  bool posed = true;
+  std::optional<PoseHint> hint;
+  /// Where the image came from (empty for synthetic views): the file, its scale and offset or FLIR
+  /// overrides, so that a registered capture can refer to the same file.
+  ImageSource source;
 };
 
 struct Capture {

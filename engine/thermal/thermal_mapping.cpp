@@ -178,6 +178,11 @@ std::vector<double> harmonicFill(const mesh::TriangleMesh& mesh, std::vector<dou
 }
 
 MappingResult mapCapture(const mesh::TriangleMesh& mesh, const Capture& capture, const MappingOptions& options) {
+  for (const auto* set : {&capture.T, &capture.tau})
+    for (const ThermalView& view : *set)
+      if (!view.posed)
+        throw InputError("view " + view.name + " has no camera pose (only intrinsics and a hint): find it first with castforge capture "
+                         "(thermal/camera_registration.h)");
   if (mesh.empty()) throw InputError("thermal mapping: the mesh has no triangles");
   if (capture.T.empty() || capture.tau.empty()) throw InputError("thermal mapping: the capture needs at least one T and one tau view");
   MappingResult result;

@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -211,4 +213,62 @@ TEST(CliThermal, thermal_info_prints_a_flir_files_calibration_and_temperatures) 
   EXPECT_EQ(b.exit_code, 2) << b.output;
   EXPECT_NE(b.output.find("photo.jpg: a JPEG without APP1 \"FLIR\" segments"), std::string::npos) << b.output;
   EXPECT_EQ(std::count(b.output.begin(), b.output.end(), '\n'), 1) << b.output;
+}
+
+// castforge capture on a synthetic capture whose cameras hold only intrinsics and whose views carry
+// rough hints: the poses found, overlays and registration.json written, and castforge thermal maps
+// the result as it maps the known-pose capture.
+TEST(CliThermal, capture_finds_the_poses_of_hinted_views_and_thermal_maps_the_result) {
+  const fs::path dir = scratchDir("cli_capture_hints");
+  const fs::path cap = captureDir() / "cap" / "capture";
+  nlohmann::json j = nlohmann::json::parse(slurp(cap / "capture.json"));
+  const double hint_errors[4][2] = {{12, 60}, {-15, -70}, {8, 40}, {-18, 75}};
+  for (const char* set : {"T", "tau"}) {
+    auto& views = j[set]["views"];
+    views.erase(views.begin() + 2, views.end());  // two views per set keep the test short
+    for (std::size_t i = 0; i < views.size(); ++i) {
+      const castforge::thermal::Camera known = castforge::thermal::loadCamera(cap / views[i]["camera"].get<std::string>());
+      // The camera file's intrinsics only, and a hint off by the amounts above.
+      std::string text = slurp(cap / views[i]["camera"].get<std::string>());
+      text = text.substr(0, text.find("rotation_matrix"));
+      const std::string name = std::string("intrinsics_") + set + std::to_string(i) + ".yml";
+      std::ofstream(dir / name) << text;
+      views[i]["camera"] = (dir / name).string();
+      views[i]["image"] = (cap / views[i]["image"].get<std::string>()).string();
+      const Eigen::Vector3d c = known.center();
+      const double angle = std::atan2(c.y(), c.x()) * 180 / M_PI;  // the forearm sample lies along z
+      views[i]["hint"] = {{"angle_deg", angle + hint_errors[i][0]}, {"distance_mm", std::hypot(c.x(), c.y()) + hint_errors[i][1]}};
+    }
+  }
+  std::ofstream(dir / "unposed.json") << j.dump(2);
+  const std::string scan = (captureDir() / "arm.ply").string();
+  const auto r = runCommand(exe() + " capture --scan " + scan + " --capture " + (dir / "unposed.json").string() + " -o " +
+                            (dir / "posed").string() + " --json 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  for (const char* f : {"capture.json", "registration.json", "overlays/T_view0.png", "overlays/tau_view1.png", "T_view0.yml", "T_view0.png"})
+    EXPECT_TRUE(fs::exists(dir / "posed" / f)) << f;
+  const nlohmann::json reg = nlohmann::json::parse(slurp(dir / "posed" / "registration.json"));
+  ASSERT_EQ(reg["views"].size(), 4u);
+  for (const auto& v : reg["views"]) {
+    EXPECT_TRUE(v["registered"].get<bool>());
+    EXPECT_GT(v["iou"].get<double>(), 0.98) << v.dump();
+    EXPECT_LT(v["seconds"].get<double>(), 10.0);
+  }
+  // Each found camera within 3 degrees and 15 mm of the known one.
+  for (const char* set : {"T", "tau"})
+    for (int i = 0; i < 2; ++i) {
+      const auto known = castforge::thermal::loadCamera(cap / (std::string(set) + "_view" + std::to_string(i) + ".yml"));
+      const auto found = castforge::thermal::loadCamera(dir / "posed" / (std::string(set) + "_view" + std::to_string(i) + ".yml"));
+      const Eigen::AngleAxisd relative(found.rotation * known.rotation.transpose());
+      EXPECT_LT(relative.angle() * 180 / M_PI, 3.0) << set << i;
+      EXPECT_LT((found.center() - known.center()).norm(), 15.0) << set << i;
+    }
+  // castforge thermal reads the registered capture; the unposed one is refused naming the view.
+  const auto t = runCommand(exe() + " thermal " + scan + " --capture " + (dir / "posed" / "capture.json").string() + " -o " +
+                            (dir / "thermal").string() + " --no-previews 2>&1");
+  EXPECT_EQ(t.exit_code, 0) << t.output;
+  const auto u = runCommand(exe() + " thermal " + scan + " --capture " + (dir / "unposed.json").string() + " -o " +
+                            (dir / "thermal2").string() + " 2>&1");
+  EXPECT_EQ(u.exit_code, 2) << u.output;
+  EXPECT_NE(u.output.find("view T/view0 has no camera pose"), std::string::npos) << u.output;
 }
