@@ -15,7 +15,7 @@ namespace castforge::cli {
 namespace {
 
 struct CaptureArgs {
-  std::string scan, capture, output, units = "auto", intrinsics;
+  std::string scan, capture, output, units = "auto", intrinsics, body_part;
   std::vector<std::string> T, tau;
   double distance_mm = 500, height_fraction = 0.5, start_angle_deg = 0;
   std::optional<double> emissivity;
@@ -38,6 +38,7 @@ void runCapture(const CaptureArgs& a) {
     o.radiometric.emissivity = a.emissivity;
     capture = thermal::captureFromImages({a.T.begin(), a.T.end()}, {a.tau.begin(), a.tau.end()}, o);
   }
+  if (!a.body_part.empty()) capture.body_part = a.body_part;
   const thermal::Capture original = capture;
   thermal::RegistrationOptions ro;
   ro.estimate_focal = a.estimate_focal;
@@ -94,6 +95,7 @@ void addCaptureCommand(CLI::App& app) {
   cmd->add_option("--start-angle-deg", a->start_angle_deg, "With --T/--tau: the first view's hint angle in the rig's convention")->capture_default_str();
   cmd->add_option("--intrinsics", a->intrinsics, "With --T/--tau: a camera file with the intrinsics of every view (default: each FLIR file's field of view)");
   cmd->add_option("--emissivity", a->emissivity, "With --T/--tau: the skin's emissivity for every FLIR file (clinical: 0.98)");
+  cmd->add_option("--body-part", a->body_part, "The body part written into capture.json (forearm, lower-leg, neck, wrist)");
   cmd->add_flag("--estimate-focal", a->estimate_focal, "Fit the focal length too (an uncalibrated camera)");
   cmd->add_flag("--no-temperature-refinement", a->no_temperature, "Silhouettes only: do not turn overlapping views to agree in temperature");
   cmd->add_flag("--json", a->json, "Print the registration as JSON");

@@ -78,7 +78,7 @@ if(CASTFORGE_BUILD_VIEWER)
 endif()
 
 # Issue 16's robustness matrix at reduced size (about 20k triangles, 200 cells, 2 mm FEA voxels):
-# castforge design on the three samples at seeds 0, 1 and 2, the real scans in ../shared/data (skipped
+# castforge design on the three samples at seeds 0 and 1 (seed 2 in the full table), the real scans in ../shared/data (skipped
 # with a message when absent) and a scan in metres; fails unless every cast closes (both halves closed
 # and manifold in one piece, at least 2 pins per seam, a strap slot at each end of each seam on each
 # half). The full-size table is docs/robustness.md (the same script without --reduced).

@@ -577,13 +577,22 @@ std::string encodeFff(const FlirRawImage& raw, const FlirConstants& c, double fi
   put16(info, 0x338, median, rec);
   put16(info, 0x33c, uint16_t(*hi - *lo), rec);
 
+  std::string visible_record;
+  if (!options.visible_image.empty()) {
+    visible_record.assign(kRecordHeaderBytes, '\0');
+    put16(visible_record, 0, 2, rec);
+    put16(visible_record, 2, uint16_t(options.visible_width), rec);
+    put16(visible_record, 4, uint16_t(options.visible_height), rec);
+    visible_record += options.visible_image;
+  }
+  const uint32_t entries = visible_record.empty() ? 2 : 3;
   const Order file = Order::Big;
-  std::string out(kHeaderBytes + 2 * kEntryBytes, '\0');
+  std::string out(kHeaderBytes + entries * kEntryBytes, '\0');
   std::memcpy(out.data(), "FFF\0castforge", 13);
   put32(out, 0x14, 100, file);
   put32(out, 0x18, uint32_t(kHeaderBytes), file);
-  put32(out, 0x1c, 2, file);
-  const std::size_t raw_at = out.size(), info_at = raw_at + raw_record.size();
+  put32(out, 0x1c, entries, file);
+  const std::size_t raw_at = out.size(), info_at = raw_at + raw_record.size(), visible_at = info_at + info.size();
   auto entry = [&](std::size_t e, uint16_t type, std::size_t at, std::size_t length) {
     put16(out, e, type, file);
     put16(out, e + 2, type == kRawData ? 2 : 1, file);
@@ -594,8 +603,10 @@ std::string encodeFff(const FlirRawImage& raw, const FlirConstants& c, double fi
   };
   entry(kHeaderBytes, kRawData, raw_at, raw_record.size());
   entry(kHeaderBytes + kEntryBytes, kCameraInfo, info_at, info.size());
+  if (!visible_record.empty()) entry(kHeaderBytes + 2 * kEntryBytes, kEmbeddedImage, visible_at, visible_record.size());
   out += raw_record;
   out += info;
+  out += visible_record;
   return out;
 }
 

@@ -122,6 +122,8 @@ FlirStatistics flirStatistics(const FlirFile& file, const ThermalImage& celsius)
 struct FlirWriteOptions {
   bool png = false;
   std::string camera_model = "castforge synthetic";
+  std::string visible_image;  ///< an encoded JPEG or PNG stored as the embedded visible image (record 0x0e); empty: none
+  int visible_width = 0, visible_height = 0;
 };
 std::string encodeFff(const FlirRawImage& raw, const FlirConstants& constants, double field_of_view_deg,
                       const FlirWriteOptions& options = {});

@@ -13,6 +13,8 @@
 
 #include "mesh/mesh_io.h"
 #include "thermal/camera.h"
+#include "thermal/flir.h"
+#include "thermal/thermal_image.h"
 #include "support/test_support.h"
 
 using castforge::test::runCommand;
@@ -271,4 +273,63 @@ TEST(CliThermal, capture_finds_the_poses_of_hinted_views_and_thermal_maps_the_re
                             (dir / "thermal2").string() + " 2>&1");
   EXPECT_EQ(u.exit_code, 2) << u.output;
   EXPECT_NE(u.output.find("view T/view0 has no camera pose"), std::string::npos) << u.output;
+}
+
+// The clinic's path: a handheld FLIR camera's radiometric files (no camera files, no poses), given to
+// castforge capture as folders in order around the limb, with the skin's emissivity; castforge
+// thermal then maps the same temperatures as the known-pose capture.
+TEST(CliThermal, capture_from_folders_of_flir_files_maps_the_known_temperatures) {
+  namespace th = castforge::thermal;
+  const fs::path dir = scratchDir("cli_capture_flir");
+  const fs::path cap = captureDir() / "cap" / "capture";
+  const nlohmann::json j = nlohmann::json::parse(slurp(cap / "capture.json"));
+  th::FlirConstants c;  // the Duo Pro R's calibration, as the camera left it (emissivity 0.95)
+  c.planck_r1 = 364058, c.planck_r2 = 1, c.planck_b = 1428, c.planck_f = 1, c.planck_o = -228;
+  c.emissivity = 0.95, c.object_distance_m = 0.4, c.reflected_celsius = 24, c.atmospheric_celsius = 24, c.ir_window_celsius = 24;
+  c.ir_window_transmission = 1, c.relative_humidity = 0.4, c.atmospheric_x = 1.9;
+  c.atmospheric_alpha1 = 0.006569, c.atmospheric_alpha2 = 0.01262, c.atmospheric_beta1 = -0.002276, c.atmospheric_beta2 = -0.00667;
+  th::FlirConstants scene = c;  // what the skin really emits: emissivity 0.98
+  scene.emissivity = 0.98;
+  const th::RadiometricModel model(scene, "scene");
+  for (const char* set : {"T", "tau"}) {
+    fs::create_directories(dir / set);
+    for (int i : {0, 2}) {  // two views, opposite each other: hints 0 and 180 degrees in order
+      const auto& v = j[set]["views"][i];
+      const th::ThermalImage img = th::readThermalImage(
+          {.file = cap / v["image"].get<std::string>(), .scale = j[set]["scale"].get<double>(), .offset = j[set]["offset"].get<double>()});
+      th::FlirRawImage raw{.width = img.width, .height = img.height, .values = {}, .encoding = "raw16", .byte_swapped = false};
+      for (float t : img.celsius) raw.values.push_back(uint16_t(std::lround(model.raw(t))));
+      const double fov = 2 * std::atan(320.0 / 600.0) * 180 / M_PI;  // the synthetic rig's fx = 600 on 640 pixels
+      std::ofstream(dir / set / ("IR_" + std::to_string(i) + ".fff"), std::ios::binary) << th::encodeFff(raw, c, fov);
+    }
+  }
+  const std::string scan = (captureDir() / "arm.ply").string();
+  const auto r = runCommand(exe() + " capture --scan " + scan + " --T " + (dir / "T").string() + " --tau " + (dir / "tau").string() +
+                            " --distance-mm 450 --emissivity 0.98 --body-part forearm -o " + (dir / "posed").string() + " 2>&1");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json posed = nlohmann::json::parse(slurp(dir / "posed" / "capture.json"));
+  EXPECT_EQ(posed["T"]["views"][0]["image"], "T_view0.fff");
+  EXPECT_EQ(posed["T"]["views"][0]["emissivity"], 0.98);
+  // Mapped with the found poses and with the known ones (the same two views): the same temperatures.
+  nlohmann::json known = j;
+  for (const char* set : {"T", "tau"}) {
+    auto& views = known[set]["views"];
+    views = nlohmann::json::array({views[0], views[2]});
+    for (auto& v : views) {
+      v["image"] = (cap / v["image"].get<std::string>()).string();
+      v["camera"] = (cap / v["camera"].get<std::string>()).string();
+    }
+  }
+  std::ofstream(dir / "known.json") << known.dump(2);
+  const auto a = runCommand(exe() + " thermal " + scan + " --capture " + (dir / "known.json").string() + " -o " + (dir / "ta").string() +
+                            " --no-previews 2>&1");
+  const auto b = runCommand(exe() + " thermal " + scan + " --capture " + (dir / "posed" / "capture.json").string() + " -o " +
+                            (dir / "tb").string() + " --no-previews 2>&1");
+  ASSERT_EQ(a.exit_code, 0) << a.output;
+  ASSERT_EQ(b.exit_code, 0) << b.output;
+  const auto ma = nlohmann::json::parse(slurp(dir / "ta" / "metrics.json")), mb = nlohmann::json::parse(slurp(dir / "tb" / "metrics.json"));
+  for (const char* field : {"T_celsius", "tau_celsius"}) {
+    EXPECT_NEAR(ma["fields"][field]["mean_area_weighted"].get<double>(), mb["fields"][field]["mean_area_weighted"].get<double>(), 0.1) << field;
+    EXPECT_NEAR(ma["fields"][field]["max"].get<double>(), mb["fields"][field]["max"].get<double>(), 0.3) << field;
+  }
 }

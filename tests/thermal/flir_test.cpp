@@ -200,6 +200,19 @@ TEST(FlirFile, a_radiometric_jpeg_reassembles_its_app1_segments_in_order) {
   EXPECT_EQ(f.constants.planck_r1, direct.constants.planck_r1);
   EXPECT_EQ(f.raw_value_median, 2681);
 
+  // An embedded visible-light picture (record 0x0e) is kept with its size.
+  const std::string picture = smallJpeg();
+  const FlirFile with_visible = parseFlir(
+      wrapFffInJpeg(encodeFff(direct.raw, direct.constants, 45, {.png = false, .camera_model = "x", .visible_image = picture,
+                                                                 .visible_width = 32, .visible_height = 24}),
+                    smallJpeg()),
+      "visible.jpg");
+  EXPECT_EQ(with_visible.visible_image, picture);
+  EXPECT_EQ(with_visible.visible_width, 32);
+  EXPECT_EQ(with_visible.visible_height, 24);
+  EXPECT_EQ(with_visible.raw.values, direct.raw.values);
+  EXPECT_NEAR(with_visible.field_of_view_deg, 45, 1e-9);
+
   // Segments stored out of order are put back in order by their index.
   std::vector<std::string> segments;
   std::size_t pos = 2;
