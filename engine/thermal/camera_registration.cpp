@@ -351,6 +351,7 @@ void RegistrationOptions::validate() const {
   if (!(uncertainty_cost_px > 0)) throw InputError("registration.uncertainty_cost_px = " + formatNumber(uncertainty_cost_px) + " must be positive");
   if (!(uncertainty_range_deg > 0 && uncertainty_range_deg <= 90))
     throw InputError("registration.uncertainty_range_deg = " + formatNumber(uncertainty_range_deg) + " must be in (0, 90]");
+  if (!(min_coverage >= 0 && min_coverage <= 1)) throw InputError("registration.min_coverage = " + formatNumber(min_coverage) + " must be in [0, 1]");
   if (!(min_iou >= 0 && min_iou < 1)) throw InputError("registration.min_iou = " + formatNumber(min_iou) + " must be in [0, 1)");
   if (!(min_silhouette_fraction >= 0 && min_silhouette_fraction < 1))
     throw InputError("registration.min_silhouette_fraction = " + formatNumber(min_silhouette_fraction) + " must be in [0, 1)");
@@ -783,10 +784,23 @@ CaptureRegistration registerCapture(const mesh::TriangleMesh& scan, Capture& cap
       }
       result.views.push_back(std::move(regs[i]));
     }
-    if (kept.empty()) {
-      std::string names;
-      for (const auto& n : left_out) names += (names.empty() ? "" : ", ") + n;
-      throw InputError("no view of the set is left to map temperatures from: " + names + " do not show the limb");
+    std::string names;
+    for (const auto& n : left_out) names += (names.empty() ? "" : ", ") + n;
+    if (kept.empty()) throw InputError("no view of the set is left to map temperatures from: " + names + " do not show the limb");
+    if (!left_out.empty()) {
+      // What the views left see: the area share of the scan with some view's weight (as mapCapture counts it).
+      const std::vector<Eigen::Vector3f> normals = vertexNormals(scan);
+      const ViewAccumulation acc = projectViewsNative({scan, normals, kept}, ProjectionOptions{});
+      const std::vector<double> areas = vertexAreas(scan);
+      double seen = 0, total = 0;
+      for (std::size_t i = 0; i < areas.size(); ++i) {
+        total += areas[i];
+        if (acc.weight[i] >= 0.02f) seen += areas[i];
+      }
+      const double coverage = total > 0 ? seen / total : 0;
+      if (coverage < options.min_coverage)
+        throw InputError("the views left after " + names + " (which do not show the limb) see " + formatNumber(std::round(coverage * 1000) / 10) +
+                         " % of the scan, less than the " + formatNumber(options.min_coverage * 100) + " % a mapping needs: retake those views");
     }
     *set = std::move(kept);
   }

@@ -54,6 +54,7 @@ struct RegistrationOptions {
   double min_silhouette_fraction = 0.005;  ///< of the image's pixels: a smaller warm region shows no limb
   double min_iou = 0.6;                ///< a fit below it shows no limb (or the wrong body)
   double certain_iou = 0.97;           ///< a fit below it is flagged uncertain (something warm touches the limb)
+  double min_coverage = 0.6;           ///< when views are left out, the rest must see this area share of the scan
   bool estimate_focal = false;         ///< fit the focal length too (cameras without calibration)
   bool refine_with_temperature = true; ///< step 5
   Progress progress;
@@ -92,7 +93,8 @@ std::vector<uint8_t> limbSilhouette(const ThermalImage& image, double* threshold
 
 /// Registers every view of `capture` whose `hint` is set and whose pose is unknown (ThermalView::posed
 /// false), writing the found camera into the view. Views that show no limb are removed from their set
-/// and reported. Throws InputError naming the views when a set is left without any view.
+/// and reported. Throws InputError naming the views when a set is left without any view, or with views
+/// that together see less than min_coverage of the scan.
 CaptureRegistration registerCapture(const mesh::TriangleMesh& scan, Capture& capture, const RegistrationOptions& options = {});
 
 /// One view from its hint (for tests and tools); `posed` views are registered from their own pose
