@@ -50,23 +50,7 @@ int main(int argc, char** argv) {
         const double angle = std::atan2(radial.dot(frame.e1), radial.dot(frame.e0)) * 180 / 3.14159265358979323846;
         v.hint = thermal::PoseHint{angle + 20 * unit(rng), radial.norm() + 80 * unit(rng), 0.5};
         v.posed = false;
-        if (clutter) {
-          // A warm strip along the bottom edge (a table) and a hand-sized warm blob touching the limb.
-          auto& img = v.image;
-          auto at = [&](int x, int y) -> float& { return img.celsius[std::size_t(y) * std::size_t(img.width) + std::size_t(x)]; };
-          // The blob: a 35 px disc at 34 degC just touching the limb's right edge at mid-height.
-          const int row = img.height / 2;
-          int edge = 0;
-          for (int x = 0; x < img.width; ++x)
-            if (at(x, row) > 28) edge = x;
-          const int cx = std::min(img.width - 1, edge + 33), cy = row;
-          for (int y = 0; y < img.height; ++y)
-            for (int x = 0; x < img.width; ++x)
-              if ((x - cx) * (x - cx) + (y - cy) * (y - cy) < 35 * 35 && at(x, y) < 28) at(x, y) = 34.0f;
-          for (int y = img.height - 25; y < img.height; ++y)
-            for (int x = 0; x < img.width; ++x)
-              if (at(x, y) < 28) at(x, y) = 33.0f;
-        }
+        if (clutter) thermal::addThermalClutter(v.image);  // a warm table edge and a hand-sized blob touching the limb
       }
     const auto t0 = std::chrono::steady_clock::now();
     thermal::RegistrationOptions ro;

@@ -86,5 +86,6 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_test(NAME RobustnessMatrix.every_input_gives_a_cast_that_closes
          COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tests/robustness/matrix.py --exe $<TARGET_FILE:castforge>
                  --reduced --check --out ${PROJECT_BINARY_DIR}/test-scratch/robustness)
+# The longest test starts first (CTest runs higher COST first), beside the others instead of after them.
 set_tests_properties(RobustnessMatrix.every_input_gives_a_cast_that_closes PROPERTIES
-                     TIMEOUT 1500 ENVIRONMENT "XDG_RUNTIME_DIR=${PROJECT_BINARY_DIR}/xdg")
+                     TIMEOUT 1500 COST 100000 ENVIRONMENT "XDG_RUNTIME_DIR=${PROJECT_BINARY_DIR}/xdg")

@@ -548,4 +548,19 @@ Capture renderSyntheticCapture(const mesh::TriangleMesh& mesh, const ThermalFiel
   return capture;
 }
 
+void addThermalClutter(ThermalImage& img, const ThermalClutter& c) {
+  auto at = [&](int x, int y) -> float& { return img.celsius[std::size_t(y) * std::size_t(img.width) + std::size_t(x)]; };
+  const int row = img.height / 2;
+  int edge = 0;
+  for (int x = 0; x < img.width; ++x)
+    if (at(x, row) > c.limb_above_celsius) edge = x;
+  const int cx = edge + c.blob_radius_px - 2, r2 = c.blob_radius_px * c.blob_radius_px;
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x) {
+      if (!(at(x, y) <= c.limb_above_celsius)) continue;  // the limb (NaN pixels stay too)
+      if ((x - cx) * (x - cx) + (y - row) * (y - row) < r2) at(x, y) = float(c.blob_celsius);
+      if (y >= img.height - c.strip_rows) at(x, y) = float(c.strip_celsius);
+    }
+}
+
 }  // namespace castforge::thermal

@@ -114,6 +114,18 @@ struct SyntheticCaptureOptions {
   Progress progress;      ///< stage "synthetic capture: ray casting", over all 2 x count images
 };
 
+/// What a clinic's picture has besides the limb, for tests of the camera registration: a warm strip
+/// along the bottom rows (a table edge) and a warm disc (a hand holding the limb) just touching the
+/// limb's right side at mid-height. Pixels warmer than limb_above_celsius are the limb and stay.
+struct ThermalClutter {
+  int strip_rows = 25;
+  double strip_celsius = 33;
+  int blob_radius_px = 35;
+  double blob_celsius = 34;
+  double limb_above_celsius = 28;
+};
+void addThermalClutter(ThermalImage& image, const ThermalClutter& clutter = {});
+
 /// The T and tau sets of one rig (same cameras for both): views named "T/view<i>" and "tau/view<i>",
 /// cameras "view<i>", images rendered by ThermalRayCaster, ambient and body part filled in. Throws
 /// InputError for fields whose sizes differ from #V or options out of range.

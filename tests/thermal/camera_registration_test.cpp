@@ -52,21 +52,7 @@ Case makeCase(sample::BodyPart part, uint64_t seed, double noise, bool clutter) 
     v.posed = false;
     v.camera.rotation = Eigen::Matrix3d::Identity();
     v.camera.translation = Eigen::Vector3d(0, 0, 1000);
-    if (clutter) {
-      // A warm table edge along the bottom and a hand-sized warm blob touching the limb's side.
-      ThermalImage& img = v.image;
-      auto at = [&](int x, int y) -> float& { return img.celsius[std::size_t(y) * std::size_t(img.width) + std::size_t(x)]; };
-      const int row = img.height / 2;
-      int edge = 0;
-      for (int x = 0; x < img.width; ++x)
-        if (at(x, row) > 28) edge = x;
-      for (int y = 0; y < img.height; ++y)
-        for (int x = 0; x < img.width; ++x) {
-          if (at(x, y) >= 28) continue;
-          if ((x - edge - 33) * (x - edge - 33) + (y - row) * (y - row) < 35 * 35) at(x, y) = 34;
-          if (y >= img.height - 25) at(x, y) = 33;
-        }
-    }
+    if (clutter) addThermalClutter(v.image);  // a warm table edge and a hand-sized warm blob touching the limb
   }
   return c;
 }

@@ -187,7 +187,7 @@ TEST(ViewCli, bad_input_is_one_line_and_exit_code_2) {
     EXPECT_FALSE(fs::exists(png)) << args;
   }
   const auto r = test::runCommand(kExe + " view " + kDesign.string() + " --field nope --screenshot " + png.string());
-  EXPECT_NE(r.output.find("it has: T, tau, T-tau, C, rho, pattern, uniform-pattern, compare"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("it has: T, tau, T-tau, theta, theta-uniform, theta-gain, sensation, C, rho, pattern, uniform-pattern, compare"), std::string::npos) << r.output;
 }
 
 TEST(ViewCli, the_window_under_xvfb_draws_the_field_the_legend_and_the_panels) {
