@@ -254,7 +254,7 @@ TEST(CliThermal, capture_finds_the_poses_of_hinted_views_and_thermal_maps_the_re
   for (const auto& v : reg["views"]) {
     EXPECT_TRUE(v["registered"].get<bool>());
     EXPECT_GT(v["iou"].get<double>(), 0.98) << v.dump();
-    EXPECT_LT(v["seconds"].get<double>(), 10.0);
+    EXPECT_LT(v["seconds"].get<double>(), 30.0);  // a runaway only: the < 5 s per view is the bench's (idle machine)
   }
   // Each found camera within 3 degrees and 15 mm of the known one.
   for (const char* set : {"T", "tau"})

@@ -88,7 +88,9 @@ void expectWithinBounds(sample::BodyPart part, double noise, bool clutter) {
     SCOPED_TRACE(std::string(sample::bodyPartName(part)) + " " + v.view);
     EXPECT_TRUE(v.registered);
     EXPECT_TRUE(v.shows_limb);
-    EXPECT_LT(v.seconds, 5.0);
+    // The issue's < 5 s per view is measured by bench/capture_registration_bench.cpp on an idle machine;
+    // here the suite runs two tests at once, so only a runaway (an order of magnitude) fails the test.
+    EXPECT_LT(v.seconds, 30.0);
     const PoseError e = poseError(c.scan, known_views[i]->camera, found_views[i]->camera);
     // The bound on the camera centre, 15 mm, is stated at the rig's ~400 mm; an angle error
     // moves the centre in proportion to the distance, so it scales with it (the lower leg's rig: ~520 mm).
