@@ -11,7 +11,7 @@ cd "$(dirname "$0")"
 PACKAGES=(
   build-essential cmake pkg-config
   libvulkan-dev mesa-vulkan-drivers vulkan-tools glslang-tools
-  libeigen3-dev libcgal-dev libopenvdb-dev libboost-iostreams-dev libtbb-dev libopencv-dev
+  libeigen3-dev libcgal-dev libopenvdb-dev libboost-iostreams-dev libboost-dev libtbb-dev libopencv-dev
   libglfw3-dev libimgui-dev libgtest-dev libgmock-dev libbenchmark-dev
   nlohmann-json3-dev libcli11-dev lib3mf-dev xvfb xauth python3
   libpolyclipping-dev libdxflib-dev python3-ezdxf libsqlite3-dev

@@ -16,6 +16,7 @@
 #include "core/error.h"
 #include "server/client.h"
 #include "server/design_server.h"
+#include "server/job_store.h"
 #include "server/tokens.h"
 #ifdef CASTFORGE_HAVE_VIEWER
 #include "viewer/viewer.h"
@@ -126,6 +127,7 @@ void addServerCommands(CLI::App& app) {
       int workers = -1;
       double max_upload_mb = 1024, max_file_mb = 512;
       std::size_t max_files = 64;
+      server::HttpFrontOptions http;
       NodeFlags node;
     };
     auto f = std::make_shared<Flags>();
@@ -140,6 +142,10 @@ void addServerCommands(CLI::App& app) {
     cmd->add_option("--max-upload-mb", f->max_upload_mb, "largest request body (default 1024)");
     cmd->add_option("--max-file-mb", f->max_file_mb, "largest file in a job (default 512)");
     cmd->add_option("--max-files", f->max_files, "most files in a job (default 64)")->check(kNotNegative);
+    cmd->add_option("--max-header-bytes", f->http.max_header_bytes, "request line and headers together (default 65536; past it 431)");
+    cmd->add_option("--header-timeout-s", f->http.header_timeout_s, "a request's head must arrive within this (default 10)");
+    cmd->add_option("--body-idle-timeout-s", f->http.body_idle_timeout_s, "a body or an answer that moves no byte this long is dropped (default 30)");
+    cmd->add_option("--max-connections", f->http.max_connections, "connections at once; more get 503 (default 256)");
     addNodeFlags(cmd, f->node);
     cmd->callback([f] {
       const sigset_t signals = blockStopSignals();
@@ -156,6 +162,7 @@ void addServerCommands(CLI::App& app) {
       o.limits.max_total_bytes = std::size_t(f->max_upload_mb * 1024 * 1024);
       o.limits.max_file_bytes = std::size_t(f->max_file_mb * 1024 * 1024);
       o.limits.max_files = f->max_files;
+      o.http = f->http;
       o.log = logger("serve");
       server::DesignServer server(o);
       std::thread([&server, signals, log = o.log] {
@@ -204,18 +211,20 @@ void addServerCommands(CLI::App& app) {
   // castforge token
   {
     struct Flags {
-      std::string token_file, name, client_file;
+      std::string token_file, name, client_file, role = "client";
     };
     auto f = std::make_shared<Flags>();
     auto* cmd = app.add_subcommand("token", "Make an API token: its hash goes into the server's token file, the token itself is "
                                             "printed once (and written to --client-file for castforge submit)");
     cmd->add_option("--token-file", f->token_file, "the server's token file (created with mode 0600)")->required();
-    cmd->add_option("--name", f->name, "who the token is for (logged with their requests)");
+    cmd->add_option("--name", f->name, "who the token is for: its tenant (a clinic's tokens share its jobs) and the name in the logs");
+    cmd->add_option("--role", f->role, "client (default: submits and sees its tenant's jobs), admin (sees every job), "
+                                       "metrics (reads GET /metrics only, for the Prometheus scraper)");
     cmd->add_option("--client-file", f->client_file, "also write the token here (mode 0600, replacing the file), for castforge submit --token-file");
     cmd->callback([f] {
-      if (f->name.find_first_of(" \t\n") != std::string::npos) throw InputError("--name = " + f->name + " must be one word");
+      const server::TokenRole role = server::parseTokenRole(f->role, "--role");
       const std::string token = server::newToken();
-      server::appendTokenEntry(f->token_file, server::tokenEntry(token, f->name));
+      server::appendTokenEntry(f->token_file, server::tokenEntry(token, f->name, role));
       if (!f->client_file.empty()) server::writeClientToken(f->client_file, token);
       std::cout << token << "\n";
     });
@@ -223,18 +232,22 @@ void addServerCommands(CLI::App& app) {
   // castforge submit
   {
     struct Flags {
-      std::string server = "http://127.0.0.1:8080", token_file, job, output;
+      std::string server = "http://127.0.0.1:8080", token_file, job, output, ca_file, attach;
+      double retry_s = 120;
       std::vector<std::string> files;
       bool wait = false, json = false;
     };
     auto f = std::make_shared<Flags>();
     auto* cmd = app.add_subcommand("submit", "Send a design job (docs/design-job.md) and the files it names to castforge serve; "
                                              "--wait follows its progress, -o downloads the outputs");
-    cmd->add_option("JOB", f->job, "the job file")->required();
+    cmd->add_option("JOB", f->job, "the job file (or --attach ID)");
     cmd->add_option("FILES", f->files, "more files to send (the scan, capture and load case the job names go by themselves)");
     cmd->add_option("--server", f->server, "the server's URL (default http://127.0.0.1:8080)");
     cmd->add_option("--token-file", f->token_file, "a file holding the token (castforge token --client-file); or CASTFORGE_TOKEN");
+    cmd->add_option("--ca-file", f->ca_file, "PEM certificates to trust for an https:// --server (default: the system's)");
     cmd->add_flag("--wait", f->wait, "wait for the job to end, showing its stage and percent");
+    cmd->add_option("--attach", f->attach, "follow (with --wait / -o) a job submitted before, by its id, instead of submitting one");
+    cmd->add_option("--retry-s", f->retry_s, "keep retrying while the server does not answer or answers 502-504 (a restart), s (default 120)");
     cmd->add_option("-o,--output", f->output, "download the outputs into this folder (implies --wait)");
     cmd->add_flag("--json", f->json, "print the job's last state as JSON");
     cmd->callback([f] {
@@ -242,11 +255,18 @@ void addServerCommands(CLI::App& app) {
       if (!f->token_file.empty()) token = server::readClientToken(f->token_file);
       else if (const char* t = std::getenv("CASTFORGE_TOKEN")) token = t;
       else throw InputError("--token-file or CASTFORGE_TOKEN is required (castforge token --client-file makes one)");
-      std::vector<std::filesystem::path> extra(f->files.begin(), f->files.end());
-      const server::Submission submission = server::collectJobFiles(f->job, extra);
-      server::ServerClient client(f->server, token);
-      const std::string id = client.submit(submission);
-      std::fprintf(stderr, "job %s queued (%zu file(s))\n", id.c_str(), submission.files.size());
+      if (f->job.empty() == f->attach.empty()) throw InputError("give a job file or --attach ID (one of them)");
+      if (!f->attach.empty() && !server::isJobId(f->attach))
+        throw InputError("--attach = " + f->attach + " is not a job id (32 hex digits, as castforge submit prints)");
+      server::ServerClient client(f->server, token, f->ca_file);
+      client.setRetryDeadline(f->retry_s);
+      std::string id = f->attach;
+      if (id.empty()) {
+        std::vector<std::filesystem::path> extra(f->files.begin(), f->files.end());
+        const server::Submission submission = server::collectJobFiles(f->job, extra);
+        id = client.submit(submission);
+        std::fprintf(stderr, "job %s queued (%zu file(s))\n", id.c_str(), submission.files.size());
+      }
       nlohmann::json last = client.status(id);
       if (f->wait || !f->output.empty()) {
         const bool tty = isatty(STDERR_FILENO);

@@ -3,12 +3,15 @@
 #include <httplib.h>
 
 #include <chrono>
+#include <cmath>
+#include <regex>
 #include <fstream>
 #include <thread>
 
 #include "core/error.h"
 #include "core/output_folder.h"
 #include "server/job_files.h"
+#include "server/tokens.h"
 
 namespace castforge::server {
 
@@ -31,7 +34,9 @@ std::string readFile(const fs::path& file, const std::string& what) {
   const json body = json::parse(r->body, nullptr, false);
   if (body.is_object() && body.contains("error") && body["error"].is_string()) message = body["error"].get<std::string>();
   const std::string text = server + ": " + what + ": " + std::to_string(r->status) + " " + message;
-  if (r->status == 400 || r->status == 401 || r->status == 404 || r->status == 413) throw InputError(text);
+  if (r->status == 400 || r->status == 401 || r->status == 403 || r->status == 404 || r->status == 405 || r->status == 413 ||
+      r->status == 415 || r->status == 422 || r->status == 431)
+    throw InputError(text);
   throw Error(text);
 }
 
@@ -94,31 +99,70 @@ Submission collectJobFiles(const fs::path& job_file, const std::vector<fs::path>
   return s;
 }
 
+// http://HOST[:PORT] (a trailing / allowed); InputError naming the value otherwise, before any
+// connection is tried (httplib would take "notaurl" for a host name and report "no answer").
+const std::string& checkedUrl(const std::string& url) {
+  static const std::regex form(R"(^(https?)://([A-Za-z0-9.-]+|\[[0-9A-Fa-f:.]+\])(:[0-9]{1,5})?/?$)");
+  std::smatch m;
+  if (!std::regex_match(url, m, form)) throw InputError("--server = " + url + " is not a server URL (http://HOST:PORT)");
+  if (m[3].matched && std::stoi(m[3].str().substr(1)) > 65535) throw InputError("--server = " + url + ": the port must be 0 to 65535");
+  return url;
+}
+
 struct ServerClient::Impl {
   std::string server;
   httplib::Client http;
-  Impl(const std::string& url, const std::string& token) : server(url), http(url) {
+  double retry_s = 120;
+
+  // `attempt` until it gets an answer other than 502/503/504 or the retry deadline passes.
+  template <class Attempt>
+  httplib::Result retried(Attempt attempt) {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(retry_s);
+    double pause = 0.5;
+    for (;;) {
+      httplib::Result r = attempt();
+      const bool transient = !r || r->status == 502 || r->status == 503 || r->status == 504;
+      if (!transient || std::chrono::steady_clock::now() + std::chrono::duration<double>(pause) > until) return r;
+      std::this_thread::sleep_for(std::chrono::duration<double>(pause));
+      pause = std::min(5.0, pause * 2);
+    }
+  }
+  Impl(const std::string& url, const std::string& token, const fs::path& ca_file) : server(checkedUrl(url)), http(url) {
     if (!http.is_valid()) throw InputError("--server = " + url + " is not a server URL (http://HOST:PORT)");
+    if (!ca_file.empty()) {
+      std::error_code ec;
+      if (!fs::is_regular_file(ca_file, ec)) throw InputError("--ca-file = " + ca_file.string() + " is not a file");
+      if (url.rfind("https://", 0) != 0) throw InputError("--ca-file = " + ca_file.string() + " needs an https:// --server");
+      http.set_ca_cert_path(ca_file.string().c_str());
+    }
+    http.enable_server_certificate_verification(true);
     http.set_bearer_token_auth(token);
     http.set_connection_timeout(10);
     http.set_read_timeout(300);
     http.set_write_timeout(300);
   }
   json get(const std::string& path, const std::string& what) {
-    auto r = http.Get(path);
+    auto r = retried([&] { return http.Get(path); });
     if (!r || r->status != 200) fail(r, server, what);
     return json::parse(r->body);
   }
 };
 
-ServerClient::ServerClient(const std::string& server, std::string token) : impl_(std::make_unique<Impl>(server, token)) {}
+ServerClient::ServerClient(const std::string& server, std::string token, const fs::path& ca_file)
+    : impl_(std::make_unique<Impl>(server, token, ca_file)) {}
 ServerClient::~ServerClient() = default;
+
+void ServerClient::setRetryDeadline(double seconds) {
+  if (!(seconds >= 0) || !std::isfinite(seconds)) throw InputError("--retry-s = " + std::to_string(seconds) + " must be 0 or more");
+  impl_->retry_s = seconds;
+}
 
 std::string ServerClient::submit(const Submission& s) {
   httplib::MultipartFormDataItems items;
   items.push_back({"job", s.job_json, "job.json", "application/json"});
   for (const auto& [name, file] : s.files) items.push_back({"file", readFile(file, name), name, "application/octet-stream"});
-  auto r = impl_->http.Post("/v1/jobs", items);
+  const httplib::Headers headers = {{"Idempotency-Key", "submit-" + newToken().substr(3)}};
+  auto r = impl_->retried([&] { return impl_->http.Post("/v1/jobs", headers, items); });
   if (!r || r->status != 202) fail(r, impl_->server, "submitting the job");
   return json::parse(r->body).at("id").get<std::string>();
 }
@@ -147,7 +191,7 @@ std::vector<std::string> ServerClient::download(const std::string& id, const fs:
     } catch (const InputError& e) {
       throw Error(impl_->server + ": job " + id + " lists a file outside its folder: " + e.what());
     }
-    auto r = impl_->http.Get("/v1/jobs/" + id + "/files/" + name);
+    auto r = impl_->retried([&] { return impl_->http.Get("/v1/jobs/" + id + "/files/" + name); });
     if (!r || r->status != 200) fail(r, impl_->server, "downloading " + name);
     const fs::path file = out.staging() / relative;
     fs::create_directories(file.parent_path());
@@ -160,7 +204,7 @@ std::vector<std::string> ServerClient::download(const std::string& id, const fs:
 }
 
 json ServerClient::cancel(const std::string& id) {
-  auto r = impl_->http.Delete("/v1/jobs/" + id);
+  auto r = impl_->retried([&] { return impl_->http.Delete("/v1/jobs/" + id); });
   if (!r || r->status != 202) fail(r, impl_->server, "cancelling job " + id);
   return json::parse(r->body);
 }

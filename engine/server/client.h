@@ -40,10 +40,16 @@ Submission collectJobFiles(const std::filesystem::path& job_file, const std::vec
 
 class ServerClient {
  public:
-  /// `server`: http://HOST:PORT (no TLS here: put a TLS-terminating proxy in front; docs/server.md).
-  ServerClient(const std::string& server, std::string token);
+  /// `server`: http://HOST:PORT or https://HOST:PORT (a TLS proxy in front of serve, docs/server.md);
+  /// `ca_file`: the PEM certificates that https trusts (empty: the system's). InputError naming the
+  /// URL when it is not one.
+  ServerClient(const std::string& server, std::string token, const std::filesystem::path& ca_file = {});
   ~ServerClient();
-  /// POST /v1/jobs; the job's id.
+  /// How long a request keeps being retried while the server gives no answer or answers 502, 503 or
+  /// 504 (a restart, a proxy without its upstream), with backoff from 0.5 s to 5 s; s (default 120).
+  void setRetryDeadline(double seconds);
+  /// POST /v1/jobs with a fresh Idempotency-Key, retried under the same key (so a retry whose first
+  /// try did reach the server makes no second job); the job's id.
   std::string submit(const Submission& submission);
   /// GET /v1/jobs/{id}.
   nlohmann::json status(const std::string& id);

@@ -2,9 +2,12 @@
 
 #include <nlohmann/json.hpp>
 
+#include <atomic>
 #include <cmath>
 #include <fstream>
 #include <mutex>
+#include <regex>
+#include <unistd.h>
 #include <set>
 #include <thread>
 
@@ -12,11 +15,11 @@
 #include "core/error.h"
 #include "core/text.h"
 #include "design/design_job.h"
+#include "server/idempotency.h"
+#include "server/multipart.h"
 #include "server/prometheus.h"
 #include "server/tokens.h"
 
-// Last: httplib.h's system headers define macros that break Eigen's (through design_job.h).
-#include <httplib.h>
 
 namespace castforge::server {
 
@@ -25,12 +28,19 @@ using nlohmann::json;
 
 namespace {
 
-void reply(httplib::Response& res, int status, const json& body) {
+void reply(HttpResponse& res, int status, const json& body) {
   res.status = status;
+  res.content_type = "application/json";
   // Replace, not throw, for invalid UTF-8 a client's name or id brought into a message.
-  res.set_content(body.dump(2, ' ', false, json::error_handler_t::replace) + "\n", "application/json");
+  res.body = body.dump(2, ' ', false, json::error_handler_t::replace) + "\n";
 }
-void refuse(httplib::Response& res, int status, const std::string& why) { reply(res, status, json{{"error", why}}); }
+void refuse(HttpResponse& res, int status, const std::string& why) { reply(res, status, json{{"error", why}}); }
+
+// A refusal from deep inside a request's handling (a part of an upload over its limit).
+struct Refusal : std::runtime_error {
+  int status;
+  Refusal(int s, const std::string& why) : std::runtime_error(why), status(s) {}
+};
 
 std::string contentType(const fs::path& file) {
   const std::string ext = file.extension().string();
@@ -40,6 +50,7 @@ std::string contentType(const fs::path& file) {
   if (ext == ".png") return "image/png";
   if (ext == ".csv") return "text/csv";
   if (ext == ".svg") return "image/svg+xml";
+  if (ext == ".html") return "text/html; charset=utf-8";
   return "application/octet-stream";
 }
 
@@ -65,6 +76,8 @@ std::vector<std::string> resultFiles(const fs::path& folder) {
   return out;
 }
 
+const TokenIdentity* identityOf(const HttpRequest& req) { return static_cast<const TokenIdentity*>(req.principal.get()); }
+
 }  // namespace
 
 void validate(const ServerOptions& o) {
@@ -80,6 +93,9 @@ void validate(const ServerOptions& o) {
   if (o.queue == "local" && o.workers.workers == 0)
     throw InputError("--workers 0 with the local queue: nothing would run its jobs (give 1 or more, or --queue redis://... with castforge worker nodes)");
   validate(o.limits, "--max-upload");
+  HttpFrontOptions h = o.http;
+  h.spool_dir = o.data_dir / "spool";
+  validate(h);
 }
 
 struct DesignServer::Impl {
@@ -87,10 +103,10 @@ struct DesignServer::Impl {
   TokenFile tokens;
   std::unique_ptr<JobQueue> queue;
   std::unique_ptr<WorkerPool> pool;
-  httplib::Server http;
+  std::unique_ptr<HttpFront> http;
   int port = 0;
   std::mutex stop_mutex, counts_mutex;
-  bool stopped = false, listening = false;
+  std::atomic<bool> stopped{false};
   std::map<int, std::size_t> responses;
 
   explicit Impl(ServerOptions options) : o(std::move(options)), tokens(TokenFile::read(o.token_file)) {}
@@ -121,67 +137,302 @@ struct DesignServer::Impl {
   }
   static double unixNow() { return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count(); }
 
-  void submit(const httplib::Request& req, httplib::Response& res) {
-    if (!req.is_multipart_form_data())
+  // The job `id` as `who` may see it: another tenant's job is as unknown as a job that does not exist
+  // (404, so ids cannot be probed); an admin token sees every job.
+  std::optional<JobRecord> jobFor(const std::string& id, const TokenIdentity& who) const {
+    if (!isJobId(id)) return std::nullopt;
+    auto job = queue->get(id);
+    if (!job) return std::nullopt;
+    if (who.role != TokenRole::Admin && job->owner != who.tenant) return std::nullopt;
+    return job;
+  }
+
+  // Before the body: the token, and whether its role may make this request at all.
+  bool authorize(HttpRequest& req, HttpResponse& res) const {
+    if (req.path == "/v1/health" || req.path == "/v1/ready") return true;
+    const std::string header = req.header("Authorization");
+    const std::string prefix = "Bearer ";
+    std::optional<TokenIdentity> who;
+    if (header.rfind(prefix, 0) == 0) who = tokens.authenticate(header.substr(prefix.size()));
+    if (!who) {
+      res.headers.emplace_back("WWW-Authenticate", "Bearer realm=\"castforge\"");
+      refuse(res, 401, header.empty() ? "this request needs \"Authorization: Bearer <token>\"" : "the token is not accepted");
+      return false;
+    }
+    const bool metrics = req.path == "/metrics";
+    if (who->role == TokenRole::Metrics && !(metrics && req.method == "GET")) {
+      refuse(res, 403, "a metrics token reads GET /metrics only");
+      return false;
+    }
+    if (metrics && who->role == TokenRole::Client) {
+      refuse(res, 403, "/metrics needs a metrics or an admin token");
+      return false;
+    }
+    req.principal = std::make_shared<const TokenIdentity>(*who);
+    return true;
+  }
+
+  void handle(HttpRequest& req, HttpResponse& res) {
+    static const std::regex job_path(R"(/v1/jobs/([^/]+))"), file_path(R"(/v1/jobs/([^/]+)/files/(.+))");
+    std::smatch m;
+    const TokenIdentity* who = identityOf(req);
+    const auto method = [&](std::initializer_list<const char*> allowed) {
+      for (const char* a : allowed)
+        if (req.method == a) return true;
+      std::string list;
+      for (const char* a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
+      res.headers.emplace_back("Allow", list);
+      refuse(res, 405, req.method + " is not allowed on " + req.path + " (" + list + ")");
+      return false;
+    };
+    if (req.path == "/v1/health") {
+      if (method({"GET"})) reply(res, 200, json{{"status", "ok"}});
+    } else if (req.path == "/v1/ready") {
+      if (method({"GET"})) ready(res);
+    } else if (req.path == "/metrics") {
+      if (method({"GET"})) metrics(res);
+    } else if (req.path == "/v1/jobs") {
+      if (method({"POST"})) submit(req, res, *who);
+    } else if (std::regex_match(req.path, m, file_path)) {
+      if (method({"GET"})) download(m[1], m[2], res, *who);
+    } else if (std::regex_match(req.path, m, job_path)) {
+      if (!method({"GET", "DELETE"})) return;
+      const std::string id = m[1];
+      const auto job = jobFor(id, *who);
+      if (!job) return refuse(res, 404, "no job " + id);
+      if (req.method == "GET") return reply(res, 200, describe(*job));
+      if (!queue->cancel(id)) return refuse(res, 409, "job " + id + " is " + jobStateName(job->state) + " already");
+      log("job " + id + ": cancellation asked by " + (who->name.empty() ? who->tenant : who->name));
+      reply(res, 202, describe(*queue->get(id)));
+    } else {
+      refuse(res, 404, "no such resource: " + req.path);
+    }
+  }
+
+  void ready(HttpResponse& res) {
+    json checks = json::object();
+    bool ok = true;
+    try {
+      queue->counts();
+      checks["queue"] = "ok";
+    } catch (const std::exception& e) {
+      checks["queue"] = "unreachable";
+      ok = false;
+    }
+    {
+      const fs::path probe = o.data_dir / ("ready-probe-" + std::to_string(::getpid()));
+      std::ofstream out(probe);
+      const bool writable = bool(out << "ok") && bool(out.flush());
+      out.close();
+      std::error_code ec;
+      fs::remove(probe, ec);
+      checks["data"] = writable ? "ok" : "not writable";
+      ok = ok && writable;
+    }
+    checks["accepting"] = !stopped.load();
+    ok = ok && !stopped;
+    reply(res, ok ? 200 : 503, json{{"status", ok ? "ready" : "not ready"}, {"checks", checks}});
+  }
+
+  void metrics(HttpResponse& res) {
+    ServerMetrics s;
+    s.jobs = queue->counts();
+    s.workers_alive = queue->workersAlive(3 * o.workers.heartbeat_s + 5);
+    s.jobs_running_here = pool ? pool->running() : 0;
+    s.memory_reserved_bytes = pool ? pool->gate().reservedBytes() : 0;
+    s.memory_budget_bytes = pool ? pool->gate().budgetBytes() : 0;
+    s.timings_json = queue->finishedTimings();
+    {
+      std::lock_guard lock(counts_mutex);
+      s.http_responses = responses;
+    }
+    res.status = 200;
+    res.content_type = "text/plain; version=0.0.4";
+    res.body = prometheusText(s);
+  }
+
+  void download(const std::string& id, const std::string& name, HttpResponse& res, const TokenIdentity& who) {
+    fs::path relative;
+    try {
+      relative = safeUploadPath(name);
+    } catch (const InputError& e) {
+      return refuse(res, 400, e.what());
+    }
+    const auto job = jobFor(id, who);
+    if (!job) return refuse(res, 404, "no job " + id);
+    if (job->state != JobState::Done) return refuse(res, 409, "job " + id + " is " + jobStateName(job->state) + ": it has no results yet");
+    const JobPaths paths = JobPaths::of(o.data_dir, id);
+    const bool preview = *relative.begin() == "previews";
+    const fs::path file = preview ? paths.previews / relative.lexically_relative("previews") : paths.result / relative;
+    std::error_code ec;
+    if (!fs::is_regular_file(file, ec)) return refuse(res, 404, "job " + id + " has no file " + name);
+    res.status = 200;
+    res.content_type = contentType(file);
+    res.file = file;  // streamed from disk by the front
+  }
+
+  void submit(const HttpRequest& req, HttpResponse& res, const TokenIdentity& who) {
+    std::string boundary;
+    try {
+      boundary = multipartBoundary(req.header("Content-Type"));
+    } catch (const InputError&) {
       return refuse(res, 400, "POST /v1/jobs takes multipart/form-data: a part named job (the job JSON, docs/design-job.md) and a part per file it names");
-    if (!req.has_file("job")) return refuse(res, 400, "the multipart part \"job\" (the job JSON) is missing");
-    const std::string job_json = req.get_file_value("job").content;
-    std::vector<std::pair<fs::path, const std::string*>> files;
-    std::set<fs::path> names;
-    std::size_t count = 0, bytes = 0;
-    for (const auto& [part, file] : req.files) {
-      if (part == "job") continue;
-      if (file.filename.empty()) return refuse(res, 400, "multipart part \"" + part + "\" has no file name");
-      if (++count > o.limits.max_files)
-        return refuse(res, 413, "more than " + std::to_string(o.limits.max_files) + " files in one job (--max-files)");
-      if (file.content.size() > o.limits.max_file_bytes)
-        return refuse(res, 413, "file \"" + file.filename + "\" has " + std::to_string(file.content.size()) + " bytes, over the " +
-                                    std::to_string(o.limits.max_file_bytes) + " of --max-file-mb");
-      fs::path relative;
+    }
+    if (req.body_file.empty()) return refuse(res, 400, "POST /v1/jobs has no body");
+    const std::string key = req.header("Idempotency-Key");
+    if (!key.empty()) {
       try {
-        relative = safeUploadPath(file.filename);
+        validateIdempotencyKey(key);
       } catch (const InputError& e) {
         return refuse(res, 400, e.what());
       }
-      if (!names.insert(relative).second) return refuse(res, 400, "file \"" + file.filename + "\" is sent twice");
-      files.emplace_back(relative, &file.content);
-      bytes += file.content.size();
     }
     const std::string id = newJobId();
     const JobPaths paths = JobPaths::of(o.data_dir, id);
+    const auto discard = [&] {
+      std::error_code ec;
+      fs::remove_all(paths.dir, ec);
+    };
+    // Each part straight from the spool file to its place in the job's folder, its limits checked as
+    // it streams: no part is held in memory (but the job JSON, at most 1 MiB).
+    constexpr std::size_t max_job_bytes = 1 << 20;
+    std::string job_json;
+    bool have_job = false;
+    std::set<fs::path> names;
+    std::size_t count = 0, bytes = 0;
+    struct Current {
+      enum { None, Job, File } kind = None;
+      std::string filename;
+      fs::path target, staging;
+      std::ofstream out;
+      std::size_t size = 0;
+    } current;
+    // What was submitted, whatever the boundary: the parts' names, file names and bytes.
+    Sha256Stream fingerprint;
+    MultipartSink sink;
+    sink.begin = [&](const MultipartPart& part) {
+      current.size = 0;
+      fingerprint.update(std::string("part") + '\0' + part.name + '\0' + part.filename + '\0');
+      if (part.name == "job") {
+        if (have_job) throw Refusal(400, "the multipart part \"job\" is sent twice");
+        current.kind = Current::Job;
+        return;
+      }
+      current.kind = Current::File;
+      if (part.filename.empty()) throw Refusal(400, "multipart part \"" + part.name + "\" has no file name");
+      if (++count > o.limits.max_files) throw Refusal(413, "more than " + std::to_string(o.limits.max_files) + " files in one job (--max-files)");
+      fs::path relative;
+      try {
+        relative = safeUploadPath(part.filename);
+      } catch (const InputError& e) {
+        throw Refusal(400, e.what());
+      }
+      if (!names.insert(relative).second) throw Refusal(400, "file \"" + part.filename + "\" is sent twice");
+      current.filename = part.filename;
+      current.target = paths.input / relative;
+      current.staging = current.target;
+      current.staging += ".part";
+      try {
+        fs::create_directories(current.target.parent_path());
+      } catch (const fs::filesystem_error& e) {
+        // e.g. a file "mesh" beside a file "mesh/arm.ply": the names cannot both be paths.
+        throw Refusal(400, std::string("the file names cannot be stored together: ") + e.what());
+      }
+      current.out = std::ofstream(current.staging, std::ios::binary | std::ios::trunc);
+      if (!current.out) throw Refusal(400, "the file names cannot be stored together: " + part.filename);
+    };
+    sink.data = [&](const char* data, std::size_t n) {
+      current.size += n;
+      fingerprint.update(data, n);
+      if (current.kind == Current::Job) {
+        if (current.size > max_job_bytes) throw Refusal(413, "the job JSON is larger than 1 MiB");
+        job_json.append(data, n);
+      } else {
+        if (current.size > o.limits.max_file_bytes)
+          throw Refusal(413, "file \"" + current.filename + "\" has more than " + std::to_string(o.limits.max_file_bytes) +
+                                 " bytes, the limit of --max-file-mb");
+        current.out.write(data, std::streamsize(n));
+      }
+    };
+    sink.end = [&] {
+      if (current.kind == Current::Job) {
+        have_job = true;
+      } else if (current.kind == Current::File) {
+        current.out.close();
+        if (!current.out) throw Error("writing " + current.staging.string() + " failed");
+        fs::rename(current.staging, current.target);
+        bytes += current.size;
+      }
+      current.kind = Current::None;
+    };
     try {
       fs::create_directories(paths.input);
-      for (const auto& [relative, content] : files) {
-        fs::create_directories((paths.input / relative).parent_path());
-        writeFileAtomically(paths.input / relative, [&](std::ostream& os) { os.write(content->data(), std::streamsize(content->size())); });
-      }
+      splitMultipart(req.body_file, boundary, sink);
+      if (!have_job) throw Refusal(400, "the multipart part \"job\" (the job JSON) is missing");
       writeFileAtomically(paths.job_file, [&](std::ostream& os) { os << job_json; });
       const design::DesignJob job = design::parseDesignJob(resolveJobFiles(job_json, paths), "job.json");
       design::validate(job);
+    } catch (const Refusal& e) {
+      discard();
+      return refuse(res, e.status, e.what());
     } catch (const InputError& e) {
-      std::error_code ec;
-      fs::remove_all(paths.dir, ec);
+      discard();
       return refuse(res, 400, e.what());
     } catch (const fs::filesystem_error& e) {
-      // e.g. a file "mesh" beside a file "mesh/arm.ply": the names cannot both be paths.
-      std::error_code ec;
-      fs::remove_all(paths.dir, ec);
+      discard();
       return refuse(res, 400, std::string("the file names cannot be stored together: ") + e.what());
     } catch (...) {
-      std::error_code ec;
-      fs::remove_all(paths.dir, ec);
+      discard();
       throw;
+    }
+    const std::string who_name = who.name.empty() ? who.tenant : who.name;
+    if (!key.empty()) {
+      const std::string submitted = fingerprint.hex();
+      IdempotencyRecord r;
+      try {
+        r = recordIdempotencyKey(o.data_dir, who.tenant, key, submitted, id);
+      } catch (...) {
+        discard();
+        throw;
+      }
+      if (!r.fresh) {
+        discard();
+        if (r.fingerprint != submitted)
+          return refuse(res, 422, "Idempotency-Key " + key + " was used for a different submission (job " + r.job_id + ")");
+        // The first submission's job; queued again in case its serve stopped between recording the key
+        // and queueing it (queueing an id twice changes nothing).
+        const JobPaths first = JobPaths::of(o.data_dir, r.job_id);
+        std::ifstream in(first.job_file, std::ios::binary);
+        if (in) queue->submit(r.job_id, std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>()), who.tenant);
+        log("job " + r.job_id + ": submitted again by " + who_name + " with its Idempotency-Key: the same job");
+        const auto job = queue->get(r.job_id);
+        res.headers.emplace_back("Location", "/v1/jobs/" + r.job_id);
+        res.headers.emplace_back("Idempotent-Replayed", "true");
+        return reply(res, 202, json{{"id", r.job_id}, {"url", "/v1/jobs/" + r.job_id}, {"state", job ? jobStateName(job->state) : "queued"}});
+      }
     }
     try {
-      queue->submit(id, job_json);
+      queue->submit(id, job_json, who.tenant);
     } catch (...) {
-      std::error_code ec;
-      fs::remove_all(paths.dir, ec);
+      if (!key.empty()) forgetIdempotencyKey(o.data_dir, who.tenant, key);
+      discard();
       throw;
     }
-    log("job " + id + " queued (" + std::to_string(files.size()) + " file(s), " + std::to_string(bytes) + " bytes)");
-    res.set_header("Location", "/v1/jobs/" + id);
+    log("job " + id + " queued for " + who_name + " (" + std::to_string(names.size()) +
+        " file(s), " + std::to_string(bytes) + " bytes)");
+    res.headers.emplace_back("Location", "/v1/jobs/" + id);
     reply(res, 202, json{{"id", id}, {"url", "/v1/jobs/" + id}, {"state", "queued"}});
+  }
+
+  void answered(const HttpRequest& req, const HttpResponse& res) {
+    {
+      std::lock_guard lock(counts_mutex);
+      ++responses[res.status];
+    }
+    const TokenIdentity* who = identityOf(req);
+    const std::string token = who ? (who->name.empty() ? who->tenant : who->name) : "-";
+    log(escapeForLog(req.remote) + " " + escapeForLog(token) + " " + escapeForLog(req.method.empty() ? "-" : req.method) + " " +
+        escapeForLog(req.target.empty() ? "-" : req.target) + " " + std::to_string(res.status) + " request " + req.request_id);
   }
 };
 
@@ -191,106 +442,24 @@ DesignServer::DesignServer(ServerOptions options) : impl_(std::make_unique<Impl>
   fs::create_directories(m.o.data_dir / "jobs");
   m.queue = openJobQueue(m.o.queue, m.o.data_dir, m.o.redis);
   const auto [host, port] = parseListen(m.o.listen);
-
-  m.http.set_payload_max_length(m.o.limits.max_total_bytes);
-  m.http.set_pre_routing_handler([&m](const httplib::Request& req, httplib::Response& res) {
-    if (req.path == "/v1/health") return httplib::Server::HandlerResponse::Unhandled;
-    const std::string header = req.get_header_value("Authorization");
-    const std::string prefix = "Bearer ";
-    if (header.rfind(prefix, 0) != 0 || !m.tokens.authenticate(header.substr(prefix.size()))) {
-      res.set_header("WWW-Authenticate", "Bearer realm=\"castforge\"");
-      refuse(res, 401, header.empty() ? "this request needs \"Authorization: Bearer <token>\"" : "the token is not accepted");
-      return httplib::Server::HandlerResponse::Handled;
-    }
-    return httplib::Server::HandlerResponse::Unhandled;
-  });
-  m.http.set_logger([&m](const httplib::Request& req, const httplib::Response& res) {
-    {
-      std::lock_guard lock(m.counts_mutex);
-      ++m.responses[res.status];
-    }
-    m.log(req.remote_addr + " " + req.method + " " + req.path + " " + std::to_string(res.status));
-  });
-  m.http.set_exception_handler([&m](const httplib::Request& req, httplib::Response& res, std::exception_ptr ep) {
-    std::string what = "unknown error";
+  HttpFrontOptions h = m.o.http;
+  h.host = host;
+  h.port = port;
+  h.max_body_bytes = m.o.limits.max_total_bytes;
+  h.spool_dir = m.o.data_dir / "spool";
+  HttpHandlers handlers;
+  handlers.authorize = [&m](HttpRequest& req, HttpResponse& res) { return m.authorize(req, res); };
+  handlers.handle = [&m](HttpRequest& req, HttpResponse& res) {
     try {
-      std::rethrow_exception(ep);
+      m.handle(req, res);
     } catch (const std::exception& e) {
-      what = e.what();
-    } catch (...) {
+      m.log(escapeForLog(req.method + " " + req.path) + ": internal error: " + escapeForLog(e.what()) + " (request " + req.request_id + ")");
+      refuse(res, 500, std::string("internal error (request ") + req.request_id + "): " + e.what());
     }
-    m.log(req.method + " " + req.path + ": internal error: " + what);
-    refuse(res, 500, what);
-  });
-  m.http.set_error_handler([](const httplib::Request&, httplib::Response& res) {
-    if (res.body.empty()) {
-      const int status = res.status;
-      refuse(res, status, status == 413 ? "the request is larger than --max-upload-mb" : status == 404 ? "no such resource" : "request refused");
-      res.status = status;
-    }
-  });
-
-  m.http.Post("/v1/jobs", [&m](const httplib::Request& req, httplib::Response& res) { m.submit(req, res); });
-  m.http.Get(R"(/v1/jobs/([^/]+))", [&m](const httplib::Request& req, httplib::Response& res) {
-    const std::string id = req.matches[1];
-    const auto job = isJobId(id) ? m.queue->get(id) : std::nullopt;
-    if (!job) return refuse(res, 404, "no job " + id);
-    reply(res, 200, m.describe(*job));
-  });
-  m.http.Get(R"(/v1/jobs/([^/]+)/files/(.+))", [&m](const httplib::Request& req, httplib::Response& res) {
-    const std::string id = req.matches[1], name = req.matches[2];
-    fs::path relative;
-    try {
-      relative = safeUploadPath(name);
-    } catch (const InputError& e) {
-      return refuse(res, 400, e.what());
-    }
-    const auto job = isJobId(id) ? m.queue->get(id) : std::nullopt;
-    if (!job) return refuse(res, 404, "no job " + id);
-    if (job->state != JobState::Done) return refuse(res, 409, "job " + id + " is " + jobStateName(job->state) + ": it has no results yet");
-    const JobPaths paths = JobPaths::of(m.o.data_dir, id);
-    const bool preview = *relative.begin() == "previews";
-    const fs::path file = preview ? paths.previews / relative.lexically_relative("previews") : paths.result / relative;
-    std::ifstream in(file, std::ios::binary);
-    if (!in || !fs::is_regular_file(file)) return refuse(res, 404, "job " + id + " has no file " + name);
-    std::string content((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    res.status = 200;
-    res.set_content(std::move(content), contentType(file).c_str());
-  });
-  m.http.Delete(R"(/v1/jobs/([^/]+))", [&m](const httplib::Request& req, httplib::Response& res) {
-    const std::string id = req.matches[1];
-    const auto job = isJobId(id) ? m.queue->get(id) : std::nullopt;
-    if (!job) return refuse(res, 404, "no job " + id);
-    if (!m.queue->cancel(id)) return refuse(res, 409, "job " + id + " is " + jobStateName(job->state) + " already");
-    m.log("job " + id + ": cancellation asked");
-    reply(res, 202, m.describe(*m.queue->get(id)));
-  });
-  m.http.Get("/v1/health", [&m](const httplib::Request&, httplib::Response& res) {
-    reply(res, 200, json{{"status", "ok"}, {"queue", m.queue->name()}, {"workers", m.o.workers.workers}});
-  });
-  m.http.Get("/metrics", [&m](const httplib::Request&, httplib::Response& res) {
-    ServerMetrics s;
-    s.jobs = m.queue->counts();
-    s.workers_alive = m.queue->workersAlive(3 * m.o.workers.heartbeat_s + 5);
-    s.jobs_running_here = m.pool ? m.pool->running() : 0;
-    s.memory_reserved_bytes = m.pool ? m.pool->gate().reservedBytes() : 0;
-    s.memory_budget_bytes = m.pool ? m.pool->gate().budgetBytes() : 0;
-    s.timings_json = m.queue->finishedTimings();
-    {
-      std::lock_guard lock(m.counts_mutex);
-      s.http_responses = m.responses;
-    }
-    res.status = 200;
-    res.set_content(prometheusText(s), "text/plain; version=0.0.4");
-  });
-
-  if (port == 0) {
-    m.port = m.http.bind_to_any_port(host);
-    if (m.port < 0) throw Error("--listen " + m.o.listen + ": cannot bind");
-  } else {
-    if (!m.http.bind_to_port(host, port)) throw Error("--listen " + m.o.listen + ": cannot bind (in use, or not this machine's address)");
-    m.port = port;
-  }
+  };
+  handlers.answered = [&m](const HttpRequest& req, const HttpResponse& res) { m.answered(req, res); };
+  m.http = std::make_unique<HttpFront>(h, std::move(handlers));
+  m.port = m.http->port();
   if (m.o.workers.workers > 0) {
     WorkerPoolOptions w = m.o.workers;
     if (!w.log) w.log = m.o.log;
@@ -305,21 +474,17 @@ DesignServer::~DesignServer() { stop(); }
 int DesignServer::port() const { return impl_->port; }
 
 void DesignServer::run() {
-  {
-    std::lock_guard lock(impl_->stop_mutex);
-    if (impl_->stopped) return;  // a SIGTERM before the first request
-    impl_->listening = true;
-  }
-  impl_->http.listen_after_bind();
+  if (impl_->stopped) return;  // a SIGTERM before the first request
+  impl_->http->run();
 }
 
 void DesignServer::stop() {
+  // Held throughout: a second stop() (the main thread after run() returned, while the signal thread's
+  // is still waiting for the workers) returns only once the first has finished.
   std::lock_guard lock(impl_->stop_mutex);
   if (impl_->stopped) return;
   impl_->stopped = true;
-  // httplib's stop() does nothing before listen_after_bind has started: wait for it (briefly).
-  for (int i = 0; impl_->listening && !impl_->http.is_running() && i < 200; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  impl_->http.stop();
+  impl_->http->stop();
   if (impl_->pool) impl_->pool->stop();
 }
 

@@ -1,6 +1,6 @@
 #pragma once
-// @brief `castforge serve`: the design server's HTTP API (cpp-httplib) over a JobQueue, with the
-// node's own workers (docs/server.md).
+// @brief `castforge serve`: the design server's HTTP API (http_front.h, Boost.Beast) over a JobQueue,
+// with the node's own workers (docs/server.md).
 //
 //   DesignServer server({.listen = "127.0.0.1:8080", .data_dir = "data", .token_file = "tokens"});
 //   std::thread t([&] { server.run(); });     // serves until stop()
@@ -10,15 +10,18 @@
 //   GET    /v1/jobs/{id}             state, stage, percent, error, timings, files when done
 //   GET    /v1/jobs/{id}/files/{name}  one output file
 //   DELETE /v1/jobs/{id}             cancel
-//   GET    /v1/health                {"status": "ok", ...} (no token needed)
-//   GET    /metrics                  Prometheus text
-// Every other request needs "Authorization: Bearer <token>" whose hash is in the token file (401).
+//   GET    /v1/health                {"status": "ok"} (alive; no token needed)
+//   GET    /v1/ready                 200 / 503 with the checks (queue, data folder, accepting; no token)
+//   GET    /metrics                  Prometheus text (a metrics or admin token)
+// Every other request needs "Authorization: Bearer <token>" whose hash is in the token file (401),
+// and sees only its tenant's jobs (tokens.h; an admin token sees all).
 
 #include <filesystem>
 #include <functional>
 #include <memory>
 #include <string>
 
+#include "server/http_front.h"
 #include "server/job_files.h"
 #include "server/job_queue.h"
 #include "server/worker_pool.h"
@@ -37,6 +40,9 @@ struct ServerOptions {
   /// This node's workers (workers.workers 0: none, the Redis queue's workers run elsewhere).
   WorkerPoolOptions workers;
   UploadLimits limits;
+  /// The HTTP front's limits and deadlines (host, port, max_body_bytes and spool_dir are set from
+  /// listen, limits and data_dir).
+  HttpFrontOptions http;
   std::function<void(const std::string&)> log;  ///< one line per request and per job event
 };
 /// InputError naming the option (as --flag) and the value.

@@ -27,8 +27,9 @@ class JobQueue {
   virtual std::string name() const = 0;
 
   // The API's side.
-  /// Queues a job under its id (idempotent: a second submit of an id changes nothing).
-  virtual void submit(const std::string& id, const std::string& job_json) = 0;
+  /// Queues a job under its id for `owner` (the submitting token's tenant; idempotent: a second
+  /// submit of an id changes nothing).
+  virtual void submit(const std::string& id, const std::string& job_json, const std::string& owner) = 0;
   virtual std::optional<JobRecord> get(const std::string& id) = 0;
   /// As JobStore::cancel: a queued job at once, a running one through its worker's progress callback.
   virtual bool cancel(const std::string& id) = 0;

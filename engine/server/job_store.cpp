@@ -111,12 +111,13 @@ struct JobStore::Impl {
     r.started_s = sqlite3_column_double(s.stmt, 10);
     r.finished_s = sqlite3_column_double(s.stmt, 11);
     r.timings_json = s.column(12);
+    r.owner = s.column(13);
     return r;
   }
 };
 
 constexpr const char* kColumns =
-    "id, state, job, stage, fraction, error, worker, attempts, cancel_requested, submitted, started, finished, timings";
+    "id, state, job, stage, fraction, error, worker, attempts, cancel_requested, submitted, started, finished, timings, owner";
 
 JobStore::JobStore(const std::filesystem::path& database) : impl_(std::make_unique<Impl>()) {
   auto& m = *impl_;
@@ -139,6 +140,13 @@ JobStore::JobStore(const std::filesystem::path& database) : impl_(std::make_uniq
         " submitted REAL NOT NULL, started REAL NOT NULL DEFAULT 0, finished REAL NOT NULL DEFAULT 0,"
         " timings TEXT NOT NULL DEFAULT '');"
         "CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs (state, seq);");
+    // Databases from before tenants (issue 30) get the owner column; their jobs have none.
+    bool has_owner = false;
+    {
+      Impl::Statement s(m, "SELECT name FROM pragma_table_info('jobs') WHERE name = 'owner'");
+      has_owner = s.step();
+    }
+    if (!has_owner) m.exec("ALTER TABLE jobs ADD COLUMN owner TEXT NOT NULL DEFAULT ''");
   } catch (...) {
     sqlite3_close(m.db);
     m.db = nullptr;
@@ -153,15 +161,15 @@ JobStore::~JobStore() {
 std::string JobStore::enqueue(const std::string& job_json) {
   for (;;) {
     const std::string id = newJobId();
-    if (enqueue(id, job_json)) return id;
+    if (enqueue(id, job_json, "")) return id;
   }
 }
 
-bool JobStore::enqueue(const std::string& id, const std::string& job_json) {
+bool JobStore::enqueue(const std::string& id, const std::string& job_json, const std::string& owner) {
   auto& m = *impl_;
   std::lock_guard lock(m.mutex);
-  Impl::Statement s(m, "INSERT OR IGNORE INTO jobs (id, state, job, submitted) VALUES (?, 'queued', ?, ?)");
-  s.text(id).text(job_json).real(now()).step();
+  Impl::Statement s(m, "INSERT OR IGNORE INTO jobs (id, state, job, submitted, owner) VALUES (?, 'queued', ?, ?, ?)");
+  s.text(id).text(job_json).real(now()).text(owner).step();
   return sqlite3_changes(m.db) == 1;
 }
 

@@ -44,6 +44,7 @@ struct JobRecord {
   bool cancel_requested = false;  ///< DELETE arrived while it was running: the worker's progress callback stops it
   double submitted_s = 0, started_s = 0, finished_s = 0;  ///< Unix time, s (0: not yet)
   std::string timings_json;       ///< a done job's stage durations, {"stage": seconds, ...} (metrics.json timings_s)
+  std::string owner;              ///< the tenant that submitted it (tokens.h TokenIdentity::tenant); "" for jobs from before tenants
 };
 
 class JobStore {
@@ -59,7 +60,7 @@ class JobStore {
   std::string enqueue(const std::string& job_json);
   /// The same with the caller's id (idempotent: a second enqueue of the same id changes nothing and
   /// returns false).
-  bool enqueue(const std::string& id, const std::string& job_json);
+  bool enqueue(const std::string& id, const std::string& job_json, const std::string& owner = {});
   /// The oldest queued job, now running for `worker` (attempts + 1), or none.
   std::optional<JobRecord> claim(const std::string& worker);
   void progress(const std::string& id, const std::string& stage, double fraction);

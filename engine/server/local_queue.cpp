@@ -36,7 +36,9 @@ class LocalQueue final : public JobQueue {
   explicit LocalQueue(const std::filesystem::path& database) : lock_fd_(lockDatabase(database)), store_(database) {}
   ~LocalQueue() override { ::close(lock_fd_); }
   std::string name() const override { return "local"; }
-  void submit(const std::string& id, const std::string& job_json) override { store_.enqueue(id, job_json); }
+  void submit(const std::string& id, const std::string& job_json, const std::string& owner) override {
+    store_.enqueue(id, job_json, owner);
+  }
   std::optional<JobRecord> get(const std::string& id) override { return store_.get(id); }
   bool cancel(const std::string& id) override { return store_.cancel(id); }
   std::map<JobState, std::size_t> counts() override { return store_.counts(); }

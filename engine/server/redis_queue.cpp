@@ -91,7 +91,8 @@ constexpr const char* kSubmit = R"lua(
 local h = ARGV[1] .. ':job:' .. ARGV[2]
 if redis.call('EXISTS', h) == 1 then return 0 end
 redis.call('HSET', h, 'state', 'queued', 'job', ARGV[3], 'submitted', ARGV[4], 'attempts', 0, 'stage', '',
-           'fraction', 0, 'error', '', 'worker', '', 'cancel', 0, 'started', 0, 'finished', 0, 'timings', '')
+           'fraction', 0, 'error', '', 'worker', '', 'cancel', 0, 'started', 0, 'finished', 0, 'timings', '',
+           'owner', ARGV[5])
 redis.call('SADD', ARGV[1] .. ':state:queued', ARGV[2])
 redis.call('XADD', ARGV[1], '*', 'id', ARGV[2])
 return 1)lua";
@@ -182,9 +183,9 @@ class RedisQueue final : public JobQueue {
   }
   std::string name() const override { return "redis://" + o_.host + ":" + std::to_string(o_.port) + "/" + o_.stream; }
 
-  void submit(const std::string& id, const std::string& job_json) override {
+  void submit(const std::string& id, const std::string& job_json, const std::string& owner) override {
     std::lock_guard lock(mutex_);
-    link_.run({"EVAL", kSubmit, "0", o_.stream, id, job_json, number(unixNow())});
+    link_.run({"EVAL", kSubmit, "0", o_.stream, id, job_json, number(unixNow()), owner});
   }
   std::optional<JobRecord> get(const std::string& id) override {
     std::lock_guard lock(mutex_);
@@ -210,6 +211,7 @@ class RedisQueue final : public JobQueue {
     j.started_s = std::atof(f["started"].c_str());
     j.finished_s = std::atof(f["finished"].c_str());
     j.timings_json = f["timings"];
+    j.owner = f["owner"];
     return j;
   }
   bool cancel(const std::string& id) override {

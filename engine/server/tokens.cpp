@@ -5,6 +5,7 @@
 #include <openssl/rand.h>
 #include <sys/stat.h>
 
+#include <cctype>
 #include <fstream>
 #include <sstream>
 
@@ -52,15 +53,50 @@ std::string sha256Hex(std::string_view data) {
   return hex(d.data(), d.size());
 }
 
+Sha256Stream::Sha256Stream() : ctx_(EVP_MD_CTX_new()) {
+  if (!ctx_ || EVP_DigestInit_ex(static_cast<EVP_MD_CTX*>(ctx_), EVP_sha256(), nullptr) != 1) throw Error("SHA-256 failed (OpenSSL EVP_DigestInit_ex)");
+}
+Sha256Stream::~Sha256Stream() { EVP_MD_CTX_free(static_cast<EVP_MD_CTX*>(ctx_)); }
+void Sha256Stream::update(const void* data, std::size_t size) {
+  if (EVP_DigestUpdate(static_cast<EVP_MD_CTX*>(ctx_), data, size) != 1) throw Error("SHA-256 failed (OpenSSL EVP_DigestUpdate)");
+}
+std::string Sha256Stream::hex() {
+  uint8_t digest[32];
+  unsigned length = 0;
+  if (EVP_DigestFinal_ex(static_cast<EVP_MD_CTX*>(ctx_), digest, &length) != 1 || length != 32)
+    throw Error("SHA-256 failed (OpenSSL EVP_DigestFinal_ex)");
+  return castforge::server::hex(digest, 32);
+}
+
 std::string newToken() {
   uint8_t bytes[32];
   if (RAND_bytes(bytes, sizeof bytes) != 1) throw Error("no random bytes for a token (OpenSSL RAND_bytes)");
   return "cf_" + hex(bytes, sizeof bytes);
 }
 
-std::string tokenEntry(std::string_view token, std::string_view name) {
+const char* tokenRoleName(TokenRole role) {
+  switch (role) {
+    case TokenRole::Admin: return "admin";
+    case TokenRole::Metrics: return "metrics";
+    case TokenRole::Client: break;
+  }
+  return "client";
+}
+
+TokenRole parseTokenRole(const std::string& name, const std::string& field) {
+  for (TokenRole r : {TokenRole::Client, TokenRole::Admin, TokenRole::Metrics})
+    if (name == tokenRoleName(r)) return r;
+  throw InputError(field + " = " + name + " must be client, admin or metrics");
+}
+
+std::string tokenEntry(std::string_view token, std::string_view name, TokenRole role) {
+  for (const char c : name)
+    if (std::isspace((unsigned char)c) || (unsigned char)c < 0x20)
+      throw InputError("--name = " + std::string(name) + ": a token's name has no white space (it is logged as one word)");
+  if (std::string_view(name).rfind("role=", 0) == 0) throw InputError("--name = " + std::string(name) + " must not start with role=");
   std::string line = "sha256:" + sha256Hex(token);
   if (!name.empty()) line += " " + std::string(name);
+  if (role != TokenRole::Client) line += std::string(" role=") + tokenRoleName(role);
   return line;
 }
 
@@ -107,18 +143,27 @@ TokenFile TokenFile::read(const std::filesystem::path& file) {
       if (hi < 0 || lo < 0) throw InputError(where + ": the hash is not 64 hex digits");
       e.hash[i] = uint8_t(hi * 16 + lo);
     }
-    e.name = trim(line.substr(71));
+    // The rest: the name's words, and a last word role=... (older files: a name of several words).
+    std::string rest = line.size() > 71 ? trim(line.substr(71)) : std::string();
+    const std::size_t last = rest.find_last_of(" \t");
+    const std::string last_word = last == std::string::npos ? rest : rest.substr(last + 1);
+    if (last_word.rfind("role=", 0) == 0) {
+      e.identity.role = parseTokenRole(last_word.substr(5), where + ": role");
+      rest = last == std::string::npos ? std::string() : trim(rest.substr(0, last));
+    }
+    e.identity.name = rest;
+    e.identity.tenant = rest.empty() ? "sha256:" + line.substr(7, 16) : rest;
     out.entries_.push_back(std::move(e));
   }
   if (out.entries_.empty()) throw InputError(file.string() + ": the token file has no entry (castforge token --token-file adds one)");
   return out;
 }
 
-std::optional<std::string> TokenFile::authenticate(std::string_view token) const {
+std::optional<TokenIdentity> TokenFile::authenticate(std::string_view token) const {
   const auto digest = sha256(token);
-  std::optional<std::string> match;
+  std::optional<TokenIdentity> match;
   for (const Entry& e : entries_)  // no early exit: the time does not depend on which entry matches
-    if (CRYPTO_memcmp(e.hash.data(), digest.data(), digest.size()) == 0 && !match) match = e.name;
+    if (CRYPTO_memcmp(e.hash.data(), digest.data(), digest.size()) == 0 && !match) match = e.identity;
   return match;
 }
 

@@ -6,9 +6,11 @@
 //   const std::string token = newToken();                 // shown once to the operator
 //   appendTokenEntry("tokens", tokenEntry(token, "clinic-a"));
 //   TokenFile tokens = TokenFile::read("tokens");
-//   if (auto who = tokens.authenticate(bearer)) log(*who);   // the entry's name, or none: 401
+//   if (auto who = tokens.authenticate(bearer)) log(who->name);   // the entry, or none: 401
 //
-// Token file lines: "sha256:<64 hex digits> [name]"; blank lines and lines starting with # are ignored.
+// Token file lines: "sha256:<64 hex digits> [name] [role=client|admin|metrics]"; blank lines and lines
+// starting with # are ignored. Roles (docs/server.md "Tenants"): a client token submits jobs and sees
+// only its tenant's jobs; an admin token sees every job; a metrics token reads /metrics only.
 
 #include <array>
 #include <cstdint>
@@ -22,10 +24,41 @@ namespace castforge::server {
 
 /// SHA-256 of `data` as 64 lowercase hex digits (OpenSSL).
 std::string sha256Hex(std::string_view data);
+/// SHA-256 of data given in pieces (OpenSSL EVP): update() as often as needed, then hex() once.
+class Sha256Stream {
+ public:
+  Sha256Stream();
+  ~Sha256Stream();
+  Sha256Stream(const Sha256Stream&) = delete;
+  Sha256Stream& operator=(const Sha256Stream&) = delete;
+  void update(const void* data, std::size_t size);
+  void update(std::string_view data) { update(data.data(), data.size()); }
+  /// The digest as 64 lowercase hex digits; the stream is finished after it.
+  std::string hex();
+
+ private:
+  void* ctx_;  // EVP_MD_CTX
+};
 /// A fresh token: "cf_" and 64 hex digits of 32 random bytes (OpenSSL RAND_bytes).
 std::string newToken();
-/// The token file's line for `token`: "sha256:<hex> <name>".
-std::string tokenEntry(std::string_view token, std::string_view name);
+enum class TokenRole { Client, Admin, Metrics };
+/// "client", "admin", "metrics".
+const char* tokenRoleName(TokenRole role);
+/// The role named `name`; InputError naming `field` otherwise.
+TokenRole parseTokenRole(const std::string& name, const std::string& field);
+
+/// Who a request's token is.
+struct TokenIdentity {
+  std::string name;    ///< the entry's name ("" when the line has none)
+  TokenRole role = TokenRole::Client;
+  /// The jobs' owner: the name, so a clinic's tokens (several, or one replaced) share its jobs; an
+  /// unnamed token is its own tenant ("sha256:" and its hash's first 16 digits).
+  std::string tenant;
+};
+
+/// The token file's line for `token`: "sha256:<hex> <name>[ role=<role>]" (no role word for clients).
+/// InputError for a name with white space or one starting "role=".
+std::string tokenEntry(std::string_view token, std::string_view name, TokenRole role = TokenRole::Client);
 /// Appends `line` to the token file (created with mode 0600 when missing).
 void appendTokenEntry(const std::filesystem::path& file, const std::string& line);
 /// Writes a client's token file: the token alone, mode 0600, replacing what was there.
@@ -39,15 +72,15 @@ class TokenFile {
   /// InputError naming the file and the line for a line that is not "sha256:<64 hex> [name]", and for
   /// a file without any entry (a server nobody could use).
   static TokenFile read(const std::filesystem::path& file);
-  /// The name of the entry whose hash is the token's ("" when the line has none), or none. Every entry
-  /// is compared, each in constant time (CRYPTO_memcmp).
-  std::optional<std::string> authenticate(std::string_view token) const;
+  /// The entry whose hash is the token's, or none. Every entry is compared, each in constant time
+  /// (CRYPTO_memcmp).
+  std::optional<TokenIdentity> authenticate(std::string_view token) const;
   std::size_t size() const { return entries_.size(); }
 
  private:
   struct Entry {
     std::array<uint8_t, 32> hash;
-    std::string name;
+    TokenIdentity identity;
   };
   std::vector<Entry> entries_;
 };

@@ -35,8 +35,13 @@ TEST(Tokens, the_file_holds_hashes_and_accepts_only_its_tokens) {
   EXPECT_EQ(test::readFile(dir / "tokens").find(a), std::string::npos) << "a token itself never goes into the file";
   const TokenFile tokens = TokenFile::read(dir / "tokens");
   EXPECT_EQ(tokens.size(), 2u);
-  EXPECT_EQ(tokens.authenticate(a).value_or("none"), "clinic-a");
-  EXPECT_EQ(tokens.authenticate(b).value_or("none"), "");
+  ASSERT_TRUE(tokens.authenticate(a));
+  EXPECT_EQ(tokens.authenticate(a)->name, "clinic-a");
+  EXPECT_EQ(tokens.authenticate(a)->tenant, "clinic-a");
+  EXPECT_EQ(tokens.authenticate(a)->role, TokenRole::Client);
+  ASSERT_TRUE(tokens.authenticate(b));
+  EXPECT_EQ(tokens.authenticate(b)->name, "");
+  EXPECT_EQ(tokens.authenticate(b)->tenant, "sha256:" + sha256Hex(b).substr(0, 16)) << "an unnamed token is its own tenant";
   EXPECT_FALSE(tokens.authenticate(a.substr(0, 66)));
   EXPECT_FALSE(tokens.authenticate(""));
   EXPECT_FALSE(tokens.authenticate(tokenEntry(a, "")));  // the hash is not a token
@@ -50,6 +55,24 @@ TEST(Tokens, the_file_holds_hashes_and_accepts_only_its_tokens) {
   }
   appendTokenEntry(dir / "empty", "# nothing");
   EXPECT_THROW(TokenFile::read(dir / "empty"), InputError);
+  // Roles: the last word role=...; a name is one word.
+  const std::string admin = newToken(), scraper = newToken();
+  appendTokenEntry(dir / "roles", tokenEntry(admin, "ops", TokenRole::Admin));
+  appendTokenEntry(dir / "roles", tokenEntry(scraper, "prometheus", TokenRole::Metrics));
+  EXPECT_NE(test::readFile(dir / "roles").find(" ops role=admin\n"), std::string::npos) << test::readFile(dir / "roles");
+  const TokenFile roles = TokenFile::read(dir / "roles");
+  EXPECT_EQ(roles.authenticate(admin)->role, TokenRole::Admin);
+  EXPECT_EQ(roles.authenticate(admin)->name, "ops");
+  EXPECT_EQ(roles.authenticate(scraper)->role, TokenRole::Metrics);
+  EXPECT_THROW(tokenEntry(admin, "two words"), InputError);
+  EXPECT_THROW(tokenEntry(admin, "role=admin"), InputError);
+  appendTokenEntry(dir / "badrole", "sha256:" + sha256Hex(admin) + " ops role=root");
+  try {
+    TokenFile::read(dir / "badrole");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("badrole:1: role = root"), std::string::npos) << e.what();
+  }
 }
 
 TEST(UploadNames, stay_inside_the_jobs_folder) {
@@ -199,8 +222,9 @@ httplib::MultipartFormDataItems jobParts(const json& job, const std::string& mes
 
 TEST(DesignServerApi, refuses_bad_requests_with_their_codes_and_keeps_serving) {
   const fs::path dir = test::scratchDir("server_api");
-  const std::string token = newToken();
+  const std::string token = newToken(), scraper = newToken();
   appendTokenEntry(dir / "tokens", tokenEntry(token, "tests"));
+  appendTokenEntry(dir / "tokens", tokenEntry(scraper, "prometheus", TokenRole::Metrics));
   ServerOptions o;
   o.listen = "127.0.0.1:0";
   o.data_dir = dir / "data";
@@ -374,7 +398,9 @@ TEST(DesignServerApi, refuses_bad_requests_with_their_codes_and_keeps_serving) {
   EXPECT_EQ(third_state.value("error", "").rfind("cancelled during ", 0), 0u) << third_state.dump();
   EXPECT_FALSE(fs::exists(dir / "data" / "jobs" / third_id / "result"));
 
-  auto metrics = api.http.Get("/metrics");
+  EXPECT_EQ(api.http.Get("/metrics")->status, 403) << "a client token does not read the node's metrics";
+  Api prometheus(port, scraper);
+  auto metrics = prometheus.http.Get("/metrics");
   ASSERT_TRUE(metrics);
   EXPECT_EQ(metrics->status, 200);
   EXPECT_NE(metrics->body.find("castforge_jobs{state=\"done\"} 1\n"), std::string::npos) << metrics->body;

@@ -39,10 +39,11 @@ struct Node {
     std::ofstream(file) << test::smallJob(test::forearmScan().string(), z0, capture ? test::forearmCapture().string() : "").dump(2);
     return file;
   }
-  /// Without previews unless `flags` asks for them (they cost ~3 s a job on lavapipe).
-  test::Child serve(const std::string& flags, const std::string& log) const {
-    return test::startCastforge("serve --listen 127.0.0.1:0 --data " + data.string() + " --token-file " + tokens.string() +
-                                    " --no-previews " + flags,
+  /// Without previews unless `flags` asks for them (they cost ~3 s a job on lavapipe); on a free port
+  /// unless `port` names one.
+  test::Child serve(const std::string& flags, const std::string& log, int port = 0) const {
+    return test::startCastforge("serve --listen 127.0.0.1:" + std::to_string(port) + " --data " + data.string() + " --token-file " +
+                                    tokens.string() + " --no-previews " + flags,
                                 dir / log);
   }
   test::Child worker(const std::string& redis, const std::string& name, const std::string& flags) const {
@@ -131,19 +132,26 @@ TEST(ServeCli, submit_wait_shows_progress_and_downloads_what_a_design_run_writes
   EXPECT_EQ(serve.wait(), 0) << serve.output();
 }
 
-TEST(ServeCli, restarts_with_queued_and_running_jobs_complete_them_all) {
+TEST(ServeCli, restarts_with_queued_and_running_jobs_complete_them_all_and_submit_wait_rides_them_out) {
   Node node("server_restart");
+  int fixed_port = 0;  // every restart on the first one's port, as systemd restarts it
   const auto start = [&](const std::string& log) {
-    test::Child serve = node.serve("--workers 1 --shutdown-grace-s 0", log);
+    test::Child serve = node.serve("--workers 1 --shutdown-grace-s 0", log, fixed_port);
     const int port = test::servePort(serve);
     EXPECT_GT(port, 0) << serve.output();
+    fixed_port = port;
     return std::make_pair(serve, "http://127.0.0.1:" + std::to_string(port));
   };
   auto [serve, url] = start("serve1.log");
   std::vector<std::string> ids;
+  test::Child follower;
   {
     ServerClient client(url, node.token);
     for (int i = 0; i < 3; ++i) ids.push_back(client.submit(collectJobFiles(node.jobFile(100 + 10 * i, "job" + std::to_string(i)), {})));
+    // castforge submit --attach follows the last job through both restarts below.
+    follower = test::startCastforge("submit --attach " + ids[2] + " --wait --json --retry-s 120 --server " + url + " --token-file " +
+                                        node.client.string(),
+                                    node.dir / "follower.log");
     // kill -9 while the first runs: the database and the half-written result are all that is left.
     ASSERT_TRUE(test::waitFor([&] { return !jobState(client, ids[0]).value("stage", "").empty(); }, 60));
   }
@@ -180,6 +188,15 @@ TEST(ServeCli, restarts_with_queued_and_running_jobs_complete_them_all) {
     expectNoLeftovers(node.data / "jobs" / id);
   }
   EXPECT_GE(jobState(client, ids[0])["attempts"].get<int>(), 2) << "the job running at the kill ran again";
+  EXPECT_EQ(follower.wait(), 0) << follower.output();
+  EXPECT_NE(follower.output().find("\"state\": \"done\""), std::string::npos) << follower.output();
+  // Bad URLs and ids are the user's mistakes: exit 2 naming them, before any connection.
+  for (const std::string& bad : {std::string("--server notaurl ") + node.jobFile(100, "bad").string(), std::string("--attach 123 --server ") + url})
+  {
+    const auto r = test::runCommand(std::string(CASTFORGE_EXE) + " submit " + bad + " --token-file " + node.client.string() + " 2>&1");
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+    EXPECT_TRUE(r.output.find("notaurl") != std::string::npos || r.output.find("--attach = 123") != std::string::npos) << r.output;
+  }
   std::string why;
   EXPECT_TRUE(test::sameResults(node.data / "jobs" / ids[0] / "result", referenceDesign(), why)) << why;
   serve.kill(SIGTERM);
