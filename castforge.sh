@@ -16,6 +16,7 @@ PACKAGES=(
   nlohmann-json3-dev libcli11-dev lib3mf-dev xvfb xauth python3
   libpolyclipping-dev libdxflib-dev python3-ezdxf libsqlite3-dev
   libcpp-httplib-dev libhiredis-dev libssl-dev redis-server
+  nginx-light openssl
 )
 BUILD_DIR=${CASTFORGE_BUILD_DIR:-build}
 
@@ -35,6 +36,12 @@ install_packages() {
   log "installing ${missing[*]}"
   "${sudo[@]}" apt-get update -qq
   DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  # nginx is here for the TLS-proxy test only, which starts its own on loopback: where systemd started
+  # the package's default site (port 80 on every address), stop and disable it.
+  if [[ " ${missing[*]} " == *" nginx-light "* ]] && command -v systemctl >/dev/null && systemctl is-active --quiet nginx 2>/dev/null; then
+    log "stopping and disabling the nginx service the package started (the tests run their own on loopback)"
+    "${sudo[@]}" systemctl disable --now nginx >/dev/null 2>&1 || true
+  fi
 }
 
 build() {

@@ -29,6 +29,8 @@ std::string readFile(const fs::path& file, const std::string& what) {
 // The server's refusal as an exception: InputError (exit 2 at the command line) for what the user
 // sent (400 a bad job, 401 a token, 404 an id, 413 too large), Error for the rest.
 [[noreturn]] void fail(const httplib::Result& r, const std::string& server, const std::string& what) {
+  if (!r && r.error() == httplib::Error::SSLServerVerification)
+    throw Error(server + ": " + what + ": the server's certificate is not trusted (give its CA with --ca-file)");
   if (!r) throw Error(server + ": " + what + ": no answer (" + httplib::to_string(r.error()) + ")");
   std::string message = r->body;
   const json body = json::parse(r->body, nullptr, false);
