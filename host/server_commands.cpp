@@ -101,7 +101,7 @@ void addNodeFlags(CLI::App* cmd, NodeFlags& f) {
   cmd->add_option("--memory-gb", f.memory_gb, "estimated peak memory the node's jobs may use together (default 0: 90 % of physical memory)");
   cmd->add_option("--shutdown-grace-s", f.shutdown_grace_s, "on SIGTERM, running jobs may finish within this, then go back to the queue (default 30)");
   cmd->add_option("--claim-idle-s", f.claim_idle_s, "Redis: a job whose worker sent no heartbeat for this long is taken over (default 30)");
-  cmd->add_option("--max-deliveries", f.max_deliveries, "Redis: a job delivered more often goes to the dead-letter stream (default 3)");
+  cmd->add_option("--max-deliveries", f.max_deliveries, "a job whose runs were cut off this often (its workers or serve died in it) is not run again but dead-lettered: Redis's dead-letter stream, or failed on the local queue (default 3)");
   cmd->add_flag("--previews,!--no-previews", f.previews,
                 "pictures of each done job's C and stress fields, previews/C.png and previews/stress.png (default on; ~3 s a job on lavapipe)");
 }

@@ -74,7 +74,9 @@ RedisQueueOptions parseRedisUrl(const std::string& url, const std::string& field
 /// settings. InputError for another value; Error when the queue cannot be reached.
 std::unique_ptr<JobQueue> openJobQueue(const std::string& queue, const std::filesystem::path& data_dir,
                                        const RedisQueueOptions& redis = {});
-std::unique_ptr<JobQueue> openLocalQueue(const std::filesystem::path& database);
+/// `max_deliveries`: a job that was running when the server stopped and had that many runs already is
+/// failed (dead-lettered) instead of queued again.
+std::unique_ptr<JobQueue> openLocalQueue(const std::filesystem::path& database, int max_deliveries = 3);
 std::unique_ptr<JobQueue> openRedisQueue(const RedisQueueOptions& options);
 
 }  // namespace castforge::server

@@ -254,9 +254,17 @@ bool JobStore::cancelRequested(const std::string& id) {
   return s.step() && sqlite3_column_int(s.stmt, 0) != 0;
 }
 
-std::size_t JobStore::requeueRunning() {
+std::size_t JobStore::requeueRunning(int max_attempts) {
   auto& m = *impl_;
   std::lock_guard lock(m.mutex);
+  {
+    Impl::Statement d(m,
+                      "UPDATE jobs SET state = 'failed', finished = ?, error = 'dead-lettered: started ' || attempts || "
+                      "' times, and each time the server stopped while running it (in stage ' || "
+                      "CASE stage WHEN '' THEN 'none' ELSE stage END || '); --max-deliveries ' || ? "
+                      "WHERE state = 'running' AND cancel_requested = 0 AND attempts >= ?");
+    d.real(now()).integer(max_attempts).integer(max_attempts).step();
+  }
   Impl::Statement s(m, "UPDATE jobs SET state = 'queued', worker = '', stage = '', fraction = 0 WHERE state = 'running' AND cancel_requested = 0");
   s.step();
   const std::size_t requeued = std::size_t(sqlite3_changes(m.db));

@@ -77,7 +77,9 @@ class JobStore {
   bool cancel(const std::string& id);
   bool cancelRequested(const std::string& id);
   /// Puts every running job back in the queue (a restart after the server stopped); returns how many.
-  std::size_t requeueRunning();
+  /// A running job that already had `max_attempts` runs is not run again (its runs keep stopping the
+  /// server: a crash loop under Restart=on-failure): it is failed, dead-lettered, with that error.
+  std::size_t requeueRunning(int max_attempts = 1 << 30);
   std::optional<JobRecord> get(const std::string& id);
   /// Jobs per state (every state present, 0 where none).
   std::map<JobState, std::size_t> counts();

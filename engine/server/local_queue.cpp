@@ -79,9 +79,9 @@ class LocalQueue final : public JobQueue {
 
 }  // namespace
 
-std::unique_ptr<JobQueue> openLocalQueue(const std::filesystem::path& database) {
+std::unique_ptr<JobQueue> openLocalQueue(const std::filesystem::path& database, int max_deliveries) {
   auto q = std::make_unique<LocalQueue>(database);
-  q->store_.requeueRunning();
+  q->store_.requeueRunning(max_deliveries);
   return q;
 }
 
@@ -111,7 +111,7 @@ RedisQueueOptions parseRedisUrl(const std::string& url, const std::string& field
 
 std::unique_ptr<JobQueue> openJobQueue(const std::string& queue, const std::filesystem::path& data_dir,
                                        const RedisQueueOptions& redis) {
-  if (queue == "local") return openLocalQueue(data_dir / "jobs.sqlite");
+  if (queue == "local") return openLocalQueue(data_dir / "jobs.sqlite", redis.max_deliveries);
   RedisQueueOptions o = parseRedisUrl(queue, "--queue");
   o.group = redis.group;
   o.claim_idle_s = redis.claim_idle_s;

@@ -203,6 +203,44 @@ TEST(ServeCli, restarts_with_queued_and_running_jobs_complete_them_all_and_submi
   EXPECT_EQ(serve.wait(), 0);
 }
 
+TEST(ServeCli, a_job_that_stops_serve_at_every_start_is_dead_lettered_and_the_others_finish) {
+  Node node("server_crash_loop");
+  std::string url;
+  test::Child serve;
+  const auto start = [&](const std::string& log) {
+    serve = node.serve("--workers 1 --max-deliveries 2", log);
+    const int port = test::servePort(serve);
+    EXPECT_GT(port, 0) << serve.output();
+    url = "http://127.0.0.1:" + std::to_string(port);
+  };
+  start("serve1.log");
+  std::string poison, other;
+  {
+    ServerClient client(url, node.token);
+    poison = client.submit(collectJobFiles(node.jobFile(100, "poison"), {}));
+    other = client.submit(collectJobFiles(node.jobFile(120, "other"), {}));
+  }
+  // The first job "crashes" serve as soon as it starts, twice (as a job that makes serve run out of
+  // memory would, under systemd's Restart=on-failure).
+  for (int run = 1; run <= 2; ++run) {
+    ASSERT_TRUE(test::waitFor([&] { return serve.output().find("job " + poison + " started") != std::string::npos; }, 60)) << serve.output();
+    serve.kill(SIGKILL);
+    serve.wait();
+    start("serve" + std::to_string(run + 1) + ".log");
+  }
+  // The third start does not run it again; the other job is done.
+  ServerClient client(url, node.token);
+  json s;
+  ASSERT_TRUE(test::waitFor([&] { return (s = jobState(client, other)).value("state", "") == "done"; }, 120)) << s.dump();
+  const json p = jobState(client, poison);
+  EXPECT_EQ(p["state"], "failed") << p.dump();
+  EXPECT_EQ(p["attempts"], 2) << p.dump();
+  EXPECT_EQ(p.value("error", "").rfind("dead-lettered: started 2 times", 0), 0u) << p.dump();
+  EXPECT_EQ(serve.output().find("job " + poison + " started"), std::string::npos) << serve.output();
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0);
+}
+
 TEST(RedisWorkers, kill_9_of_a_worker_mid_job_another_finishes_it_byte_identical) {
   if (test::testRedis().empty()) GTEST_SKIP() << "CASTFORGE_TEST_REDIS is unset (castforge.sh test starts a redis-server and sets it)";
   Node node("server_redis_kill");
