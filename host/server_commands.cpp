@@ -128,6 +128,7 @@ void addServerCommands(CLI::App& app) {
       double max_upload_mb = 1024, max_file_mb = 512;
       std::size_t max_files = 64;
       server::HttpFrontOptions http;
+      double retain_days = 30, min_free_disk_gb = 2;
       NodeFlags node;
     };
     auto f = std::make_shared<Flags>();
@@ -146,6 +147,8 @@ void addServerCommands(CLI::App& app) {
     cmd->add_option("--header-timeout-s", f->http.header_timeout_s, "a request's head must arrive within this (default 10)");
     cmd->add_option("--body-idle-timeout-s", f->http.body_idle_timeout_s, "a body or an answer that moves no byte this long is dropped (default 30)");
     cmd->add_option("--max-connections", f->http.max_connections, "connections at once; more get 503 (default 256)");
+    cmd->add_option("--retain-days", f->retain_days, "ended jobs are deleted, files and record, this long after they ended; 0 keeps them (default 30)");
+    cmd->add_option("--min-free-disk-gb", f->min_free_disk_gb, "new jobs are refused (507) while --data has less free space (default 2)");
     addNodeFlags(cmd, f->node);
     cmd->callback([f] {
       const sigset_t signals = blockStopSignals();
@@ -163,6 +166,8 @@ void addServerCommands(CLI::App& app) {
       o.limits.max_file_bytes = std::size_t(f->max_file_mb * 1024 * 1024);
       o.limits.max_files = f->max_files;
       o.http = f->http;
+      o.retain_days = f->retain_days;
+      o.min_free_disk_gb = f->min_free_disk_gb;
       o.log = logger("serve");
       server::DesignServer server(o);
       std::thread([&server, signals, log = o.log] {

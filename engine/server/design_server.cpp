@@ -2,7 +2,10 @@
 
 #include <nlohmann/json.hpp>
 
+#include <sys/statvfs.h>
+
 #include <atomic>
+#include <condition_variable>
 #include <cmath>
 #include <fstream>
 #include <mutex>
@@ -93,6 +96,9 @@ void validate(const ServerOptions& o) {
   if (o.queue == "local" && o.workers.workers == 0)
     throw InputError("--workers 0 with the local queue: nothing would run its jobs (give 1 or more, or --queue redis://... with castforge worker nodes)");
   validate(o.limits, "--max-upload");
+  if (!(o.retain_days >= 0) || !std::isfinite(o.retain_days)) throw InputError("--retain-days = " + formatNumber(o.retain_days) + " must be 0 (keep) or more");
+  if (!(o.min_free_disk_gb >= 0) || !std::isfinite(o.min_free_disk_gb))
+    throw InputError("--min-free-disk-gb = " + formatNumber(o.min_free_disk_gb) + " must be 0 or more");
   HttpFrontOptions h = o.http;
   h.spool_dir = o.data_dir / "spool";
   validate(h);
@@ -108,6 +114,10 @@ struct DesignServer::Impl {
   std::mutex stop_mutex, counts_mutex;
   std::atomic<bool> stopped{false};
   std::map<int, std::size_t> responses;
+  std::thread sweeper;
+  std::mutex sweep_mutex;
+  std::condition_variable sweep_cv;
+  bool stop_sweeping = false;
 
   explicit Impl(ServerOptions options) : o(std::move(options)), tokens(TokenFile::read(o.token_file)) {}
   void log(const std::string& line) const {
@@ -147,6 +157,68 @@ struct DesignServer::Impl {
     return job;
   }
 
+  // Free bytes on the data folder's file system (statvfs), or -1 when it cannot be asked.
+  double freeDiskBytes() const {
+    struct statvfs v {};
+    if (::statvfs(o.data_dir.c_str(), &v) != 0) return -1;
+    return double(v.f_bavail) * double(v.f_frsize);
+  }
+
+  // An ended job's record and then its folder: the API forgets it at once, and a folder left by a
+  // crash in between is only files (the next sweep's orphan check removes it).
+  bool deleteJob(const std::string& id, const std::string& why) {
+    if (!queue->remove(id)) return false;
+    std::error_code ec;
+    fs::remove_all(JobPaths::of(o.data_dir, id).dir, ec);
+    log("job " + id + " deleted (" + why + ")" + (ec ? ": its folder: " + ec.message() : std::string()));
+    return true;
+  }
+
+  // Retention: ended jobs past --retain-days, folders without a record (a crash between the two
+  // steps above, or a refused submission's) older than a day, idempotency records past the retention.
+  void sweep() {
+    if (o.retain_days <= 0) return;
+    const double retain_s = o.retain_days * 86400;
+    const double now = unixNow();
+    for (const std::string& id : queue->endedBefore(now - retain_s, 1000)) deleteJob(id, "retained " + formatNumber(o.retain_days) + " days");
+    std::error_code ec;
+    const auto old = [&](const fs::path& p, double age_s) {
+      std::error_code e;
+      const auto t = fs::last_write_time(p, e);
+      if (e) return false;
+      const auto age = fs::file_time_type::clock::now() - t;
+      return std::chrono::duration<double>(age).count() > age_s;
+    };
+    for (const auto& e : fs::directory_iterator(o.data_dir / "jobs", ec)) {
+      const std::string id = e.path().filename().string();
+      if (e.is_directory() && isJobId(id) && old(e.path(), std::max(86400.0, retain_s)) && !queue->get(id)) {
+        std::error_code r;
+        fs::remove_all(e.path(), r);
+        log("job folder " + id + " removed: no job has it");
+      }
+    }
+    for (const auto& e : fs::directory_iterator(o.data_dir / "idempotency", ec))
+      if (e.is_regular_file() && old(e.path(), retain_s)) {
+        std::error_code r;
+        fs::remove(e.path(), r);
+      }
+  }
+  void sweepLoop() {
+    // Often enough that a job is gone within a quarter of its retention past it, at most hourly.
+    const double interval_s = std::clamp(o.retain_days * 86400 / 4, 0.5, 3600.0);
+    std::unique_lock lock(sweep_mutex);
+    while (!stop_sweeping) {
+      lock.unlock();
+      try {
+        sweep();
+      } catch (const std::exception& e) {
+        log(std::string("retention sweep failed: ") + e.what());
+      }
+      lock.lock();
+      sweep_cv.wait_for(lock, std::chrono::duration<double>(interval_s), [&] { return stop_sweeping; });
+    }
+  }
+
   // Before the body: the token, and whether its role may make this request at all.
   bool authorize(HttpRequest& req, HttpResponse& res) const {
     if (req.path == "/v1/health" || req.path == "/v1/ready") return true;
@@ -169,6 +241,18 @@ struct DesignServer::Impl {
       return false;
     }
     req.principal = std::make_shared<const TokenIdentity>(*who);
+    if (req.method == "POST" && req.path == "/v1/jobs") {
+      // Refused before the upload is read while the data folder is nearly full, so that no job's
+      // files or result are ever cut short by a full disk.
+      const double free_bytes = freeDiskBytes(), floor_bytes = o.min_free_disk_gb * 1e9;
+      const double declared = std::atof(req.header("Content-Length").c_str());
+      if (free_bytes >= 0 && free_bytes - declared < floor_bytes) {
+        refuse(res, 507, "the data folder has " + formatNumber(std::round(free_bytes / 1e7) / 100) + " GB free" +
+                             (declared > 0 ? " for an upload of " + formatNumber(std::round(declared / 1e7) / 100) + " GB" : std::string()) +
+                             ", below --min-free-disk-gb " + formatNumber(o.min_free_disk_gb) + ": new jobs wait until space is freed");
+        return false;
+      }
+    }
     return true;
   }
 
@@ -201,6 +285,11 @@ struct DesignServer::Impl {
       const auto job = jobFor(id, *who);
       if (!job) return refuse(res, 404, "no job " + id);
       if (req.method == "GET") return reply(res, 200, describe(*job));
+      const bool ended = job->state == JobState::Done || job->state == JobState::Failed || job->state == JobState::Cancelled;
+      if (ended) {
+        if (!deleteJob(id, "asked by " + (who->name.empty() ? who->tenant : who->name))) return refuse(res, 404, "no job " + id);
+        return reply(res, 200, json{{"id", id}, {"state", "deleted"}});
+      }
       if (!queue->cancel(id)) return refuse(res, 409, "job " + id + " is " + jobStateName(job->state) + " already");
       log("job " + id + ": cancellation asked by " + (who->name.empty() ? who->tenant : who->name));
       reply(res, 202, describe(*queue->get(id)));
@@ -228,6 +317,12 @@ struct DesignServer::Impl {
       fs::remove(probe, ec);
       checks["data"] = writable ? "ok" : "not writable";
       ok = ok && writable;
+    }
+    {
+      const double free_bytes = freeDiskBytes();
+      const bool enough = free_bytes < 0 || free_bytes >= o.min_free_disk_gb * 1e9;
+      checks["disk"] = enough ? "ok" : "below --min-free-disk-gb";
+      ok = ok && enough;
     }
     checks["accepting"] = !stopped.load();
     ok = ok && !stopped;
@@ -465,6 +560,7 @@ DesignServer::DesignServer(ServerOptions options) : impl_(std::make_unique<Impl>
     if (!w.log) w.log = m.o.log;
     m.pool = std::make_unique<WorkerPool>(*m.queue, m.o.data_dir, w);
   }
+  if (m.o.retain_days > 0) m.sweeper = std::thread([&m] { m.sweepLoop(); });
   m.log("listening on " + host + ":" + std::to_string(m.port) + ", queue " + m.queue->name() + ", " +
         std::to_string(m.o.workers.workers) + " worker(s), data " + m.o.data_dir.string());
 }
@@ -486,6 +582,12 @@ void DesignServer::stop() {
   impl_->stopped = true;
   impl_->http->stop();
   if (impl_->pool) impl_->pool->stop();
+  {
+    std::lock_guard sweep_lock(impl_->sweep_mutex);
+    impl_->stop_sweeping = true;
+  }
+  impl_->sweep_cv.notify_all();
+  if (impl_->sweeper.joinable()) impl_->sweeper.join();
 }
 
 }  // namespace castforge::server

@@ -9,7 +9,7 @@
 //   POST   /v1/jobs                  multipart: "job" (docs/design-job.md JSON) + files -> 202 {id, url}
 //   GET    /v1/jobs/{id}             state, stage, percent, error, timings, files when done
 //   GET    /v1/jobs/{id}/files/{name}  one output file
-//   DELETE /v1/jobs/{id}             cancel
+//   DELETE /v1/jobs/{id}             cancel a queued or running job; delete an ended one (files and record)
 //   GET    /v1/health                {"status": "ok"} (alive; no token needed)
 //   GET    /v1/ready                 200 / 503 with the checks (queue, data folder, accepting; no token)
 //   GET    /metrics                  Prometheus text (a metrics or admin token)
@@ -40,6 +40,11 @@ struct ServerOptions {
   /// This node's workers (workers.workers 0: none, the Redis queue's workers run elsewhere).
   WorkerPoolOptions workers;
   UploadLimits limits;
+  /// Ended jobs (done, failed, cancelled) are deleted, files and record, this long after they ended;
+  /// days, 0 keeps them (default 30).
+  double retain_days = 30;
+  /// New jobs are refused (507) while the data folder has less free space than this, GB (default 2).
+  double min_free_disk_gb = 2;
   /// The HTTP front's limits and deadlines (host, port, max_body_bytes and spool_dir are set from
   /// listen, limits and data_dir).
   HttpFrontOptions http;

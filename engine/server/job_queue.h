@@ -33,6 +33,11 @@ class JobQueue {
   virtual std::optional<JobRecord> get(const std::string& id) = 0;
   /// As JobStore::cancel: a queued job at once, a running one through its worker's progress callback.
   virtual bool cancel(const std::string& id) = 0;
+  /// Forgets an ended job (done, failed, cancelled): its record, its state, its dead letter; false for
+  /// an unknown job or one not ended. The job's files are the caller's (DesignServer removes them).
+  virtual bool remove(const std::string& id) = 0;
+  /// Ended jobs that ended before `unix_s`, at most `limit` (retention).
+  virtual std::vector<std::string> endedBefore(double unix_s, std::size_t limit) = 0;
   /// Jobs per state (every state present).
   virtual std::map<JobState, std::size_t> counts() = 0;
   /// Workers that sent a heartbeat within the last `within_s` seconds.

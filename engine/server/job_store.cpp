@@ -302,4 +302,22 @@ std::vector<std::string> JobStore::ids() {
   return out;
 }
 
+bool JobStore::remove(const std::string& id) {
+  auto& m = *impl_;
+  std::lock_guard lock(m.mutex);
+  Impl::Statement s(m, "DELETE FROM jobs WHERE id = ? AND state IN ('done', 'failed', 'cancelled')");
+  s.text(id).step();
+  return sqlite3_changes(m.db) == 1;
+}
+
+std::vector<std::string> JobStore::endedBefore(double unix_s, std::size_t limit) {
+  auto& m = *impl_;
+  std::lock_guard lock(m.mutex);
+  Impl::Statement s(m, "SELECT id FROM jobs WHERE state IN ('done', 'failed', 'cancelled') AND finished < ? ORDER BY finished LIMIT ?");
+  s.real(unix_s).integer((long long)limit);
+  std::vector<std::string> out;
+  while (s.step()) out.push_back(s.column(0));
+  return out;
+}
+
 }  // namespace castforge::server

@@ -85,6 +85,10 @@ class JobStore {
   std::map<JobState, std::size_t> counts();
   /// Ids in submission order.
   std::vector<std::string> ids();
+  /// Deletes an ended job's row; false for an unknown or unfinished one.
+  bool remove(const std::string& id);
+  /// Ended jobs that finished before `unix_s`, oldest first, at most `limit`.
+  std::vector<std::string> endedBefore(double unix_s, std::size_t limit);
 
  private:
   struct Impl;

@@ -49,6 +49,8 @@ class LocalQueue final : public JobQueue {
     return n;
   }
   std::vector<std::string> finishedTimings() override { return store_.finishedTimings(); }
+  bool remove(const std::string& id) override { return store_.remove(id); }
+  std::vector<std::string> endedBefore(double unix_s, std::size_t limit) override { return store_.endedBefore(unix_s, limit); }
   std::optional<JobRecord> claim(const std::string& worker, double wait_s) override {
     // SQLite has no blocking read: poll, briefly.
     const double until = now() + wait_s;

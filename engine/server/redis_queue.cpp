@@ -170,6 +170,15 @@ redis.call('XACK', ARGV[1], ARGV[2], ARGV[4])
 redis.call('XDEL', ARGV[1], ARGV[4])
 return 1)lua";
 
+// ARGV: prefix, id. 1: an ended job's hash and state-set entry removed; 0: unknown or not ended.
+constexpr const char* kRemove = R"lua(
+local h = ARGV[1] .. ':job:' .. ARGV[2]
+local state = redis.call('HGET', h, 'state')
+if state ~= 'done' and state ~= 'failed' and state ~= 'cancelled' then return 0 end
+redis.call('SREM', ARGV[1] .. ':state:' .. state, ARGV[2])
+redis.call('DEL', h)
+return 1)lua";
+
 constexpr const char* kStates[] = {"queued", "running", "done", "failed", "cancelled"};
 
 class RedisQueue final : public JobQueue {
@@ -223,6 +232,32 @@ class RedisQueue final : public JobQueue {
     std::lock_guard lock(mutex_);
     std::map<JobState, std::size_t> out;
     for (int i = 0; i < 5; ++i) out[JobState(i)] = std::size_t(link_.run({"SCARD", o_.stream + ":state:" + kStates[i]})->integer);
+    return out;
+  }
+  bool remove(const std::string& id) override {
+    std::lock_guard lock(mutex_);
+    Reply r = link_.run({"EVAL", kRemove, "0", o_.stream, id});
+    return r->type == REDIS_REPLY_INTEGER && r->integer == 1;
+  }
+  std::vector<std::string> endedBefore(double unix_s, std::size_t limit) override {
+    std::lock_guard lock(mutex_);
+    std::vector<std::string> out;
+    for (const char* state : {"done", "failed", "cancelled"}) {
+      std::string cursor = "0";
+      do {
+        Reply r = link_.run({"SSCAN", o_.stream + ":state:" + state, cursor, "COUNT", "500"});
+        if (r->type != REDIS_REPLY_ARRAY || r->elements != 2) break;
+        cursor = str(r->element[0]);
+        const redisReply* ids = r->element[1];
+        for (size_t i = 0; i < ids->elements && out.size() < limit; ++i) {
+          const std::string id = str(ids->element[i]);
+          Reply f = link_.run({"HGET", o_.stream + ":job:" + id, "finished"});
+          if (f->type == REDIS_REPLY_STRING && std::atof(str(f.get()).c_str()) < unix_s) out.push_back(id);
+        }
+      } while (cursor != "0" && out.size() < limit);
+    }
+    // The dead-letter stream keeps the last 10000 letters.
+    link_.run({"XTRIM", o_.stream + ":dead", "MAXLEN", "~", "10000"});
     return out;
   }
   std::size_t workersAlive(double within_s) override {

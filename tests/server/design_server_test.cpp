@@ -379,9 +379,6 @@ TEST(DesignServerApi, refuses_bad_requests_with_their_codes_and_keeps_serving) {
   EXPECT_EQ(half->status, 200);
   EXPECT_EQ(half->body, test::readFile(dir / "data" / "jobs" / id / "result" / "half_a.stl"));
   EXPECT_EQ(json::parse(api.http.Get(("/v1/jobs/" + second_id).c_str())->body)["state"], "cancelled");
-  auto deleted_done = api.http.Delete(("/v1/jobs/" + id).c_str());
-  ASSERT_TRUE(deleted_done);
-  EXPECT_EQ(deleted_done->status, 409);
 
   // A running job cancelled: it stops within its stage.
   auto third = api.http.Post("/v1/jobs", jobParts(test::smallJob("arm.ply"), "arm.ply"));
@@ -412,6 +409,13 @@ TEST(DesignServerApi, refuses_bad_requests_with_their_codes_and_keeps_serving) {
   std::size_t folders = 0;
   for (const auto& e : fs::directory_iterator(dir / "data" / "jobs")) folders += e.is_directory();
   EXPECT_EQ(folders, 3u);
+  // DELETE of an ended job removes its files and its record.
+  auto deleted_done = api.http.Delete(("/v1/jobs/" + id).c_str());
+  ASSERT_TRUE(deleted_done);
+  EXPECT_EQ(deleted_done->status, 200) << deleted_done->body;
+  EXPECT_FALSE(fs::exists(dir / "data" / "jobs" / id));
+  EXPECT_EQ(api.http.Get(("/v1/jobs/" + id).c_str())->status, 404);
+  EXPECT_EQ(api.http.Delete(("/v1/jobs/" + id).c_str())->status, 404);
   server.stop();
   serving.join();
 }

@@ -324,6 +324,44 @@ TEST(HttpFront, a_clinics_jobs_are_unknown_to_another_clinics_token_and_a_retrie
   EXPECT_EQ(get("DELETE", "/v1/jobs/" + b_id, serve.other), 202);
 }
 
+TEST(HttpFront, ended_jobs_go_after_their_retention_and_a_nearly_full_disk_refuses_new_ones) {
+  // Retention of 0.00003 days (2.6 s): a cancelled job's folder and record are gone within seconds.
+  Serve serve("http_front_retention", "--retain-days 0.00003");
+  ASSERT_GT(serve.port, 0) << serve.child.output();
+  const std::string job = test::smallJob("arm.ply").dump();
+  const std::string body = "--B\r\nContent-Disposition: form-data; name=\"job\"\r\n\r\n" + job +
+                           "\r\n--B\r\nContent-Disposition: form-data; name=\"file\"; filename=\"arm.ply\"\r\n\r\n" +
+                           test::readFile(test::forearmScan()) + "\r\n--B--\r\n";
+  const std::string post = "POST /v1/jobs HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + serve.token +
+                           "\r\nContent-Type: multipart/form-data; boundary=B\r\nContent-Length: " + std::to_string(body.size()) +
+                           "\r\n\r\n" + body;
+  const std::string answer = serve.request(post);
+  ASSERT_EQ(statusOf(answer), 202) << answer;
+  const std::string id = json::parse(answer.substr(answer.find("\r\n\r\n") + 4))["id"];
+  const std::string auth = "Authorization: Bearer " + serve.token + "\r\n";
+  EXPECT_EQ(statusOf(serve.request("DELETE /v1/jobs/" + id + " HTTP/1.1\r\nHost: x\r\n" + auth + "\r\n")), 202) << "cancelled";
+  const auto start = std::chrono::steady_clock::now();
+  EXPECT_TRUE(test::waitFor([&] { return !fs::exists(serve.data / "jobs" / id); }, 30)) << serve.child.output();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("the cancelled job's folder went %.1f s after its cancel (retention 2.6 s)\n", seconds);
+  EXPECT_GT(seconds, 1.5) << "deleted long before its retention";
+  EXPECT_EQ(statusOf(serve.request("GET /v1/jobs/" + id + " HTTP/1.1\r\nHost: x\r\n" + auth + "\r\n")), 404);
+  EXPECT_NE(serve.child.output().find("job " + id + " deleted (retained"), std::string::npos) << serve.child.output();
+
+  // A floor no disk has: POST refused with 507 before the upload is read, readiness says why.
+  Serve full("http_front_full_disk", "--min-free-disk-gb 1000000000");
+  ASSERT_GT(full.port, 0) << full.child.output();
+  std::string refused = post;
+  refused.replace(refused.find(serve.token), serve.token.size(), full.token);
+  const std::string no_room = full.request(refused);
+  EXPECT_EQ(statusOf(no_room), 507) << no_room;
+  EXPECT_NE(no_room.find("below --min-free-disk-gb"), std::string::npos) << no_room;
+  EXPECT_EQ(full.jobFolders(), 0u);
+  const std::string ready = full.request("GET /v1/ready HTTP/1.1\r\nHost: x\r\n\r\n");
+  EXPECT_EQ(statusOf(ready), 503) << ready;
+  EXPECT_NE(ready.find("\"disk\": \"below --min-free-disk-gb\""), std::string::npos) << ready;
+}
+
 TEST(Multipart, parts_split_across_reads_are_whole_and_malformed_bodies_named) {
   const fs::path dir = test::scratchDir("multipart");
   // A part larger than the reader's piece, with a near-boundary inside it.
