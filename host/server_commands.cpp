@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <ctime>
+#include <fstream>
 #include <iostream>
 #include <mutex>
 #include <thread>
@@ -95,11 +96,31 @@ struct NodeFlags {
   double shutdown_grace_s = 30;
   double claim_idle_s = 30;
   int max_deliveries = 3;
+  double retry_backoff_s = 5;
+  std::string redis_password_file;
 };
+
+// The Redis password: the file's first line that is not blank (trimmed); the file should be mode 0600.
+std::string readRedisPassword(const std::string& file) {
+  if (file.empty()) return {};
+  std::ifstream in(file);
+  if (!in) throw InputError("--redis-password-file = " + file + " cannot be read");
+  std::string line;
+  while (std::getline(in, line)) {
+    const auto b = line.find_first_not_of(" \t\r");
+    if (b == std::string::npos) continue;
+    return line.substr(b, line.find_last_not_of(" \t\r") - b + 1);
+  }
+  throw InputError("--redis-password-file = " + file + " holds no password");
+}
 void addNodeFlags(CLI::App* cmd, NodeFlags& f) {
   cmd->add_option("--job-time-limit-s", f.time_limit_s, "a job running longer fails (default 3600)");
   cmd->add_option("--memory-gb", f.memory_gb, "estimated peak memory the node's jobs may use together (default 0: 90 % of physical memory)");
   cmd->add_option("--shutdown-grace-s", f.shutdown_grace_s, "on SIGTERM, running jobs may finish within this, then go back to the queue (default 30)");
+  cmd->add_option("--retry-backoff-s", f.retry_backoff_s, "a job that failed for a passing reason (a held folder lock, a full disk, "
+                                                         "a stale NFS handle, I/O) runs again after this, doubled each time, up to "
+                                                         "--max-deliveries runs (default 5)");
+  cmd->add_option("--redis-password-file", f.redis_password_file, "Redis: a file holding the password sent with AUTH (requirepass or an ACL user's)");
   cmd->add_option("--claim-idle-s", f.claim_idle_s, "Redis: a job whose worker sent no heartbeat for this long is taken over (default 30)");
   cmd->add_option("--max-deliveries", f.max_deliveries, "a job whose runs were cut off this often (its workers or serve died in it) is not run again but dead-lettered: Redis's dead-letter stream, or failed on the local queue (default 3)");
   cmd->add_flag("--previews,!--no-previews", f.previews,
@@ -114,6 +135,8 @@ server::WorkerPoolOptions poolOptions(const NodeFlags& f, std::size_t workers, c
   w.shutdown_grace_s = f.shutdown_grace_s;
   w.heartbeat_s = std::clamp(f.claim_idle_s / 4, 0.2, 5.0);  // several heartbeats within the idle time
   w.render_previews = previewRenderer(f.previews);
+  w.retry_backoff_s = f.retry_backoff_s;
+  w.max_attempts = f.max_deliveries;
   return w;
 }
 
@@ -159,6 +182,7 @@ void addServerCommands(CLI::App& app) {
       o.queue = f->queue;
       o.redis.claim_idle_s = f->node.claim_idle_s;
       o.redis.max_deliveries = f->node.max_deliveries;
+      o.redis.password = readRedisPassword(f->node.redis_password_file);
       const int workers = f->workers >= 0 ? f->workers : (f->queue == "local" ? 2 : 0);
       o.workers = poolOptions(f->node, std::size_t(workers), defaultWorkerName());
       if (!(f->max_upload_mb > 0) || !(f->max_file_mb > 0)) throw InputError("--max-upload-mb and --max-file-mb must be positive");
@@ -200,6 +224,7 @@ void addServerCommands(CLI::App& app) {
       server::RedisQueueOptions r = server::parseRedisUrl(f->redis, "--redis");
       r.claim_idle_s = f->node.claim_idle_s;
       r.max_deliveries = f->node.max_deliveries;
+      r.password = readRedisPassword(f->node.redis_password_file);
       if (!(r.claim_idle_s > 0)) throw InputError("--claim-idle-s must be positive");
       if (r.max_deliveries < 1) throw InputError("--max-deliveries must be at least 1");
       auto queue = server::openRedisQueue(r);

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstring>
 #include <fstream>
 #include <string>
 
@@ -42,11 +43,18 @@ void writeFileAtomically(const std::filesystem::path& path, const std::function<
   tmp += ".tmp-" + std::to_string(::getpid());
   try {
     {
+      errno = 0;
       std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
-      if (!os) throw Error(path.string() + ": cannot open " + tmp.string() + " for writing");
+      const auto fail = [&](const std::string& what) {
+        const int e = errno;
+        const std::string message = path.string() + ": " + what + (e ? std::string(": ") + std::strerror(e) : std::string(" (disk full?)"));
+        if (isTransientErrno(e)) throw TransientError(message);
+        throw Error(message);
+      };
+      if (!os) fail("cannot open " + tmp.string() + " for writing");
       write(os);
       os.flush();
-      if (!os) throw Error(path.string() + ": write failed (disk full?)");
+      if (!os) fail("write failed");
     }
     fs::rename(tmp, path);
   } catch (...) {

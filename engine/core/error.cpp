@@ -11,3 +11,27 @@ void assertionFailed(const char* expr, const std::string& msg, const char* file,
 }
 
 }  // namespace castforge::detail
+
+#include <cerrno>
+
+namespace castforge {
+
+bool isTransientErrno(int e) {
+  switch (e) {
+    case ENOSPC:
+    case EDQUOT:
+    case EIO:
+    case ESTALE:
+    case EAGAIN:
+    case EBUSY:
+    case ENOLCK:
+    case ETIMEDOUT:
+    case ENOMEM:
+    case EINTR:
+      return true;
+    default:
+      return false;
+  }
+}
+
+}  // namespace castforge

@@ -22,6 +22,25 @@ class InputError : public Error {
   explicit InputError(const std::string& message) : Error(message) {}
 };
 
+/// A passing failure of the machine or the store the work is on, not of the input or of castforge:
+/// a full disk, a stale NFS handle, an I/O error. The same work may succeed later; the design server
+/// runs the job again with backoff (docs/server.md "Errors that retry"). The command line exits 1.
+class TransientError : public Error {
+ public:
+  explicit TransientError(const std::string& message) : Error(message) {}
+};
+
+/// An output folder another run holds (its lock). The user can wait or choose another folder (exit
+/// 2); the design server waits and retries, as the holder may be a dead node's NFS lease.
+class FolderBusyError : public InputError {
+ public:
+  explicit FolderBusyError(const std::string& message) : InputError(message) {}
+};
+
+/// True for errno values that mean "the machine or the store, for now": ENOSPC, EDQUOT, EIO, ESTALE,
+/// EAGAIN, EBUSY, ENOLCK, ETIMEDOUT, ENOMEM, EINTR.
+bool isTransientErrno(int error_number);
+
 /// The operation was cancelled by a progress callback.
 class Cancelled : public Error {
  public:

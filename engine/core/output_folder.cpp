@@ -101,7 +101,7 @@ OutputFolder::OutputFolder(fs::path target, std::vector<std::string> markers) : 
     std::ifstream(lock_path_) >> holder;
     ::close(lock_fd_);
     lock_fd_ = -1;
-    throw InputError(target_.string() + ": another castforge run is writing this folder" +
+    throw FolderBusyError(target_.string() + ": another castforge run is writing this folder" +
                      (holder.empty() ? std::string() : " (pid " + holder + ")") + "; wait for it or choose another --out");
   }
   const std::string pid = std::to_string(::getpid()) + "\n";

@@ -241,6 +241,11 @@ struct DesignServer::Impl {
       return false;
     }
     req.principal = std::make_shared<const TokenIdentity>(*who);
+    if (req.method == "POST" && req.path == "/v1/jobs" && stopped) {
+      res.headers.emplace_back("Retry-After", "10");
+      refuse(res, 503, "the server is stopping (its running jobs are finishing): submit again shortly");
+      return false;
+    }
     if (req.method == "POST" && req.path == "/v1/jobs") {
       // Refused before the upload is read while the data folder is nearly full, so that no job's
       // files or result are ever cut short by a full disk.
@@ -303,7 +308,9 @@ struct DesignServer::Impl {
     bool ok = true;
     try {
       queue->counts();
-      checks["queue"] = "ok";
+      const std::string problem = queue->problem();
+      checks["queue"] = problem.empty() ? "ok" : problem;
+      ok = ok && problem.empty();
     } catch (const std::exception& e) {
       checks["queue"] = "unreachable";
       ok = false;
@@ -579,9 +586,11 @@ void DesignServer::stop() {
   // is still waiting for the workers) returns only once the first has finished.
   std::lock_guard lock(impl_->stop_mutex);
   if (impl_->stopped) return;
+  // Draining: new jobs get 503 and readiness 503 (a load balancer moves on), while the API still
+  // answers state and downloads during the running jobs' grace period; then HTTP stops.
   impl_->stopped = true;
-  impl_->http->stop();
   if (impl_->pool) impl_->pool->stop();
+  impl_->http->stop();
   {
     std::lock_guard sweep_lock(impl_->sweep_mutex);
     impl_->stop_sweeping = true;

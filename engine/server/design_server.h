@@ -64,8 +64,9 @@ class DesignServer {
   int port() const;
   /// Serves until stop(); returns then.
   void run();
-  /// Stops accepting requests and stops the workers (WorkerPool::stop: running jobs finish within
-  /// the grace period or go back to the queue). Safe from any thread, more than once.
+  /// Drains, then stops: new jobs are refused (503) and readiness fails while the workers stop
+  /// (WorkerPool::stop: running jobs finish within the grace period or go back to the queue); the
+  /// rest of the API answers meanwhile; then HTTP stops. Safe from any thread, more than once.
   void stop();
 
  private:

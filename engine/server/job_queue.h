@@ -40,6 +40,8 @@ class JobQueue {
   virtual std::vector<std::string> endedBefore(double unix_s, std::size_t limit) = 0;
   /// Jobs per state (every state present).
   virtual std::map<JobState, std::size_t> counts() = 0;
+  /// What is wrong with the queue now, for /v1/ready ("" when nothing; Redis: its consumer group lost).
+  virtual std::string problem() { return {}; }
   /// Workers that sent a heartbeat within the last `within_s` seconds.
   virtual std::size_t workersAlive(double within_s) = 0;
   /// The timings_s of done jobs (for the stage-duration histograms), oldest first.
@@ -54,6 +56,12 @@ class JobQueue {
   virtual void finish(const std::string& id, JobState state, const std::string& error, const std::string& timings_json) = 0;
   /// Gives a running job back to the queue unfinished (graceful shutdown).
   virtual void release(const std::string& id) = 0;
+  /// Gives a running job back to run again no sooner than `delay_s` from now, keeping `error` as why
+  /// (an infrastructure failure: worker_pool.h retryableFailure); its attempts keep counting.
+  virtual void retry(const std::string& id, const std::string& error, double delay_s) = 0;
+  /// Ends a running job as failed with `error` and records it as a dead letter (Redis: the stream
+  /// "<stream>:dead"; local: the failed state with that error).
+  virtual void deadLetter(const std::string& id, const std::string& error) = 0;
   /// "This worker is alive, and so is its running job" (Redis: keeps the job from being claimed by
   /// another worker). Called every few seconds by each worker.
   virtual void heartbeat(const std::string& worker) = 0;
@@ -70,6 +78,8 @@ struct RedisQueueOptions {
   /// Deliveries after which a job goes to the dead-letter stream "<stream>:dead" instead, with its
   /// last error.
   int max_deliveries = 3;
+  /// Sent with AUTH on every connection when not empty (`--redis-password-file`).
+  std::string password;
 };
 /// redis://HOST[:PORT][/STREAM]; InputError naming `field` and the value otherwise.
 RedisQueueOptions parseRedisUrl(const std::string& url, const std::string& field);

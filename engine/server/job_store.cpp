@@ -147,6 +147,13 @@ JobStore::JobStore(const std::filesystem::path& database) : impl_(std::make_uniq
       has_owner = s.step();
     }
     if (!has_owner) m.exec("ALTER TABLE jobs ADD COLUMN owner TEXT NOT NULL DEFAULT ''");
+    // ... and the time before which a job retried after an infrastructure error is not claimed.
+    bool has_not_before = false;
+    {
+      Impl::Statement s(m, "SELECT name FROM pragma_table_info('jobs') WHERE name = 'not_before'");
+      has_not_before = s.step();
+    }
+    if (!has_not_before) m.exec("ALTER TABLE jobs ADD COLUMN not_before REAL NOT NULL DEFAULT 0");
   } catch (...) {
     sqlite3_close(m.db);
     m.db = nullptr;
@@ -180,7 +187,8 @@ std::optional<JobRecord> JobStore::claim(const std::string& worker) {
   try {
     std::optional<std::string> id;
     {
-      Impl::Statement s(m, "SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq LIMIT 1");
+      Impl::Statement s(m, "SELECT id FROM jobs WHERE state = 'queued' AND not_before <= ? ORDER BY seq LIMIT 1");
+      s.real(now());
       if (s.step()) id = s.column(0);
     }
     std::optional<JobRecord> r;
@@ -220,6 +228,14 @@ bool JobStore::release(const std::string& id) {
   std::lock_guard lock(m.mutex);
   Impl::Statement s(m, "UPDATE jobs SET state = 'queued', worker = '', stage = '', fraction = 0 WHERE id = ? AND state = 'running'");
   s.text(id).step();
+  return sqlite3_changes(m.db) == 1;
+}
+
+bool JobStore::retry(const std::string& id, const std::string& error, double delay_s) {
+  auto& m = *impl_;
+  std::lock_guard lock(m.mutex);
+  Impl::Statement s(m, "UPDATE jobs SET state = 'queued', worker = '', stage = '', fraction = 0, error = ?, not_before = ? WHERE id = ? AND state = 'running'");
+  s.text(error).real(now() + delay_s).text(id).step();
   return sqlite3_changes(m.db) == 1;
 }
 

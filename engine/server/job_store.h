@@ -70,6 +70,8 @@ class JobStore {
   bool finish(const std::string& id, JobState state, const std::string& error = {}, const std::string& timings_json = {});
   /// A running job goes back to the queue in its place (a worker that stops before finishing it).
   bool release(const std::string& id);
+  /// A running job queued again, claimable no sooner than `delay_s` from now, `error` kept.
+  bool retry(const std::string& id, const std::string& error, double delay_s);
   /// The timings of the latest 10000 done jobs, in submission order.
   std::vector<std::string> finishedTimings();
   /// A queued job is cancelled at once; a running one is marked (cancelRequested) for its worker to

@@ -66,6 +66,8 @@ class LocalQueue final : public JobQueue {
     store_.finish(id, state, error, timings_json);
   }
   void release(const std::string& id) override { store_.release(id); }
+  void retry(const std::string& id, const std::string& error, double delay_s) override { store_.retry(id, error, delay_s); }
+  void deadLetter(const std::string& id, const std::string& error) override { store_.finish(id, JobState::Failed, error, ""); }
   void heartbeat(const std::string& worker) override {
     std::lock_guard lock(mutex_);
     heartbeats_[worker] = now();
@@ -118,6 +120,7 @@ std::unique_ptr<JobQueue> openJobQueue(const std::string& queue, const std::file
   o.group = redis.group;
   o.claim_idle_s = redis.claim_idle_s;
   o.max_deliveries = redis.max_deliveries;
+  o.password = redis.password;
   return openRedisQueue(o);
 }
 

@@ -13,6 +13,7 @@
 
 #include <hiredis/hiredis.h>
 
+#include <algorithm>
 #include <chrono>
 #include <mutex>
 
@@ -43,7 +44,9 @@ std::string str(const redisReply* r) {
 // One connection; reconnects once when the link broke.
 class Connection {
  public:
-  Connection(std::string host, int port) : host_(std::move(host)), port_(port) { connect(); }
+  Connection(std::string host, int port, std::string password) : host_(std::move(host)), port_(port), password_(std::move(password)) {
+    connect();
+  }
   ~Connection() {
     if (c_) redisFree(c_);
   }
@@ -81,9 +84,16 @@ class Connection {
     // A half-open link fails a command after 30 s instead of blocking its caller (XREADGROUP's BLOCK
     // is at most a second).
     redisSetTimeout(c_, timeval{30, 0});
+    if (!password_.empty()) {
+      Reply r(static_cast<redisReply*>(redisCommand(c_, "AUTH %b", password_.data(), password_.size())));
+      if (!r || r->type == REDIS_REPLY_ERROR)
+        throw Error("redis " + host_ + ":" + std::to_string(port_) + ": AUTH refused: " + (r ? std::string(r->str, r->len) : std::string(c_->errstr)) +
+                    " (--redis-password-file)");
+    }
   }
   std::string host_;
   int port_;
+  std::string password_;
   redisContext* c_ = nullptr;
 };
 
@@ -170,6 +180,27 @@ redis.call('XACK', ARGV[1], ARGV[2], ARGV[4])
 redis.call('XDEL', ARGV[1], ARGV[4])
 return 1)lua";
 
+// ARGV: prefix, group, id, entry, worker, due (ms), error. Back to queued, but delivered again only
+// once `due` has passed (promoted by kPromote), keeping the error; only by the worker it runs on.
+constexpr const char* kRetry = R"lua(
+local h = ARGV[1] .. ':job:' .. ARGV[3]
+if redis.call('HGET', h, 'state') ~= 'running' or redis.call('HGET', h, 'worker') ~= ARGV[5] then return 0 end
+redis.call('SMOVE', ARGV[1] .. ':state:running', ARGV[1] .. ':state:queued', ARGV[3])
+redis.call('HSET', h, 'state', 'queued', 'worker', '', 'stage', '', 'fraction', 0, 'error', ARGV[7])
+redis.call('ZADD', ARGV[1] .. ':delayed', ARGV[6], ARGV[3])
+redis.call('XACK', ARGV[1], ARGV[2], ARGV[4])
+redis.call('XDEL', ARGV[1], ARGV[4])
+return 1)lua";
+
+// ARGV: prefix, now (ms). Retried jobs whose time has come go back on the stream.
+constexpr const char* kPromote = R"lua(
+local due = redis.call('ZRANGEBYSCORE', ARGV[1] .. ':delayed', '-inf', ARGV[2], 'LIMIT', 0, 100)
+for _, id in ipairs(due) do
+  redis.call('ZREM', ARGV[1] .. ':delayed', id)
+  if redis.call('HGET', ARGV[1] .. ':job:' .. id, 'state') == 'queued' then redis.call('XADD', ARGV[1], '*', 'id', id) end
+end
+return #due)lua";
+
 // ARGV: prefix, id. 1: an ended job's hash and state-set entry removed; 0: unknown or not ended.
 constexpr const char* kRemove = R"lua(
 local h = ARGV[1] .. ':job:' .. ARGV[2]
@@ -184,11 +215,29 @@ constexpr const char* kStates[] = {"queued", "running", "done", "failed", "cance
 class RedisQueue final : public JobQueue {
  public:
   explicit RedisQueue(const RedisQueueOptions& o)
-      : o_(o), link_(o.host, o.port), blocking_(o.host, o.port) {
-    // The group reads the stream from its start, so jobs added before any worker existed are delivered.
+      : o_(o), link_(o.host, o.port, o.password), blocking_(o.host, o.port, o.password) {
+    createGroup();
+  }
+  // The group reads the stream from its start, so jobs added before any worker existed are delivered.
+  // Also after a Redis that lost its data (a restart without persistence, a FLUSHALL): the workers'
+  // reads answer NOGROUP, and the group is made again (the jobs queued before are gone with it).
+  void createGroup() {
     Reply r = link_.run({"XGROUP", "CREATE", o_.stream, o_.group, "0", "MKSTREAM"}, true);
     if (r->type == REDIS_REPLY_ERROR && std::string(r->str, r->len).find("BUSYGROUP") == std::string::npos)
       throw Error("redis: XGROUP CREATE " + o_.stream + ": " + std::string(r->str, r->len));
+  }
+  std::string problem() override {
+    std::lock_guard lock(mutex_);
+    Reply r = link_.run({"XINFO", "GROUPS", o_.stream}, true);
+    bool found = false;
+    for (size_t i = 0; r->type == REDIS_REPLY_ARRAY && i < r->elements; ++i) {
+      const redisReply* g = r->element[i];
+      for (size_t k = 0; k + 1 < g->elements; k += 2)
+        if (str(g->element[k]) == "name" && str(g->element[k + 1]) == o_.group) found = true;
+    }
+    if (found) return {};
+    return "the consumer group " + o_.group + " of " + o_.stream +
+           " is missing: Redis lost its data (restarted without persistence, or flushed); jobs queued before are lost, the workers make the group again";
   }
   std::string name() const override { return "redis://" + o_.host + ":" + std::to_string(o_.port) + "/" + o_.stream; }
 
@@ -274,6 +323,16 @@ class RedisQueue final : public JobQueue {
   }
 
   std::optional<JobRecord> claim(const std::string& worker, double wait_s) override {
+    try {
+      return claimFrom(worker, wait_s);
+    } catch (const Error& e) {
+      if (std::string(e.what()).find("NOGROUP") == std::string::npos) throw;
+      std::lock_guard lock(mutex_);
+      createGroup();  // Redis lost the group (and the stream): make it again; the caller asks again
+      return std::nullopt;
+    }
+  }
+  std::optional<JobRecord> claimFrom(const std::string& worker, double wait_s) {
     const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(wait_s);
     std::lock_guard claim_lock(claim_mutex_);
     for (;;) {
@@ -281,6 +340,7 @@ class RedisQueue final : public JobQueue {
       // 1. A dead worker's job, idle past claim_idle_s.
       {
         std::lock_guard lock(mutex_);
+        link_.run({"EVAL", kPromote, "0", o_.stream, number(unixNow() * 1000)});
         // XAUTOCLAIM looks at COUNT x 10 pending entries per call: follow its cursor through the whole
         // pending list, or a dead worker's entry behind many live ones would never be reached.
         std::string cursor = "0-0";
@@ -307,13 +367,19 @@ class RedisQueue final : public JobQueue {
       if (entry.empty()) {
         const auto left = std::chrono::duration<double>(until - std::chrono::steady_clock::now()).count();
         if (left <= 0) return std::nullopt;
+        // At most 0.5 s per read, so that retried jobs whose delay ends meanwhile are promoted (step 1).
         Reply r = blocking_.run({"XREADGROUP", "GROUP", o_.group, worker, "COUNT", "1", "BLOCK",
-                                 std::to_string(std::max(1L, long(left * 1000))), "STREAMS", o_.stream, ">"});
+                                 std::to_string(std::clamp(long(left * 1000), 1L, 500L)), "STREAMS", o_.stream, ">"});
         if (r->type == REDIS_REPLY_ARRAY && r->elements > 0 && r->element[0]->elements >= 2 && r->element[0]->element[1]->elements > 0)
           parseEntry(r->element[0]->element[1]->element[0], entry, id);
         if (entry.empty()) continue;
       }
       std::lock_guard lock(mutex_);
+      if (!isJobId(id)) {
+        // Not an entry serve wrote: its id is never used as a key or a path.
+        acknowledge(entry);
+        continue;
+      }
       const std::string outcome = str(link_.run({"EVAL", kStart, "0", o_.stream, id, worker, number(unixNow())}).get());
       if (outcome != "run") {
         // A second delivery of a finished job (its worker died between the end state and XACK), or a
@@ -345,6 +411,18 @@ class RedisQueue final : public JobQueue {
     std::lock_guard lock(mutex_);
     if (const auto running = takeRunning(id))
       link_.run({"EVAL", kRelease, "0", o_.stream, o_.group, id, running->entry, running->consumer});
+  }
+  void retry(const std::string& id, const std::string& error, double delay_s) override {
+    std::lock_guard lock(mutex_);
+    if (const auto running = takeRunning(id))
+      link_.run({"EVAL", kRetry, "0", o_.stream, o_.group, id, running->entry, running->consumer, number((unixNow() + delay_s) * 1000), error});
+  }
+  void deadLetter(const std::string& id, const std::string& error) override {
+    std::lock_guard lock(mutex_);
+    const auto running = takeRunning(id);
+    Reply attempts = link_.run({"HGET", o_.stream + ":job:" + id, "attempts"});
+    link_.run({"EVAL", kDeadLetter, "0", o_.stream, o_.group, id, running ? running->entry : std::string("0-0"),
+               attempts->type == REDIS_REPLY_STRING ? str(attempts.get()) : std::string("0"), number(unixNow()), error});
   }
   void heartbeat(const std::string& worker) override {
     std::lock_guard lock(mutex_);

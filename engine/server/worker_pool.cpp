@@ -70,6 +70,9 @@ void validate(const WorkerPoolOptions& o, const std::string& path) {
   if (!(o.heartbeat_s > 0)) throw InputError(path + ".heartbeat_s = " + formatNumber(o.heartbeat_s) + " must be positive");
   if (!(o.shutdown_grace_s >= 0)) throw InputError(path + ".shutdown_grace_s = " + formatNumber(o.shutdown_grace_s) + " must be >= 0");
   if (!(o.memory_budget_bytes >= 0)) throw InputError(path + ".memory_budget_bytes must be >= 0");
+  if (!(o.retry_backoff_s >= 0) || !std::isfinite(o.retry_backoff_s))
+    throw InputError("--retry-backoff-s = " + formatNumber(o.retry_backoff_s) + " must be 0 or more");
+  if (o.max_attempts < 1) throw InputError("--max-deliveries = " + std::to_string(o.max_attempts) + " must be at least 1");
 }
 
 JobOutcome runServerJob(const fs::path& data_dir, const JobRecord& record, const JobControl& control) {
@@ -150,9 +153,30 @@ JobOutcome runServerJob(const fs::path& data_dir, const JobRecord& record, const
   } catch (const std::exception& e) {
     out.state = JobState::Failed;
     out.error = e.what();
+    out.retryable = retryableFailure(std::current_exception());
   }
   if (reserved > 0) control.gate->release(reserved);
   return out;
+}
+
+bool retryableFailure(std::exception_ptr error) {
+  try {
+    std::rethrow_exception(error);
+  } catch (const FolderBusyError&) {
+    return true;
+  } catch (const TransientError&) {
+    return true;
+  } catch (const Error&) {
+    return false;  // InputError and castforge's own: deterministic
+  } catch (const std::bad_alloc&) {
+    return true;
+  } catch (const std::system_error& e) {  // std::filesystem::filesystem_error too
+    return e.code().category() == std::generic_category() || e.code().category() == std::system_category()
+               ? isTransientErrno(e.code().value())
+               : false;
+  } catch (...) {
+    return false;
+  }
 }
 
 WorkerPool::WorkerPool(JobQueue& queue, fs::path data_dir, WorkerPoolOptions options)
@@ -249,6 +273,15 @@ void WorkerPool::work(std::size_t index) {
       if (outcome.state == JobState::Queued) {
         queue_.release(job->id);
         log("job " + job->id + " back in the queue after " + took + " (" + outcome.error + ")");
+      } else if (outcome.retryable && job->attempts < o_.max_attempts) {
+        const double delay = std::min(300.0, o_.retry_backoff_s * std::pow(2.0, job->attempts - 1));
+        queue_.retry(job->id, outcome.error, delay);
+        log("job " + job->id + " failed on " + worker + " after " + took + " for a passing reason, runs again in " + formatNumber(delay) +
+            " s (attempt " + std::to_string(job->attempts) + " of " + std::to_string(o_.max_attempts) + "): " + outcome.error);
+      } else if (outcome.retryable) {
+        const std::string error = "dead-lettered after " + std::to_string(job->attempts) + " attempts: " + outcome.error;
+        queue_.deadLetter(job->id, error);
+        log("job " + job->id + " " + error);
       } else {
         for (const std::string& w : outcome.warnings) log("job " + job->id + ": " + w);
         queue_.finish(job->id, outcome.state, outcome.error, outcome.timings_json);

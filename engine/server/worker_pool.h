@@ -57,6 +57,10 @@ struct WorkerPoolOptions {
   double heartbeat_s = 2;           ///< JobQueue::heartbeat period
   double shutdown_grace_s = 30;     ///< stop(): running jobs may finish within this, then are requeued
   double progress_interval_s = 0.5; ///< stage and percent written to the queue at most this often
+  /// A job failing for a retryable reason runs again after retry_backoff_s, doubling each time (at
+  /// most 300 s), until it has had max_attempts runs; then it is dead-lettered with its last error.
+  double retry_backoff_s = 5;
+  int max_attempts = 3;
   std::function<void(const std::string&)> log;  ///< one line per job event (ids in every line)
   /// Pictures of a done job's result folder (first argument) into a folder (second): the previews
   /// GET /v1/jobs/{id}/files/previews/<name> serves. host/ gives the viewer's screenshots; none: no
@@ -72,6 +76,9 @@ struct JobOutcome {
   std::string error;
   std::string timings_json;           ///< metrics.json's timings_s when done
   bool reused = false;                ///< the result folder was complete already (a second delivery)
+  /// Failed for a passing reason of the machine or the store (a held folder lock, a full disk, a
+  /// stale handle, I/O, memory): worth running again later (retryableFailure), not the job's fault.
+  bool retryable = false;
   std::vector<std::string> warnings;  ///< what did not stop the job (previews that could not be drawn)
 };
 
@@ -88,6 +95,12 @@ struct JobControl {
 /// Runs one job: its stored JSON resolved against DATA/jobs/<id>/input, runDesign, the folder written
 /// into DATA/jobs/<id>/result. Never throws for the job's own errors (they are the outcome's).
 JobOutcome runServerJob(const std::filesystem::path& data_dir, const JobRecord& job, const JobControl& control);
+
+/// Whether an exception from running a job is the machine's or the store's, for now (TransientError,
+/// FolderBusyError, std::bad_alloc, a system or filesystem error whose errno isTransientErrno), not
+/// the job's (InputError and every other Error: the pipeline is deterministic, a second run fails the
+/// same way).
+bool retryableFailure(std::exception_ptr error);
 
 class WorkerPool {
  public:

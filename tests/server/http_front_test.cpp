@@ -362,6 +362,33 @@ TEST(HttpFront, ended_jobs_go_after_their_retention_and_a_nearly_full_disk_refus
   EXPECT_NE(ready.find("\"disk\": \"below --min-free-disk-gb\""), std::string::npos) << ready;
 }
 
+TEST(HttpFront, while_serve_drains_new_jobs_get_503_and_the_rest_still_answers) {
+  Serve serve("http_front_drain", "--shutdown-grace-s 4");
+  ASSERT_GT(serve.port, 0) << serve.child.output();
+  const std::string job = test::smallJob("arm.ply").dump();
+  const std::string body = "--B\r\nContent-Disposition: form-data; name=\"job\"\r\n\r\n" + job +
+                           "\r\n--B\r\nContent-Disposition: form-data; name=\"file\"; filename=\"arm.ply\"\r\n\r\n" +
+                           test::readFile(test::forearmScan()) + "\r\n--B--\r\n";
+  const std::string post = "POST /v1/jobs HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer " + serve.token +
+                           "\r\nContent-Type: multipart/form-data; boundary=B\r\nContent-Length: " + std::to_string(body.size()) +
+                           "\r\n\r\n" + body;
+  const std::string answer = serve.request(post);
+  ASSERT_EQ(statusOf(answer), 202) << answer;
+  const std::string id = json::parse(answer.substr(answer.find("\r\n\r\n") + 4))["id"];
+  ASSERT_TRUE(test::waitFor([&] { return serve.child.output().find("job " + id + " started") != std::string::npos; }, 30));
+  serve.child.kill(SIGTERM);
+  ASSERT_TRUE(test::waitFor([&] { return serve.child.output().find("SIGTERM: stopping") != std::string::npos; }, 5));
+  const std::string auth = "Authorization: Bearer " + serve.token + "\r\n";
+  const std::string refused = serve.request(post);
+  EXPECT_EQ(statusOf(refused), 503) << refused;
+  EXPECT_NE(refused.find("Retry-After: 10"), std::string::npos) << refused;
+  EXPECT_EQ(statusOf(serve.request("GET /v1/ready HTTP/1.1\r\nHost: x\r\n\r\n")), 503);
+  EXPECT_EQ(statusOf(serve.request("GET /v1/health HTTP/1.1\r\nHost: x\r\n\r\n")), 200);
+  EXPECT_EQ(statusOf(serve.request("GET /v1/jobs/" + id + " HTTP/1.1\r\nHost: x\r\n" + auth + "\r\n")), 200);
+  EXPECT_EQ(serve.child.wait(), 0) << serve.child.output();
+  EXPECT_EQ(serve.jobFolders(), 1u) << "the refused submission left nothing";
+}
+
 TEST(Multipart, parts_split_across_reads_are_whole_and_malformed_bodies_named) {
   const fs::path dir = test::scratchDir("multipart");
   // A part larger than the reader's piece, with a near-boundary inside it.

@@ -3,6 +3,8 @@
 
 #include "server/job_store.h"
 
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -13,6 +15,8 @@
 #include <thread>
 
 #include "core/error.h"
+#include "server/job_queue.h"
+#include "server/server_support.h"
 #include "support/test_support.h"
 
 namespace castforge::server {
@@ -133,6 +137,55 @@ TEST(JobStore, refuses_a_file_that_is_not_a_job_database) {
   EXPECT_THROW(JobStore store(db), Error);
   EXPECT_THROW(parseJobState("sleeping"), InputError);
   EXPECT_EQ(parseJobState("cancelled"), JobState::Cancelled);
+}
+
+
+// Both queues behind JobQueue: a retried job is not claimed before its delay and keeps counting its
+// attempts; a dead letter ends it as failed; remove() forgets only ended jobs (issue 30).
+void retryDeadLetterAndRemove(JobQueue& q, const std::string& prefix) {
+  SCOPED_TRACE(prefix);
+  const std::string a = newJobId(), b = newJobId();
+  q.submit(a, "{}", "clinic-a");
+  q.submit(b, "{}", "clinic-a");
+  auto first = q.claim(prefix + "/0", 2.0);
+  ASSERT_TRUE(first);
+  ASSERT_EQ(first->id, a);
+  EXPECT_EQ(q.get(a)->owner, "clinic-a");
+  EXPECT_FALSE(q.remove(a)) << "a running job is not removed";
+  q.retry(a, "disk full", 1.0);
+  EXPECT_EQ(q.get(a)->state, JobState::Queued);
+  EXPECT_EQ(q.get(a)->error, "disk full");
+  // Within the delay only b is claimable.
+  auto second = q.claim(prefix + "/0", 0.3);
+  ASSERT_TRUE(second);
+  EXPECT_EQ(second->id, b);
+  EXPECT_FALSE(q.claim(prefix + "/0", 0.2)) << "claimed before its delay passed";
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  auto again = q.claim(prefix + "/0", 2.0);
+  ASSERT_TRUE(again);
+  EXPECT_EQ(again->id, a);
+  EXPECT_EQ(again->attempts, 2);
+  q.deadLetter(a, "dead-lettered after 2 attempts: disk full");
+  EXPECT_EQ(q.get(a)->state, JobState::Failed);
+  EXPECT_EQ(q.get(a)->error, "dead-lettered after 2 attempts: disk full");
+  q.finish(b, JobState::Done, "", "");
+  const auto ended = q.endedBefore(1e18, 10);
+  EXPECT_EQ(std::set<std::string>(ended.begin(), ended.end()), (std::set<std::string>{a, b}));
+  EXPECT_TRUE(q.remove(a));
+  EXPECT_FALSE(q.get(a));
+  EXPECT_FALSE(q.remove(a));
+  EXPECT_EQ(q.counts()[JobState::Failed], 0u);
+}
+
+TEST(JobQueue, retries_wait_their_delay_dead_letters_fail_and_ended_jobs_are_removed_on_both_queues) {
+  {
+    auto local = openLocalQueue(freshDatabase("queue_retry_local"));
+    retryDeadLetterAndRemove(*local, "local");
+  }
+  if (test::testRedis().empty()) GTEST_SKIP() << "CASTFORGE_TEST_REDIS is unset: the Redis half skipped (castforge.sh test sets it)";
+  RedisQueueOptions o = parseRedisUrl("redis://" + test::testRedis() + "/castforge-test-retry-" + std::to_string(::getpid()), "redis");
+  auto redis = openRedisQueue(o);
+  retryDeadLetterAndRemove(*redis, "redis");
 }
 
 }  // namespace

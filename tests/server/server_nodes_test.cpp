@@ -3,7 +3,12 @@
 // queued and running jobs, submit --wait. The Redis tests need CASTFORGE_TEST_REDIS (castforge.sh test
 // starts a private redis-server and sets it).
 #include <gtest/gtest.h>
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <signal.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -17,6 +22,8 @@
 #include "server/server_support.h"
 #include "server/tokens.h"
 #include "support/test_support.h"
+
+#include <httplib.h>
 
 namespace castforge::server {
 namespace {
@@ -241,6 +248,38 @@ TEST(ServeCli, a_job_that_stops_serve_at_every_start_is_dead_lettered_and_the_ot
   EXPECT_EQ(serve.wait(), 0);
 }
 
+TEST(ServeCli, a_result_folder_another_process_holds_for_10_s_is_retried_until_the_job_is_done) {
+  // Another process (a dead node's NFS lease, as seen from here) holds the job's result folder lock.
+  Node node("server_held_lock");
+  test::Child serve = node.serve("--workers 1 --retry-backoff-s 2 --max-deliveries 4", "serve.log");
+  const int port = test::servePort(serve);
+  ASSERT_GT(port, 0) << serve.output();
+  ServerClient client("http://127.0.0.1:" + std::to_string(port), node.token);
+  const std::string first = client.submit(collectJobFiles(node.jobFile(100, "first"), {}));  // keeps the worker busy
+  const std::string held = client.submit(collectJobFiles(node.jobFile(120, "held"), {}));
+  const fs::path lock = node.data / "jobs" / held / ".result.lock";
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  ASSERT_GE(fd, 0);
+  ASSERT_EQ(::flock(fd, LOCK_EX | LOCK_NB), 0) << "the job started before the test could take its lock";
+  ASSERT_TRUE(test::waitFor([&] { return serve.output().find("job " + held + " failed on") != std::string::npos; }, 60)) << serve.output();
+  std::this_thread::sleep_for(std::chrono::seconds(10));
+  ::close(fd);  // releases the lock
+  json s;
+  ASSERT_TRUE(test::waitFor(
+      [&] {
+        s = jobState(client, held);
+        return s.value("state", "") == "done" || s.value("state", "") == "failed";
+      },
+      60))
+      << s.dump();
+  EXPECT_EQ(s["state"], "done") << s.dump() << serve.output();
+  EXPECT_GE(s["attempts"].get<int>(), 2) << s.dump();
+  EXPECT_NE(serve.output().find("for a passing reason, runs again in 2 s (attempt 1 of 4): "), std::string::npos) << serve.output();
+  EXPECT_EQ(jobState(client, first)["state"], "done");
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0);
+}
+
 TEST(RedisWorkers, kill_9_of_a_worker_mid_job_another_finishes_it_byte_identical) {
   if (test::testRedis().empty()) GTEST_SKIP() << "CASTFORGE_TEST_REDIS is unset (castforge.sh test starts a redis-server and sets it)";
   Node node("server_redis_kill");
@@ -311,6 +350,77 @@ TEST(RedisWorkers, a_job_whose_workers_keep_dying_goes_to_the_dead_letter_stream
   EXPECT_NE(redisCli("XRANGE " + stream + ":dead - +").find(id), std::string::npos);
   second.kill(SIGTERM);
   EXPECT_EQ(second.wait(), 0);
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0);
+}
+
+TEST(RedisWorkers, with_a_password_and_after_redis_lost_its_data_the_next_job_runs_and_readiness_tells) {
+  // A Redis of this test's own, with a password (the shared test Redis has none).
+  if (test::testRedis().empty()) GTEST_SKIP() << "CASTFORGE_TEST_REDIS is unset (castforge.sh test starts a redis-server and sets it)";
+  Node node("server_redis_auth");
+  const int redis_port = [] {
+    const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a);
+    socklen_t n = sizeof a;
+    ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n);
+    ::close(fd);
+    return int(ntohs(a.sin_port));
+  }();
+  const std::string password = newToken();
+  std::ofstream(node.dir / "redis-password") << password << "\n";
+  const std::string start = "redis-server --bind 127.0.0.1 --port " + std::to_string(redis_port) + " --requirepass " + password +
+                            " --save '' --appendonly no --dir " + node.dir.string() + " --daemonize yes --pidfile " +
+                            (node.dir / "redis.pid").string() + " --logfile " + (node.dir / "redis.log").string();
+  ASSERT_EQ(test::runCommand(start + " 2>&1").exit_code, 0);
+  const std::string cli = "redis-cli -h 127.0.0.1 -p " + std::to_string(redis_port) + " --no-auth-warning -a " + password + " ";
+  ASSERT_TRUE(test::waitFor([&] { return test::runCommand(cli + "PING 2>&1").output == "PONG\n"; }, 10));
+  struct Stop {
+    std::string cli;
+    ~Stop() { test::runCommand(cli + "SHUTDOWN NOSAVE >/dev/null 2>&1"); }
+  } stop_redis{cli};
+  const std::string redis = "redis://127.0.0.1:" + std::to_string(redis_port) + "/castforge-auth";
+  const std::string auth = " --redis-password-file " + (node.dir / "redis-password").string();
+  // Without the password: refused at once, naming AUTH.
+  {
+    test::Child anonymous = node.worker(redis, "anonymous", "");
+    EXPECT_EQ(anonymous.wait(), 1) << anonymous.output();
+    EXPECT_NE(anonymous.output().find("NOAUTH"), std::string::npos) << anonymous.output();
+  }
+  test::Child serve = node.serve("--queue " + redis + " --workers 0" + auth, "serve.log");
+  const int port = test::servePort(serve);
+  ASSERT_GT(port, 0) << serve.output();
+  test::Child worker = node.worker(redis, "wa", "--claim-idle-s 2" + auth);
+  ServerClient client("http://127.0.0.1:" + std::to_string(port), node.token);
+  const auto ready = [&] {
+    httplib::Client http("127.0.0.1", port);
+    const auto r = http.Get("/v1/ready");
+    return r ? std::to_string(r->status) + " " + r->body : std::string("no answer");
+  };
+  const auto waitDone = [&](const std::string& id) {
+    json s;
+    EXPECT_TRUE(test::waitFor([&] { return (s = jobState(client, id)).value("state", "") == "done"; }, 60)) << s.dump() << worker.output();
+  };
+  waitDone(client.submit(collectJobFiles(node.jobFile(100, "first"), {})));
+  // Redis loses everything (a restart without persistence) while no worker runs: readiness says so.
+  worker.kill(SIGTERM);
+  EXPECT_EQ(worker.wait(), 0);
+  EXPECT_EQ(test::runCommand(cli + "FLUSHALL 2>&1").output, "OK\n");
+  const std::string lost = ready();
+  EXPECT_EQ(lost.rfind("503 ", 0), 0u) << lost;
+  EXPECT_NE(lost.find("is missing: Redis lost its data"), std::string::npos) << lost;
+  EXPECT_EQ(lost.find(std::to_string(redis_port)), std::string::npos) << "readiness shows no internal address: " << lost;
+  // A worker that starts makes the group again; one that runs when it is lost (NOGROUP) does too.
+  worker = node.worker(redis, "wb", "--claim-idle-s 2" + auth);
+  EXPECT_TRUE(test::waitFor([&] { return ready().rfind("200 ", 0) == 0; }, 20)) << ready();
+  EXPECT_EQ(test::runCommand(cli + "FLUSHALL 2>&1").output, "OK\n");
+  const std::string third = client.submit(collectJobFiles(node.jobFile(120, "third"), {}));
+  waitDone(third);
+  EXPECT_NE(worker.output().find("job " + third + " done"), std::string::npos) << worker.output();
+  worker.kill(SIGTERM);
+  EXPECT_EQ(worker.wait(), 0);
   serve.kill(SIGTERM);
   EXPECT_EQ(serve.wait(), 0);
 }
