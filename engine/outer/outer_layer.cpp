@@ -8,6 +8,7 @@
 #include "core/error.h"
 #include "core/text.h"
 #include "core/timer.h"
+#include "mesh/mesh_topology.h"
 
 namespace castforge::outer {
 
@@ -55,6 +56,20 @@ OuterLayer buildOuterLayer(const mesh::TriangleMesh& region, const mesh::LimbAxi
   const auto rho_it = region.vertex_properties.find("rho");
   if (rho_it == region.vertex_properties.end() || rho_it->second.size() != region.vertexCount())
     throw InputError("outer layer: the cast region has no per-vertex rho (thermal::computeSensitivity)");
+  // What the region can hold, checked before any allocation that grows with the sites: a restricted
+  // Voronoi cell needs a few triangles (as the pattern stage's cells do), and a hole inset by r needs a
+  // cell wider than 2 r (the average cell, a hexagon of area A / n, has the inradius sqrt(A / (2 sqrt 3 n))).
+  const std::size_t max_sites = region.faceCount() / 4;
+  if (std::size_t(options.cvt.sites) > max_sites)
+    throw InputError("outer.cvt.sites = " + std::to_string(options.cvt.sites) + ": the cast region's " + std::to_string(region.faceCount()) +
+                     " triangles hold at most " + std::to_string(max_sites) + " cells (4 triangles or more each)");
+  const double area_mm2 = mesh::totalArea(region);
+  const double mean_inradius_mm = std::sqrt(area_mm2 / (2 * std::sqrt(3.0) * options.cvt.sites));
+  if (options.hollowing.border_mm >= mean_inradius_mm)
+    throw InputError("outer.hollowing.border_mm = " + formatNumber(options.hollowing.border_mm) + " leaves no hole: " +
+                     std::to_string(options.cvt.sites) + " cells on " + formatNumber(std::round(area_mm2)) +
+                     " mm^2 have an average inradius of " + formatNumber(std::round(mean_inradius_mm * 10) / 10) +
+                     " mm, and r must be below it (a smaller r or fewer sites)");
   OuterLayer layer;
   Timer clock;
   reportProgress(options.progress, "outer surface", 0);

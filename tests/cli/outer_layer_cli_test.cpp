@@ -64,6 +64,10 @@ TEST(CliOuterLayer, refuses_bad_options_naming_the_field) {
   } cases[] = {
       {"--sample forearm --sites 0", "outer.cvt.sites"},
       {"--sample forearm -r -1", "outer.hollowing.border_mm"},
+      // Issue 30: refused before anything grows with them (1e9 sites held 11.5 GB and grew; r = 1e6
+      // wrote a layer without holes).
+      {"--sample forearm --sites 1000000000", "triangles hold at most"},
+      {"--sample forearm -r 1e6", "outer.hollowing.border_mm = 1000000 leaves no hole"},
       {"--sample forearm --cvt newton", "--cvt"},
       {"--sample forearm --t-min 8", "t_min_mm"},
       {"--sample forearm --cells 300", "--cells"},
