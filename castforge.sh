@@ -38,9 +38,14 @@ install_packages() {
   DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
   # nginx is here for the TLS-proxy test only, which starts its own on loopback: where systemd started
   # the package's default site (port 80 on every address), stop and disable it.
-  if [[ " ${missing[*]} " == *" nginx-light "* ]] && command -v systemctl >/dev/null && systemctl is-active --quiet nginx 2>/dev/null; then
-    log "stopping and disabling the nginx service the package started (the tests run their own on loopback)"
-    "${sudo[@]}" systemctl disable --now nginx >/dev/null 2>&1 || true
+  if [[ " ${missing[*]} " == *" nginx-light "* ]]; then
+    if command -v systemctl >/dev/null && systemctl is-active --quiet nginx 2>/dev/null; then
+      log "stopping and disabling the nginx service the package started (the tests run their own on loopback)"
+      "${sudo[@]}" systemctl disable --now nginx >/dev/null 2>&1 || true
+    elif [[ -s /run/nginx.pid ]]; then
+      log "stopping the nginx the package started (the tests run their own on loopback)"
+      "${sudo[@]}" /usr/sbin/nginx -s quit >/dev/null 2>&1 || true
+    fi
   fi
 }
 

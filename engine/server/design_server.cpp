@@ -534,7 +534,8 @@ struct DesignServer::Impl {
     const TokenIdentity* who = identityOf(req);
     const std::string token = who ? (who->name.empty() ? who->tenant : who->name) : "-";
     log(escapeForLog(req.remote) + " " + escapeForLog(token) + " " + escapeForLog(req.method.empty() ? "-" : req.method) + " " +
-        escapeForLog(req.target.empty() ? "-" : req.target) + " " + std::to_string(res.status) + " request " + req.request_id);
+        escapeForLog(req.target.empty() ? "-" : req.target.size() > 2048 ? req.target.substr(0, 2048) + "..." : req.target) + " " +
+        std::to_string(res.status) + " request " + req.request_id);
   }
 };
 

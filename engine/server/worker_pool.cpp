@@ -1,5 +1,7 @@
 #include "server/worker_pool.h"
 
+#include <sys/statvfs.h>
+
 #include <nlohmann/json.hpp>
 
 #include <chrono>
@@ -75,6 +77,16 @@ void validate(const WorkerPoolOptions& o, const std::string& path) {
   if (o.max_attempts < 1) throw InputError("--max-deliveries = " + std::to_string(o.max_attempts) + " must be at least 1");
 }
 
+namespace {
+// Below this much free space a failed write counts as the disk being full.
+constexpr double kFullDiskBytes = 4.0 * 1024 * 1024;
+double freeDiskBytes(const fs::path& folder) {
+  struct statvfs v {};
+  if (::statvfs(folder.c_str(), &v) != 0) return 1e300;
+  return double(v.f_bavail) * double(v.f_frsize);
+}
+}  // namespace
+
 JobOutcome runServerJob(const fs::path& data_dir, const JobRecord& record, const JobControl& control) {
   const JobPaths paths = JobPaths::of(data_dir, record.id);
   JobOutcome out;
@@ -118,7 +130,17 @@ JobOutcome runServerJob(const fs::path& data_dir, const JobRecord& record, const
     fs::create_directories(paths.dir);
     OutputFolder folder(paths.result);
     design::DesignResult result = design::runDesign(job, progress, gate);
-    design::writeDesignFolder(result, folder);
+    try {
+      design::writeDesignFolder(result, folder);
+    } catch (const Cancelled&) {
+      throw;
+    } catch (const std::exception& e) {
+      // The staging folder still holds what was written (OutputFolder removes it only when it goes):
+      // a disk that is full now is why the write failed, whichever writer (STL, 3MF, VDB) reported it.
+      if (freeDiskBytes(paths.dir) < kFullDiskBytes)
+        throw TransientError(std::string("the data folder's disk is full while writing the result: ") + e.what());
+      throw;
+    }
     out.state = JobState::Done;
     out.timings_json = readTimings(paths.result / "metrics.json");
     if (control.render_previews) {

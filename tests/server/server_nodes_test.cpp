@@ -280,6 +280,48 @@ TEST(ServeCli, a_result_folder_another_process_holds_for_10_s_is_retried_until_t
   EXPECT_EQ(serve.wait(), 0);
 }
 
+TEST(ServeCli, a_full_disk_during_the_result_is_retried_and_never_leaves_a_half_written_result) {
+  // The data folder on a 4 MB tmpfs: the upload (~0.5 MB) fits, the result (~16 MB) does not.
+  if (::geteuid() != 0) GTEST_SKIP() << "needs root to mount a small tmpfs for the data folder";
+  Node node("server_full_disk");
+  fs::create_directories(node.data);
+  if (test::runCommand("mount -t tmpfs -o size=4m tmpfs " + node.data.string() + " 2>&1").exit_code != 0)
+    GTEST_SKIP() << "this machine does not allow mounting a tmpfs (a container without CAP_SYS_ADMIN)";
+  struct Unmount {
+    fs::path where;
+    ~Unmount() { test::runCommand("umount -l " + where.string() + " 2>&1"); }
+  } unmount{node.data};
+  test::Child serve = node.serve("--workers 1 --min-free-disk-gb 0 --retry-backoff-s 1 --max-deliveries 3", "serve.log");
+  const int port = test::servePort(serve);
+  ASSERT_GT(port, 0) << serve.output();
+  ServerClient client("http://127.0.0.1:" + std::to_string(port), node.token);
+  const std::string id = client.submit(collectJobFiles(node.jobFile(100, "job"), {}));
+  ASSERT_TRUE(test::waitFor([&] { return serve.output().find("job " + id + " failed on") != std::string::npos; }, 90)) << serve.output();
+  EXPECT_NE(serve.output().find("for a passing reason, runs again in 1 s (attempt 1 of 3): the data folder's disk is full while writing the result"),
+            std::string::npos)
+      << serve.output();
+  // Nothing half-written: no result, no staging folder.
+  for (const auto& e : fs::directory_iterator(node.data / "jobs" / id)) {
+    const std::string name = e.path().filename().string();
+    EXPECT_TRUE(name == "input" || name == "job.json" || name == ".result.lock") << name;
+  }
+  // Space comes back (an operator cleaned up): the retry finishes the job.
+  ASSERT_EQ(test::runCommand("mount -o remount,size=256m " + node.data.string() + " 2>&1").exit_code, 0);
+  json s;
+  ASSERT_TRUE(test::waitFor(
+      [&] {
+        s = jobState(client, id);
+        return s.value("state", "") == "done" || s.value("state", "") == "failed";
+      },
+      90))
+      << s.dump();
+  EXPECT_EQ(s["state"], "done") << s.dump() << serve.output();
+  EXPECT_GE(s["attempts"].get<int>(), 2);
+  EXPECT_TRUE(fs::exists(node.data / "jobs" / id / "result" / "metrics.json"));
+  serve.kill(SIGTERM);
+  EXPECT_EQ(serve.wait(), 0);
+}
+
 TEST(RedisWorkers, kill_9_of_a_worker_mid_job_another_finishes_it_byte_identical) {
   if (test::testRedis().empty()) GTEST_SKIP() << "CASTFORGE_TEST_REDIS is unset (castforge.sh test starts a redis-server and sets it)";
   Node node("server_redis_kill");
